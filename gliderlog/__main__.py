@@ -1,0 +1,3 @@
+from gliderlog.cli import main
+
+raise SystemExit(main())
