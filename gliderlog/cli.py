@@ -1,0 +1,79 @@
+"""The `gliderlog` command: argument parsing only; every command calls one stage function."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _ingest(args) -> int:
+    from gliderlog.ingest.run import logs_to_raw_parquet
+
+    result = logs_to_raw_parquet(
+        args.inputs, args.out, cache_dirs=tuple(args.cache_dir), workers=args.workers, quiet=args.quiet
+    )
+    if not args.quiet:
+        for d in result.deployments:
+            n = sum(f.records for f in d.files)
+            print(f"{d.folder}: {len(d.files)} files, {n} records, {len(d.rejects)} rejected")
+    return 0 if result.ok else 1
+
+
+def _simulate(args) -> int:
+    from gliderlog.simulate.files import simulate_to_folder
+
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    unknown = set(formats) - {"dbd", "dba", "csv"}
+    if unknown:
+        print(f"gliderlog simulate: unknown format(s) {', '.join(sorted(unknown))}; choose from dbd, dba, csv", file=sys.stderr)
+        return 2
+    written = simulate_to_folder(
+        args.out,
+        days=args.days,
+        seed=args.seed,
+        formats=formats,
+        byte_order=args.byte_order,
+        factored=not args.inline_sensor_list,
+        compress=args.compress,
+        ideal=args.ideal,
+    )
+    if not args.quiet:
+        print(f"{args.out}: {written} files")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gliderlog", description="Slocum glider logs to Parquet, tracks, currents and replay.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("ingest", help="decode every Slocum log (binary, DBA, CSV) into raw Parquet")
+    p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
+    p.add_argument("--out", required=True, type=Path, help="output folder; one subfolder per deployment")
+    p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
+                   help="folder of sensor-list caches (.cac/.ccc); may repeat. Also searched: cache/ beside or above the logs")
+    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=_ingest)
+
+    p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--days", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--format", default="dbd", help="comma-separated: dbd (binary .dbd/.ebd + cache), dba, csv")
+    p.add_argument("--byte-order", choices=["little", "big"], default="little")
+    p.add_argument("--inline-sensor-list", action="store_true", help="write the sensor list in each file instead of a .cac cache")
+    p.add_argument("--compress", action="store_true", help="write LZ4-compressed .dcd/.ecd instead of .dbd/.ebd")
+    p.add_argument("--ideal", action="store_true", help="no sensor or GPS errors and a constant current (exactness tests)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

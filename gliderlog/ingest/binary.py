@@ -1,0 +1,126 @@
+"""Binary Slocum logs (.dbd .ebd .sbd .tbd .mbd .nbd and the LZ4 .?cd forms), decoded by xarray-dbd."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import xarray_dbd
+
+from gliderlog.ingest import cache
+from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
+from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds, to_arrow, updated_mask
+from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, parse_ascii_header, plain_bytes
+
+EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
+KNOWN_BYTES_LEN = 16
+
+
+class BinaryAdapter:
+    name = "binary"
+
+    def sniff(self, path: Path, head: bytes) -> bool:
+        return path.suffix[1:].lower() in EXTENSIONS
+
+    def _header(self, path: Path, head: bytes) -> tuple[dict[str, str], int, bytes]:
+        ext = path.suffix[1:]
+        if len(head) == 0:
+            raise RejectedFile("empty file")
+        plain = plain_bytes(head, ext, max_blocks=1) if is_compressed(ext) else head
+        fields, end = parse_ascii_header(plain)
+        for key in ("full_filename", "sensor_list_crc"):
+            if key not in fields:
+                raise RejectedFile(f"malformed header: no {key} line")
+        return fields, end, plain
+
+    def identify(self, path: Path, head: bytes) -> LogIdentity:
+        fields, _, _ = self._header(path, head)
+        ext = path.suffix[1:].lower()
+        parsed = parse_long_name(fields["full_filename"])
+        glider, key = parsed if parsed else (None, ())
+        return LogIdentity(
+            path=path,
+            adapter=self.name,
+            segment=fields["full_filename"],
+            ext=ext,
+            kind=kind_of_ext(fields.get("filename_extension", ext)),
+            glider=glider,
+            order_key=key,
+            fileopen_s=fileopen_to_unix(fields.get("fileopen_time", "")),
+            header=fields,
+        )
+
+    def read(self, ident: LogIdentity, ctx: ReadContext) -> DecodedLog:
+        path = ident.path
+        raw = path.read_bytes()
+        plain = plain_bytes(raw, ident.ext)  # walks every LZ4 block: damage gets a reason here
+        fields, end = parse_ascii_header(plain)
+        factored = fields.get("sensor_list_factored", "0").strip() == "1"
+        crc = fields["sensor_list_crc"]
+        scratch = ctx.scratch_cache
+        if factored:
+            cache.materialise(crc, cache.find_cache(crc, path, ctx.cache_dirs), scratch)
+        try:
+            result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(scratch), skip_first_record=False)
+        except RuntimeError as exc:
+            raise RejectedFile(f"xarray-dbd could not decode it: {str(exc).replace(str(path) + ': ', '')}") from None
+
+        names = list(result["sensor_names"])
+        units = list(result["sensor_units"])
+        sizes = [int(s) for s in result["sensor_sizes"]]
+        n = int(result["n_records"])
+        flags = []
+
+        data_len = len(plain) - self._data_offset(plain, end, fields)
+        state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
+        columns = result["columns"]
+        masks = [updated_mask(c) for c in columns]
+        # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
+        # bytes beyond that (less a closing 'X') are records the decoder could not read.
+        upper = n * (1 + state_bytes) + sum(int(m.sum()) * s for m, s in zip(masks, sizes))
+        if data_len > upper + 1:
+            flags.append(
+                f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
+                f"kept the {max(n - 1, 0)} good records before it"
+            )
+
+        # The first cycle repeats the previous file's last values (SLOCUM.md 2.5): drop it.
+        keep = slice(1, None)
+        arrays, kept_names = [], []
+        as_dict = {}
+        for name, col, mask in zip(names, columns, masks):
+            col = col[keep]
+            if name in TIME_SENSORS:
+                as_dict[name] = col
+            if not mask[keep].any():
+                continue  # never updated in this file: listed in the metadata, not stored
+            arrays.append(to_arrow(col))
+            kept_names.append(name)
+        n_out = max(n - 1, 0)
+        if not any(k in as_dict for k in TIME_SENSORS):
+            raise RejectedFile("no m_present_time or sci_m_present_time sensor in the file")
+        seconds = merged_time(as_dict)
+        table = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *kept_names])
+        assert table.num_rows == n_out
+        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
+        if back.size:
+            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        return DecodedLog(
+            table=table,
+            sensors=list(zip(names, units, sizes)),
+            header=fields,
+            flags=flags,
+        )
+
+    @staticmethod
+    def _data_offset(plain: bytes, end: int, fields: dict[str, str]) -> int:
+        """Offset of the first cycle: past the header, any inline sensor list, and the known bytes."""
+        pos = end
+        if fields.get("sensor_list_factored", "0").strip() != "1":
+            for _ in range(int(fields.get("total_num_sensors", 0))):
+                nl = plain.find(b"\n", pos)
+                if nl < 0:
+                    break
+                pos = nl + 1
+        return pos + KNOWN_BYTES_LEN

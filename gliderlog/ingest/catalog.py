@@ -1,0 +1,109 @@
+"""What a set of inputs holds: every log's identity, grouped into deployments, segments in order.
+
+Only headers are read here, so a catalogue of a whole mission folder is cheap.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gliderlog.ingest.base import LogIdentity, RejectedFile
+from gliderlog.ingest.registry import identify
+
+# A glider's files more than this far apart in time start a new deployment.
+DEPLOYMENT_GAP_S = 5 * 86400.0
+
+
+@dataclass
+class Reject:
+    path: Path
+    reason: str
+
+
+@dataclass
+class Deployment:
+    glider: str
+    logs: list[LogIdentity] = field(default_factory=list)  # in segment order, flight before science
+
+    def segments(self) -> dict[str, list[LogIdentity]]:
+        """Files per segment, in order: a flight file and a science file of one segment are a pair."""
+        out: dict[str, list[LogIdentity]] = {}
+        for log in self.logs:
+            out.setdefault(log.segment, []).append(log)
+        return out
+
+
+@dataclass
+class Catalog:
+    deployments: list[Deployment]
+    rejects: list[Reject]  # files claimed by an adapter whose header cannot be read
+    skipped: list[Path]  # files no adapter claims (caches, notes, ...)
+
+
+def walk(inputs: list[Path]) -> tuple[list[Path], list[Reject]]:
+    """Every file under the inputs (folders recursively, `cache` folders and hidden entries skipped)."""
+    files, missing = [], []
+    for item in inputs:
+        if item.is_file():
+            files.append(item)
+        elif item.is_dir():
+            for root, dirs, names in os.walk(item):
+                dirs[:] = sorted(d for d in dirs if d.lower() != "cache" and not d.startswith("."))
+                files.extend(Path(root) / n for n in sorted(names) if not n.startswith("."))
+        else:
+            missing.append(Reject(item, "no such file or folder"))
+    seen, unique = set(), []
+    for f in files:
+        key = f.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique, missing
+
+
+def _sort_key(log: LogIdentity) -> tuple:
+    kind_rank = {"flight": 0, "merged": 1, "science": 2}.get(log.kind, 3)
+    order = log.order_key or (math.inf,)
+    return (order, log.fileopen_s if log.fileopen_s is not None else math.inf, log.segment, kind_rank, log.ext)
+
+
+def build_catalog(inputs: list[Path], explicit: set[Path] | None = None) -> Catalog:
+    """Identify every file; group each glider's logs into deployments by time gaps."""
+    files, rejects = walk(inputs)
+    explicit = {p.resolve() for p in (explicit or {p for p in inputs if p.is_file()})}
+    by_glider: dict[str, list[LogIdentity]] = defaultdict(list)
+    skipped = []
+    for path in files:
+        try:
+            ident = identify(path)
+        except RejectedFile as exc:
+            rejects.append(Reject(path, str(exc)))
+            continue
+        except OSError as exc:
+            rejects.append(Reject(path, f"cannot read: {exc.strerror or exc}"))
+            continue
+        if ident is None:
+            if path.resolve() in explicit:
+                rejects.append(Reject(path, "not a Slocum log this tool reads (binary, DBA or CSV)"))
+            else:
+                skipped.append(path)
+            continue
+        by_glider[ident.glider or "unknown"].append(ident)
+
+    deployments = []
+    for glider in sorted(by_glider):
+        logs = sorted(by_glider[glider], key=_sort_key)
+        current: Deployment | None = None
+        last_t = None
+        for log in logs:
+            t = log.fileopen_s
+            if current is None or (t is not None and last_t is not None and t - last_t > DEPLOYMENT_GAP_S):
+                current = Deployment(glider)
+                deployments.append(current)
+            current.logs.append(log)
+            last_t = t if t is not None else last_t
+    return Catalog(deployments, rejects, skipped)

@@ -1,0 +1,130 @@
+"""CSV logs: dbd2csv output (a header row of Slocum sensor names) and mapped exports.
+
+Exports name their columns their own way; a mapping in `pipelines/mappings/*.toml` says which
+column is the time and which Slocum sensor each column stands for. The raw table keeps the
+CSV's own names and values; the mapping travels in the Parquet metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+
+from gliderlog.ingest.binary import BinaryAdapter
+from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, parse_long_name
+from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds
+
+MAPPINGS_DIR = Path(__file__).resolve().parents[2] / "pipelines" / "mappings"
+LONG_NAME_IN = re.compile(r"(.+?-\d{4}-\d{1,3}-\d+-\d+)")
+
+
+def load_mappings(folder: Path = MAPPINGS_DIR) -> list[dict]:
+    return [tomllib.loads(p.read_text()) | {"_file": p.name} for p in sorted(folder.glob("*.toml"))]
+
+
+def _header_row(head: bytes) -> list[str]:
+    first = head.split(b"\n", 1)[0].decode("utf-8-sig", "replace").strip()
+    return [c.strip() for c in first.split(",")]
+
+
+def _choose(columns: list[str]) -> dict | None:
+    """dbd2csv when the header names a Slocum clock; else the mapping that shares most columns."""
+    if any(t in columns for t in TIME_SENSORS):
+        return None
+    scored = [(len(set(m["columns"]) & set(columns)), m) for m in load_mappings()]
+    scored = [s for s in scored if s[0] > 0]
+    if not scored:
+        known = ", ".join(f"{m['_file']} (time column {m['time']!r})" for m in load_mappings())
+        raise RejectedFile(
+            f"CSV header names no Slocum clock (m_present_time/sci_m_present_time) and matches no mapping; "
+            f"known mappings: {known or 'none'}"
+        )
+    mapping = max(scored, key=lambda s: s[0])[1]
+    missing = [c for c, spec in mapping["columns"].items() if spec.get("required") and c not in columns]
+    if missing:
+        raise RejectedFile(f"CSV lacks required columns of mapping {mapping['_file']}: {', '.join(missing)}")
+    return mapping
+
+
+class CsvAdapter:
+    name = "csv"
+
+    def sniff(self, path: Path, head: bytes) -> bool:
+        return path.suffix.lower() == ".csv"
+
+    def identify(self, path: Path, head: bytes) -> LogIdentity:
+        columns = _header_row(head)
+        mapping = _choose(columns)
+        stem = path.name[: -len(path.suffix)]
+        glider, key, segment = None, (), stem
+        fileopen = None
+        found = LONG_NAME_IN.search(stem)
+        sibling = path.with_name(stem)  # dbd2csv writes x.sbd.csv beside x.sbd
+        if found and parse_long_name(found[1]):
+            segment = found[1]
+            glider, key = parse_long_name(segment)
+        elif sibling.is_file() and BinaryAdapter().sniff(sibling, b""):
+            try:
+                twin = BinaryAdapter().identify(sibling, sibling.open("rb").read(65536))
+                segment, glider, key, fileopen = twin.segment, twin.glider, twin.order_key, twin.fileopen_s
+            except RejectedFile:
+                pass
+        kind = "merged" if mapping is None and all(t in columns for t in TIME_SENSORS) else "flight"
+        if mapping is None and "m_present_time" not in columns:
+            kind = "science"
+        return LogIdentity(
+            path=path,
+            adapter=self.name,
+            segment=segment,
+            ext="csv",
+            kind=kind,
+            glider=glider,
+            order_key=key,
+            fileopen_s=fileopen,
+            header={"csv_mapping": mapping["_file"] if mapping else "dbd2csv"},
+        )
+
+    def read(self, ident: LogIdentity, ctx: ReadContext) -> DecodedLog:
+        data = ident.path.read_bytes()
+        columns = _header_row(data)
+        if len(set(columns)) != len(columns):
+            raise RejectedFile("duplicate column names in the header row")
+        mapping = _choose(columns)
+        try:
+            table = pacsv.read_csv(pa.py_buffer(data), read_options=pacsv.ReadOptions(use_threads=True))
+        except pa.ArrowInvalid as exc:
+            raise RejectedFile(f"unreadable CSV: {exc}") from None
+        arrays = []
+        for name in table.column_names:
+            col = table.column(name).combine_chunks()
+            if pa.types.is_null(col.type):
+                col = pa.array(np.full(len(col), np.nan))
+            elif pa.types.is_floating(col.type):
+                col = pc.fill_null(col, np.nan)
+            arrays.append(col)
+        table = pa.Table.from_arrays(arrays, names=table.column_names)
+        if mapping is None:
+            clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in columns}
+            seconds = merged_time(clocks)
+            units = {}
+            metadata = {"csv_style": "dbd2csv"}
+        else:
+            seconds = table.column(mapping["time"]).to_numpy(zero_copy_only=False).astype("float64")
+            units = {c: spec.get("units", "") for c, spec in mapping["columns"].items()}
+            sensors_of = {c: spec["sensor"] for c, spec in mapping["columns"].items() if c in columns}
+            metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
+        out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
+        flags = []
+        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
+        if back.size:
+            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        sizes = {pa.int8(): 1, pa.int16(): 2, pa.float32(): 4}
+        sensors = [(c, units.get(c, ""), sizes.get(table.column(c).type, 8)) for c in table.column_names]
+        return DecodedLog(table=out, sensors=sensors, header=ident.header, flags=flags, metadata=metadata)

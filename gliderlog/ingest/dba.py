@@ -1,0 +1,103 @@
+"""ASCII Slocum logs: `dbd2asc` / `dba_merge` output (any extension), read with pyarrow's CSV reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+
+from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
+from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
+
+ARROW_OF_SIZE = {1: pa.int8(), 2: pa.int16(), 4: pa.float32(), 8: pa.float64()}
+
+
+def _labels(data: bytes, end: int) -> tuple[list[str], list[str], list[int], int]:
+    """The three label lines after the header: names, units, byte sizes; and where data starts."""
+    lines, pos = [], end
+    for _ in range(3):
+        nl = data.find(b"\n", pos)
+        if nl < 0:
+            raise RejectedFile("truncated: the sensor name, unit and size lines are incomplete")
+        lines.append(data[pos:nl].decode("latin-1").split())
+        pos = nl + 1
+    names, units, sizes = lines
+    if not (len(names) == len(units) == len(sizes)):
+        raise RejectedFile(f"label lines disagree: {len(names)} names, {len(units)} units, {len(sizes)} sizes")
+    try:
+        size_ints = [int(s) for s in sizes]
+    except ValueError:
+        raise RejectedFile("the third label line is not byte sizes") from None
+    return names, units, size_ints, pos
+
+
+class DbaAdapter:
+    name = "dba"
+
+    def sniff(self, path: Path, head: bytes) -> bool:
+        first = head.split(b"\n", 1)[0]
+        return first.startswith(b"dbd_label:") and b"DBD_ASC" in first
+
+    def identify(self, path: Path, head: bytes) -> LogIdentity:
+        fields, end = parse_ascii_header(head)
+        long_name = fields.get("filename") or fields.get("segment_filename_0") or path.stem
+        parsed = parse_long_name(long_name)
+        glider, key = parsed if parsed else (None, ())
+        try:
+            names = _labels(head, end)[0]
+        except RejectedFile:
+            names = []  # labels beyond the first read; read() will say what is wrong
+        flight = "m_present_time" in names
+        science = "sci_m_present_time" in names
+        kind = "merged" if flight and science else kind_of_ext(fields.get("filename_extension", ""))
+        return LogIdentity(
+            path=path,
+            adapter=self.name,
+            segment=long_name,
+            ext=path.suffix[1:].lower() or "dba",
+            kind=kind,
+            glider=glider,
+            order_key=key,
+            fileopen_s=fileopen_to_unix(fields.get("fileopen_time", "")),
+            header=fields,
+        )
+
+    def read(self, ident: LogIdentity, ctx: ReadContext) -> DecodedLog:
+        data = ident.path.read_bytes()
+        fields, end = parse_ascii_header(data)
+        names, units, sizes, start = _labels(data, end)
+        if len(set(names)) != len(names):
+            raise RejectedFile("duplicate sensor names in the label line")
+        if not any(t in names for t in TIME_SENSORS):
+            raise RejectedFile("no m_present_time or sci_m_present_time column")
+        types = {n: ARROW_OF_SIZE.get(s, pa.float64()) for n, s in zip(names, sizes)}
+        # Lines end with a space, which the CSV reader sees as one more, empty, column.
+        body = data[start:]
+        trailing = body[: body.find(b"\n")].endswith(b" ") if b"\n" in body else body.endswith(b" ")
+        column_names = names + (["__trailing__"] if trailing else [])
+        try:
+            table = pacsv.read_csv(
+                pa.py_buffer(body),
+                read_options=pacsv.ReadOptions(column_names=column_names, use_threads=True),
+                parse_options=pacsv.ParseOptions(delimiter=" "),
+                convert_options=pacsv.ConvertOptions(column_types=types, include_columns=names),
+            )
+        except pa.ArrowInvalid as exc:
+            raise RejectedFile(f"unreadable data line: {exc}") from None
+        arrays = []
+        for name in names:
+            col = table.column(name).combine_chunks()
+            if pa.types.is_floating(col.type):
+                col = pc.fill_null(col, np.nan)  # not updated is NaN in float columns, as from binaries
+            arrays.append(col)
+        seconds = merged_time({t: table.column(t).to_numpy(zero_copy_only=False) for t in TIME_SENSORS if t in names})
+        out = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *names])
+        flags = []
+        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
+        if back.size and ident.kind != "merged":  # a merged file interleaves two clocks
+            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        return DecodedLog(table=out, sensors=list(zip(names, units, sizes)), header=fields, flags=flags)

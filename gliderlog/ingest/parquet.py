@@ -1,0 +1,45 @@
+"""The raw table on disk: one Parquet file per input log, its provenance in the footer."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from gliderlog.ingest.base import DecodedLog, LogIdentity
+
+FORMAT = "gliderlog.raw/1"
+# Many narrow columns: per-column overhead dominates, so keep the cheap codec and skip
+# dictionaries; statistics only on `time`, which readers filter on.
+WRITE_OPTIONS = dict(compression="lz4", use_dictionary=False, write_statistics=["time"])
+
+
+def footer(decoded: DecodedLog, ident: LogIdentity, sha256: str, size: int, pair: list[str]) -> dict[str, str]:
+    meta = {
+        "gliderlog.format": FORMAT,
+        "gliderlog.source_file": ident.path.name,
+        "gliderlog.source_sha256": sha256,
+        "gliderlog.source_bytes": str(size),
+        "gliderlog.adapter": ident.adapter,
+        "gliderlog.glider": ident.glider or "",
+        "gliderlog.segment": ident.segment,
+        "gliderlog.kind": ident.kind,
+        "gliderlog.pair": json.dumps(pair),
+        "gliderlog.header": json.dumps(decoded.header),
+        "gliderlog.sensors": json.dumps([list(s) for s in decoded.sensors]),
+        "gliderlog.flags": json.dumps(decoded.flags),
+    }
+    meta.update({f"gliderlog.{k}": v for k, v in decoded.metadata.items()})
+    return meta
+
+
+def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
+    pq.write_table(table.replace_schema_metadata(meta), path, **WRITE_OPTIONS)
+
+
+def read_footer(path: Path) -> dict[str, str]:
+    """The gliderlog key-value metadata of a raw file, decoded from bytes."""
+    kv = pq.read_schema(path).metadata or {}
+    return {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}

@@ -1,0 +1,258 @@
+"""The ingest stage: Slocum logs in, one raw Parquet file per log out, a report per deployment.
+
+Files are decoded and written by a pool of worker processes, one file at a time each, so memory
+is bounded by the largest file, not the mission. Each output is written under a temporary name
+and renamed into `OUT/<deployment>/raw/` once its deployment's name (from its first record) is
+known; a run that is killed leaves every earlier output whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing
+import os
+import shutil
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gliderlog import __version__
+from gliderlog.atomic import write_json
+from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
+from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
+from gliderlog.ingest.parquet import footer, write_raw
+from gliderlog.ingest.registry import ADAPTERS
+
+STATE_DIR = ".gliderlog"
+
+
+@dataclass
+class FileResult:
+    ident: LogIdentity
+    staged: Path | None = None
+    records: int = 0
+    columns: int = 0
+    t_first: float | None = None
+    t_last: float | None = None
+    flags: list[str] = field(default_factory=list)
+    reason: str | None = None  # set when rejected
+    sha256: str = ""
+
+
+@dataclass
+class DeploymentResult:
+    name: str
+    folder: Path
+    files: list[FileResult]
+    rejects: list[Reject]
+
+
+@dataclass
+class IngestResult:
+    deployments: list[DeploymentResult]
+    rejects: list[Reject]  # every reject, with or without a deployment
+
+    @property
+    def ok(self) -> bool:
+        return not self.rejects
+
+
+def _sha256(path: Path) -> str:
+    with path.open("rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[str]) -> FileResult:
+    """Decode one log and write its raw Parquet under `staging`; never raises for bad input."""
+    result = FileResult(ident)
+    try:
+        decoded = ADAPTERS[ident.adapter].read(ident, ctx)
+        result.sha256 = _sha256(ident.path)
+        meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
+        fd, name = tempfile.mkstemp(prefix=ident.output_name + ".", suffix=".tmp", dir=staging)
+        os.close(fd)
+        result.staged = Path(name)
+        write_raw(decoded.table, meta, result.staged)
+    except RejectedFile as exc:
+        result.reason = str(exc)
+        return result
+    except Exception as exc:  # a decoder bug or an unforeseen damage: reject this file, keep the run going
+        result.reason = f"unexpected {type(exc).__name__}: {exc}"
+        if result.staged:
+            result.staged.unlink(missing_ok=True)
+            result.staged = None
+        return result
+    t = decoded.table.column("time")
+    valid = t.drop_null()
+    if len(valid):
+        ns = valid.cast("int64").to_numpy()
+        result.t_first, result.t_last = float(ns.min()) / 1e9, float(ns.max()) / 1e9
+    result.records = decoded.table.num_rows
+    result.columns = decoded.table.num_columns - 1
+    result.flags = decoded.flags
+    return result
+
+
+def deployment_name(dep: Deployment, results: dict[Path, FileResult]) -> str:
+    """`<glider>-<YYYYMMDDTHHMM>` of the deployment's first record (UTC), as the IOOS DAC names them."""
+    firsts = [results[log.path].t_first for log in dep.logs if results[log.path].t_first is not None]
+    t0 = min(firsts) if firsts else next((log.fileopen_s for log in dep.logs if log.fileopen_s is not None), None)
+    stamp = "undated" if t0 is None else datetime.fromtimestamp(t0, timezone.utc).strftime("%Y%m%dT%H%M")
+    return f"{dep.glider}-{stamp}"
+
+
+def _pairs(dep: Deployment) -> dict[Path, list[str]]:
+    out = {}
+    for logs in dep.segments().values():
+        for log in logs:
+            out[log.path] = [o.output_name for o in logs if o is not log and o.kind != log.kind]
+    return out
+
+
+def _map(tasks, workers: int, progress: tqdm):
+    if workers <= 1 or len(tasks) <= 1:
+        for t in tasks:
+            yield ingest_one(*t)
+            progress.update()
+        return
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        # Largest files first keeps both workers busy to the end.
+        for r in pool.map(ingest_one, *zip(*tasks), chunksize=1):
+            yield r
+            progress.update()
+
+
+def logs_to_raw_parquet(
+    inputs: list[Path],
+    out: Path,
+    *,
+    cache_dirs: tuple[Path, ...] = (),
+    workers: int | None = None,
+    quiet: bool = False,
+    catalog: Catalog | None = None,
+) -> IngestResult:
+    """Ingest every log found in `inputs` into `out/<deployment>/raw/`; write each deployment's report."""
+    out.mkdir(parents=True, exist_ok=True)
+    catalog = catalog or build_catalog(inputs)
+    state = out / STATE_DIR
+    state.mkdir(exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
+    scratch = Path(tempfile.mkdtemp(prefix="gliderlog-cache-"))
+    ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch)
+    workers = workers or os.cpu_count() or 1
+    try:
+        tasks = []
+        for dep in catalog.deployments:
+            pairs = _pairs(dep)
+            tasks.extend((log, ctx, staging, pairs[log.path]) for log in dep.logs)
+        tasks.sort(key=lambda t: -_size(t[0].path))
+        progress = tqdm(total=len(tasks), unit="file", desc="ingest", disable=quiet, file=sys.stderr)
+        results = {}
+        for r in _map(tasks, workers, progress):
+            results[r.ident.path] = r
+        progress.close()
+        deployments = [_place(dep, results, out) for dep in catalog.deployments]
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
+
+    all_rejects = list(catalog.rejects)
+    for d in deployments:
+        all_rejects.extend(d.rejects)
+    if catalog.rejects:  # no deployment could be told for these
+        write_json(out / "report.json", {"rejects": [_reject_json(r) for r in catalog.rejects]})
+    for reject in all_rejects:
+        print(f"gliderlog: rejected {reject.path}: {reject.reason}", file=sys.stderr)
+    return IngestResult(deployments, all_rejects)
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def _place(dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
+    """Rename a deployment's staged files into place and write its report."""
+    name = deployment_name(dep, results)
+    folder = out / name
+    raw = folder / "raw"
+    raw.mkdir(parents=True, exist_ok=True)
+    files, rejects, taken = [], [], {}
+    for log in dep.logs:
+        r = results[log.path]
+        if r.reason is None and log.output_name in taken:
+            r.reason = f"same segment and extension as {taken[log.output_name]}: {log.output_name} is written once"
+            r.staged.unlink(missing_ok=True)
+        if r.reason is not None:
+            rejects.append(Reject(log.path, r.reason))
+            continue
+        os.replace(r.staged, raw / log.output_name)
+        taken[log.output_name] = log.path
+        files.append(r)
+    write_json(folder / "report.json", ingest_report(name, dep, files, rejects))
+    return DeploymentResult(name, folder, files, rejects)
+
+
+def _reject_json(r: Reject) -> dict:
+    return {"source": str(r.path), "reason": r.reason}
+
+
+def _iso(t: float | None) -> str | None:
+    return None if t is None else datetime.fromtimestamp(t, timezone.utc).isoformat().replace("+00:00", "Z")
+
+
+def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject]) -> dict:
+    done = {f.ident.path for f in files}
+    segments = []
+    for seg, logs in dep.segments().items():
+        kinds = {log.kind for log in logs if log.path in done}
+        segments.append(
+            {
+                "segment": seg,
+                "files": [f"raw/{log.output_name}" for log in logs if log.path in done],
+                "paired": {"flight", "science"} <= kinds or "merged" in kinds,
+            }
+        )
+    return {
+        "deployment": name,
+        "glider": dep.glider,
+        "gliderlog_version": __version__,
+        "generated_utc": _iso(time.time()),
+        "counts": {
+            "files": len(files),
+            "records": int(np.sum([f.records for f in files])) if files else 0,
+            "rejected": len(rejects),
+            "flagged": sum(1 for f in files if f.flags),
+            "segments": len(segments),
+        },
+        "first_record_utc": _iso(min((f.t_first for f in files if f.t_first is not None), default=None)),
+        "last_record_utc": _iso(max((f.t_last for f in files if f.t_last is not None), default=None)),
+        "segments": segments,
+        "files": [
+            {
+                "source": str(f.ident.path),
+                "output": f"raw/{f.ident.output_name}",
+                "format": f.ident.adapter,
+                "kind": f.ident.kind,
+                "records": f.records,
+                "sensors_stored": f.columns,
+                "first_record_utc": _iso(f.t_first),
+                "last_record_utc": _iso(f.t_last),
+                "sha256": f.sha256,
+                "flags": f.flags,
+            }
+            for f in files
+        ],
+        "rejects": [_reject_json(r) for r in rejects],
+    }
