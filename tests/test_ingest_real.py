@@ -1,0 +1,209 @@
+"""Ingest of the real Slocum files in ../shared/real_logs (skipped where that folder is absent)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.ingest.parquet import read_footer
+
+NAV_SENSORS = [
+    "m_present_time", "m_gps_lat", "m_gps_lon", "m_gps_status", "m_lat", "m_lon", "m_x_lmc", "m_y_lmc",
+    "m_water_vx", "m_water_vy", "m_heading", "m_pitch", "m_roll", "m_depth", "m_speed", "m_gps_mag_var",
+    "sci_m_present_time", "sci_water_temp", "sci_water_pressure",
+]
+REJECTED = {
+    "02450137.tcd": "corrupt LZ4 stream",
+    "01330005.tcd": "header-less fragment",
+}
+BINARY_SUFFIXES = {p + s for p in "demnst" for s in ("bd", "cd")}
+
+
+def raw_files(out: Path) -> dict[str, Path]:
+    """Source file name -> its raw Parquet, over every deployment of an ingest."""
+    found = {}
+    for p in out.glob("*/raw/*.parquet"):
+        found[str(Path(read_footer(p)["gliderlog.source_file"]))] = p
+    return found
+
+
+def real_binaries(real_logs: Path) -> list[Path]:
+    return sorted(p for p in real_logs.glob("*/*") if p.suffix[1:].lower() in BINARY_SUFFIXES)
+
+
+def test_every_decodable_file_ingests_and_the_damaged_ones_are_rejected(real_ingest, real_logs):
+    status, out = real_ingest
+    assert status == 1  # something was rejected
+    produced = raw_files(out)
+    logs = [p for p in real_binaries(real_logs)] + list(real_logs.glob("*/*.csv")) + list(real_logs.glob("*/*.dat"))
+    for log in logs:
+        if log.name in REJECTED:
+            assert log.name not in produced
+        else:
+            assert log.name in produced, f"{log} was not ingested"
+    report = json.loads((out / "report.json").read_text())
+    reasons = {Path(r["source"]).name: r["reason"] for r in report["rejects"]}
+    for name, why in REJECTED.items():
+        assert why in reasons[name]
+    # The rest of each damaged file's folder still ingested.
+    assert "02450137.tcd" not in produced and "01600001.dcd" in produced
+    assert "01330005.tcd" not in produced and "01330003.tcd" in produced
+
+
+def test_outputs_name_their_source_and_keep_the_header(real_ingest, real_logs):
+    _, out = real_ingest
+    for name, path in raw_files(out).items():
+        meta = read_footer(path)
+        source = next(real_logs.glob(f"*/{name}"))
+        import hashlib
+
+        assert meta["gliderlog.source_sha256"] == hashlib.sha256(source.read_bytes()).hexdigest()
+        sensors = json.loads(meta["gliderlog.sensors"])
+        table = pq.read_schema(path)
+        listed = {s[0] for s in sensors}
+        assert set(table.names) - {"time"} <= listed
+        assert table.field("time").type.tz == "UTC"
+        if meta["gliderlog.adapter"] == "binary":
+            header = json.loads(meta["gliderlog.header"])
+            assert header["dbd_label"].startswith("DBD")
+            assert int(header["total_num_sensors"]) >= len(listed) > 0
+            assert all(len(s) == 3 and s[2] in (1, 2, 4, 8) for s in sensors)
+
+
+@pytest.mark.parametrize("name", [
+    "amadeus-2014-204-05-000.dbd", "amadeus-2014-204-05-000.ebd", "amadeus-2014-203-00-000.SBD",
+    "01600001.dcd", "01600001.ecd", "01330000.dcd", "01330000.scd", "01330002.ecd",
+    "modena-2015-174-7-0.dbd", "usf-bass-2016-252-1-8.sbd", "maria-997-2022-164-7-0.sbd",
+    "rosie_713-2019-166-0-157.tbd", "unit_997-2022-142-0-0.dbd", "test.sbd", "00300000.dcd",
+])
+def test_navigation_sensors_equal_dbdreader(real_ingest, real_logs, name, tmp_path):
+    dbdreader = pytest.importorskip("dbdreader")
+    _, out = real_ingest
+    source = next(real_logs.glob(f"*/{name}"))
+    cache = tmp_path / "cache"  # dbdreader wants lower-case names and a folder it may write to
+    shutil.copytree(source.parent / "cache", cache) if (source.parent / "cache").is_dir() else cache.mkdir()
+    for c in cache.iterdir():
+        c.rename(c.with_name(c.name.lower()))
+    oracle = dbdreader.DBD(str(source), cacheDir=str(cache))
+    table = pq.read_table(raw_files(out)[name])
+    compared = 0
+    for sensor in NAV_SENSORS:
+        if sensor not in table.column_names:
+            continue
+        clock = "sci_m_present_time" if source.suffix[1:].lower() in {"ebd", "tbd", "nbd", "ecd", "tcd", "ncd"} else "m_present_time"
+        all_times = table.column(clock).to_numpy()
+        t_ref, v_ref = oracle.get(sensor, decimalLatLon=False, discardBadLatLon=False)
+        # dbdreader returns a garbage record (time 1e9, value 1e-94) past a damaged end: not data
+        real = (t_ref >= np.nanmin(all_times)) & (t_ref <= np.nanmax(all_times))
+        t_ref, v_ref = t_ref[real], np.asarray(v_ref)[real]
+        ours = table.column(sensor).to_numpy(zero_copy_only=False).astype("float64")
+        updated = ~np.isnan(ours)
+        assert updated.sum() == len(v_ref), sensor
+        np.testing.assert_array_equal(ours[updated], np.asarray(v_ref, dtype=ours.dtype), err_msg=sensor)
+        times = all_times[updated]
+        np.testing.assert_allclose(times, t_ref, rtol=0, atol=1e-6, err_msg=sensor)
+        compared += 1
+    assert compared >= 1
+
+
+def test_corrupt_tail_keeps_good_records_and_is_flagged(real_ingest):
+    _, out = real_ingest
+    path = raw_files(out)["test.tbd"]
+    flags = json.loads(read_footer(path)["gliderlog.flags"])
+    assert any(f.startswith("corrupt tail") for f in flags)
+    table = pq.read_table(path)
+    # dbd2csv stopped at the same damage; its first row is the repeated first cycle.
+    csv = np.genfromtxt(_real("mousebrains__dbd2netcdf/test.tbd.csv"), delimiter=",", names=True)
+    assert table.num_rows == len(csv) - 1
+    assert np.all(np.isfinite(table.column("sci_m_present_time").to_numpy()))
+    report = json.loads((path.parents[1] / "report.json").read_text())
+    entry = next(f for f in report["files"] if f["output"].endswith(path.name))
+    assert entry["flags"] == flags and report["counts"]["flagged"] >= 1
+
+
+def _real(rel: str) -> Path:
+    from tests.conftest import REAL_LOGS
+
+    return REAL_LOGS / rel
+
+
+def _assert_printed_equal(ours: np.ndarray, printed: np.ndarray, dtype: np.dtype, label: str) -> None:
+    """Text logs print ~6 significant digits for float32 and ~15 for float64."""
+    ours = ours.astype("float64")
+    printed = printed.astype("float64")
+    np.testing.assert_array_equal(np.isnan(ours), np.isnan(printed), err_msg=f"{label}: not-updated pattern")
+    rtol = 1e-5 if dtype.itemsize <= 4 else 1e-13
+    both = ~np.isnan(ours)
+    np.testing.assert_allclose(ours[both], printed[both], rtol=rtol, atol=1e-30, err_msg=label)
+
+
+def test_twr_dba_agrees_with_its_binary_pair(real_ingest):
+    _, out = real_ingest
+    files = raw_files(out)
+    dba = pq.read_table(files["usf_bass_2016_252_1_8_sbd.dat"])
+    assert dba.num_rows == 736
+    science_row = ~np.isnan(dba.column("sci_m_present_time").to_numpy())
+    for name, rows in (("usf-bass-2016-252-1-8.sbd", ~science_row), ("usf-bass-2016-252-1-8.tbd", science_row)):
+        binary = pq.read_table(files[name])
+        part = dba.filter(rows)
+        assert part.num_rows == binary.num_rows + 1  # TWR prints the first cycle too
+        for sensor in binary.column_names:
+            if sensor == "time":
+                continue
+            col = binary.column(sensor)
+            _assert_printed_equal(
+                col.to_numpy(zero_copy_only=False).astype("float64"),
+                part.column(sensor).to_numpy(zero_copy_only=False).astype("float64")[1:],
+                np.dtype(col.type.to_pandas_dtype()), f"{name}:{sensor}",
+            )
+
+
+@pytest.mark.parametrize("csv_name, binary_name", [
+    ("test.sbd.csv", "test.sbd"), ("test.tbd.csv", "test.tbd"), ("00300000.dcd.csv", "00300000.dcd"),
+])
+def test_dbd2csv_files_agree_with_their_binaries(real_ingest, csv_name, binary_name):
+    _, out = real_ingest
+    files = raw_files(out)
+    csv = pq.read_table(files[csv_name])
+    binary = pq.read_table(files[binary_name])
+    assert csv.num_rows == binary.num_rows + 1  # dbd2csv prints the first cycle too
+    assert read_footer(files[csv_name])["gliderlog.segment"] == read_footer(files[binary_name])["gliderlog.segment"]
+    compared = 0
+    for sensor in binary.column_names:
+        if sensor == "time" or sensor not in csv.column_names:
+            continue
+        col = binary.column(sensor)
+        ours = col.to_numpy(zero_copy_only=False).astype("float64")
+        printed = csv.column(sensor).to_numpy(zero_copy_only=False).astype("float64")[1:]
+        # dbd2csv prints the last value where a record did not update a sensor
+        both = ~np.isnan(ours) & ~np.isnan(printed)
+        rtol = 1e-5 if np.dtype(col.type.to_pandas_dtype()).itemsize <= 4 else 1e-13
+        np.testing.assert_allclose(ours[both], printed[both], rtol=rtol, atol=1e-30, err_msg=sensor)
+        compared += 1
+    assert compared >= min(5, len(binary.column_names) - 1)
+
+
+def test_usf_bass_set_is_one_deployment_in_segment_order(real_ingest):
+    _, out = real_ingest
+    folders = [d for d in out.iterdir() if d.name.startswith("usf-bass")]
+    assert [d.name for d in folders] == ["usf-bass-20160909T1333"]
+    report = json.loads((folders[0] / "report.json").read_text())
+    order = [tuple(int(x) for x in s["segment"].split("-")[-4:]) for s in report["segments"]]
+    assert order == sorted(order)
+    assert len(order) == len(set(order)) >= 35
+    names = [s["segment"] for s in report["segments"]]
+    assert names.index("usf-bass-2016-252-1-3") < names.index("usf-bass-2016-252-1-20")  # not lexical
+    assert sum(1 for f in report["files"] if f["format"] == "binary") == 67
+    paired = [s for s in report["segments"] if s["paired"]]
+    assert len(paired) >= 30
+
+
+def test_real_folders_are_left_untouched(real_ingest, real_logs):
+    # the decoder writes caches for inline sensor lists: never into the user's folders
+    assert not (real_logs / "mousebrains__dbd2netcdf" / "cache").exists()
