@@ -1,0 +1,100 @@
+"""Bad input: each reject names the file and the reason, the rest of the run goes on."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.ingest.parquet import read_footer
+
+FACTORED = "smerckel__dbdreader/amadeus-2014-204-05-002.sbd"  # cache 093bd5ed.cac
+
+
+def run(*args) -> int:
+    return main(["ingest", *map(str, args), "--quiet"])
+
+
+def test_missing_cache_names_the_crc_and_every_folder_searched(real_logs, tmp_path, capsys):
+    logs = tmp_path / "mission" / "from-glider"
+    logs.mkdir(parents=True)
+    shutil.copy(real_logs / FACTORED, logs)
+    extra = tmp_path / "elsewhere"
+    extra.mkdir()
+    (tmp_path / "mission" / "cache").mkdir()  # a cache folder above, without the right file
+    status = run(logs, "--out", tmp_path / "out", "--cache-dir", extra)
+    assert status == 1
+    err = capsys.readouterr().err
+    line = next(l for l in err.splitlines() if "amadeus-2014-204-05-002.sbd" in l)
+    assert "093bd5ed.cac" in line
+    assert str(extra) in line and str(tmp_path / "mission" / "cache") in line
+    report = json.loads((tmp_path / "out" / next(p.name for p in (tmp_path / "out").iterdir() if p.is_dir() and not p.name.startswith(".")) / "report.json").read_text())
+    assert "093bd5ed" in report["rejects"][0]["reason"]
+
+
+def test_cache_found_case_insensitively_with_crlf_lines_and_above_the_logs(real_logs, tmp_path):
+    logs = tmp_path / "deep" / "er" / "logs"
+    logs.mkdir(parents=True)
+    shutil.copy(real_logs / FACTORED, logs / "AMADEUS-2014-204-05-002.SBD")
+    cache = tmp_path / "deep" / "Cache"
+    cache.mkdir()
+    text = (real_logs / "smerckel__dbdreader/cache/093bd5ed.cac").read_bytes().replace(b"\n", b"\r\n")
+    (cache / "093BD5ED.CAC").write_bytes(text)
+    assert run(logs, "--out", tmp_path / "out") == 0
+    [parquet] = (tmp_path / "out").glob("*/raw/*.parquet")
+    assert parquet.name == "amadeus-2014-204-5-2.sbd.parquet"
+    reference = tmp_path / "ref"
+    assert run(real_logs / FACTORED, "--out", reference) == 0
+    [expected] = reference.glob("*/raw/*.parquet")
+    pd.testing.assert_frame_equal(pq.read_table(parquet).to_pandas(), pq.read_table(expected).to_pandas())
+    assert sorted(p.name for p in cache.iterdir()) == ["093BD5ED.CAC"]  # nothing written beside the user's cache
+
+
+def test_csv_missing_mapped_columns_is_rejected_with_the_list(tmp_path, capsys):
+    bad = tmp_path / "export.csv"
+    bad.write_text("timeofday,depth,roll,latitude\n1700000000.0,1.5,0.01,45.0\n")
+    good = tmp_path / "ok-2024-001-0-0.csv"
+    good.write_text(
+        "timeofday,depth,roll,pitch,hspeed,latitude,longitude,gps_status,gps_accuracy\n"
+        "1700000000.0,1.5,0.01,-0.4,0.3,45.0,-125.0,0,3.5\n1700000004.0,2.5,0.02,-0.45,0.31,,,,\n"
+    )
+    assert run(tmp_path, "--out", tmp_path / "out") == 1
+    err = capsys.readouterr().err
+    line = next(l for l in err.splitlines() if "export.csv" in l)
+    for col in ("pitch", "hspeed", "longitude", "gps_status", "gps_accuracy"):
+        assert col in line
+    [parquet] = (tmp_path / "out").glob("ok-*/raw/*.parquet")
+    table = pq.read_table(parquet)
+    assert table.num_rows == 2 and table.column("depth").to_pylist() == [1.5, 2.5]
+    meta = read_footer(parquet)
+    assert json.loads(meta["gliderlog.sensor_of_column"])["hspeed"] == "m_speed"
+    assert dict((s[0], s[1]) for s in json.loads(meta["gliderlog.sensors"]))["latitude"] == "degrees_north"
+
+
+def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
+    note = tmp_path / "notes.txt"
+    note.write_text("pilot notes\n")
+    assert run(tmp_path, "--out", tmp_path / "out1") == 0
+    assert run(note, "--out", tmp_path / "out2") == 1
+    assert "notes.txt" in capsys.readouterr().err
+
+
+def test_truncated_binary_is_rejected_and_earlier_outputs_survive(real_logs, tmp_path):
+    src = real_logs / "SECOORA__GUTILS" / "modena-2015-174-7-0.dbd"
+    logs = tmp_path / "logs"
+    shutil.copytree(real_logs / "SECOORA__GUTILS" / "cache", logs / "cache")
+    shutil.copy(src, logs)
+    out = tmp_path / "out"
+    assert run(logs, "--out", out) == 0
+    [first] = out.glob("*/raw/*.parquet")
+    before = first.read_bytes()
+    # the same file now half-written: header only
+    (logs / src.name).write_bytes(src.read_bytes()[:300])
+    assert run(logs, "--out", out) == 1
+    assert first.read_bytes() == before
+    assert not list(out.rglob("*.tmp"))
