@@ -2,7 +2,7 @@
 
 A header row of the column names in the given order, then one row per record. NaN is an empty
 field; a numeric column whose values are all whole numbers (a status, a count) is written as
-integers; other floats as their shortest round-trip repr (float32 columns as the float32 value's).
+integers; other floats as their shortest round-trip text (float32 columns as the float32 value's).
 """
 
 from __future__ import annotations
@@ -10,10 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
-from .dba_writer import format_values
+from .dba_writer import joined_rows, text_column
 
-_CHUNK_RECORDS = 50_000
+_CHUNK_RECORDS = 100_000
 
 
 def _quote(field: str) -> str:
@@ -36,24 +37,25 @@ def _kind(values: np.ndarray) -> str:
 def write_export_csv(columns: dict[str, np.ndarray], path: str | Path) -> Path:
     """Write `columns` (name → 1-D array, all the same length) as CSV at `path`."""
     path = Path(path)
-    arrays = {name: np.asarray(col) for name, col in columns.items()}
+    arrays = {str(name): np.asarray(col) for name, col in columns.items()}
+    if not arrays:
+        raise ValueError("no columns to write")
     lengths = {len(a) for a in arrays.values()}
     if len(lengths) > 1:
         raise ValueError(f"columns of unequal length: {sorted(lengths)}")
-    n = lengths.pop() if lengths else 0
+    n = lengths.pop()
     kinds = {name: _kind(a) for name, a in arrays.items()}
-    with open(path, "w", encoding="utf-8", newline="") as f:
-        f.write(",".join(_quote(str(name)) for name in arrays) + "\n")
+    with open(path, "wb") as f:
+        f.write((",".join(map(_quote, arrays)) + "\n").encode("utf-8"))
         for a in range(0, n, _CHUNK_RECORDS):
             cols = []
             for name, arr in arrays.items():
                 part = arr[a : a + _CHUNK_RECORDS]
-                k = kinds[name]
-                if k == "str":
-                    cols.append([_quote(str(x)) for x in part.tolist()])
+                if kinds[name] == "str":
+                    cols.append(pa.array([_quote(str(x)) for x in part.tolist()], type=pa.string()))
                 elif arr.dtype.kind in "iub":
-                    cols.append(part.astype(np.int64).astype(str).tolist())
+                    cols.append(pa.array(part.astype(np.int64)).cast(pa.string()))
                 else:
-                    cols.append(format_values(part, k, missing=""))
-            f.write("\n".join(map(",".join, zip(*cols))) + "\n")
+                    cols.append(text_column(part, kinds[name]))
+            f.write(joined_rows(cols, ",", "", "\n"))
     return path

@@ -3,8 +3,8 @@
 Header lines ``key: value`` as in real ``.dba``/``.dat`` files, then a line of sensor names, one of
 units, one of byte sizes, then one space-separated line per record (each line, like TWR's, ends
 with a blank). Not-updated values are ``NaN``. Unlike TWR's output (6 significant digits for
-float32), values are written so that they parse back exactly: integers as integers, float32 as
-the shortest decimal that rounds to the same float32, float64 as Python's repr.
+float32), values are written so that they parse back exactly: integers as integers, floats as the
+shortest decimal that parses back to the same float32/float64 (Arrow's cast, vectorised).
 """
 
 from __future__ import annotations
@@ -12,39 +12,44 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from .tables import SensorTable
 
-_CHUNK_RECORDS = 50_000  # records formatted at once; bounds the memory held in Python strings
+_CHUNK_RECORDS = 100_000  # records formatted at once; bounds memory (and Arrow's int32 offsets)
 
 
-def format_values(values: np.ndarray, kind: str, missing: str = "NaN") -> list[str]:
-    """Shortest round-trip text of each value; `missing` for NaN.
+def text_column(values: np.ndarray, kind: str) -> pa.StringArray:
+    """Shortest round-trip text of each value as an Arrow string array, null where NaN.
 
-    kind: "int" (whole numbers, written without a decimal point), "f4" (the float32 value's
-    shortest repr) or "f8" (float64 repr). Formats each distinct value once, so held or
-    repeated values (the common case in glider logs) cost little.
+    kind: "int" (whole numbers, no decimal point), "f4" (the shortest decimal that parses back
+    to the same float32) or "f8" (the shortest that parses back to the same float64). Arrow's
+    float-to-string cast is the shortest round-trip form (``0.1``, ``2830``, ``1e+20``, ``-0``).
     """
     v = np.asarray(values, dtype=np.float64)
-    out = np.full(v.shape[0], missing, dtype=object)
-    have = ~np.isnan(v)
-    if not have.any():
-        return out.tolist()
-    good = v[have]
+    missing = np.isnan(v)
     if kind == "int":
-        uniq, inv = np.unique(good.astype(np.int64), return_inverse=True)
-        text = uniq.astype(str)
+        good = v[~missing]
+        if np.any(good != np.round(good)) or np.any(np.abs(good) >= 2.0**63):
+            raise ValueError("integer column holds values that are not whole numbers")
+        arr = pa.array(np.where(missing, 0, v).astype(np.int64), mask=missing)
     elif kind == "f4":
-        # distinct by bit pattern so that -0.0 keeps its sign
-        uniq, inv = np.unique(good.astype(np.float32).view(np.uint32), return_inverse=True)
-        text = uniq.view(np.float32).astype(str)
+        arr = pa.array(v.astype(np.float32), mask=missing)
     elif kind == "f8":
-        uniq, inv = np.unique(good.view(np.uint64), return_inverse=True)
-        text = np.array(list(map(float.__repr__, uniq.view(np.float64).tolist())), dtype=object)
+        arr = pa.array(v, mask=missing)
     else:
         raise ValueError(f"unknown kind {kind!r}")
-    out[have] = np.asarray(text, dtype=object)[inv.reshape(-1)]
-    return out.tolist()
+    return pc.cast(arr, pa.string())
+
+
+def joined_rows(cols: list[pa.Array], sep: str, missing: str, end: str) -> memoryview:
+    """The bytes of all rows: each row's fields joined by `sep`, nulls as `missing`, then `end`."""
+    rows = pc.binary_join_element_wise(*cols, sep, null_handling="replace", null_replacement=missing)
+    rows = pc.binary_join_element_wise(rows, end, "")
+    _, offsets, data = rows.buffers()
+    offs = np.frombuffer(offsets, dtype=np.int32, count=len(rows) + 1, offset=4 * rows.offset)
+    return memoryview(data)[offs[0] : offs[-1]] if len(rows) else memoryview(b"")
 
 
 def kind_of_size(size: int) -> str:
@@ -83,16 +88,17 @@ def write_dba(table: SensorTable, path: str | Path) -> Path:
         if any(c.isspace() for c in s.name + s.units) or not s.name or not s.units:
             raise ValueError(f"sensor {s.name!r}: name and units must be non-empty without blanks")
     kinds = [kind_of_size(s.size) for s in sensors]
-    with open(path, "w", encoding="ascii", newline="\n") as f:
-        f.write(_header(table))
-        f.write(" ".join(s.name for s in sensors) + " \n")
-        f.write(" ".join(s.units for s in sensors) + " \n")
-        f.write(" ".join(str(s.size) for s in sensors) + " \n")
+    with open(path, "wb") as f:
+        f.write(_header(table).encode("ascii"))
+        f.write((" ".join(s.name for s in sensors) + " \n").encode("ascii"))
+        f.write((" ".join(s.units for s in sensors) + " \n").encode("ascii"))
+        f.write((" ".join(str(s.size) for s in sensors) + " \n").encode("ascii"))
         n = table.n_records
         for a in range(0, n, _CHUNK_RECORDS):
             cols = [
-                format_values(np.asarray(table.columns[s.name])[a : a + _CHUNK_RECORDS], k)
+                text_column(np.asarray(table.columns[s.name])[a : a + _CHUNK_RECORDS], k)
                 for s, k in zip(sensors, kinds)
             ]
-            f.write(" \n".join(map(" ".join, zip(*cols))) + " \n")
+            # TWR's lines end with a blank before the newline
+            f.write(joined_rows(cols, " ", "NaN", " \n"))
     return path

@@ -55,14 +55,19 @@ def _sensor_list_bytes(sensors: Sequence[Sensor]) -> bytes:
     return "".join(lines).encode("ascii")
 
 
-def sensor_list_crc(sensors: Sequence[Sensor]) -> str:
-    """CRC of the sensor list as Slocum headers and cache names carry it (8 lowercase hex).
+def list_crc(data: bytes) -> str:
+    """Slocum's CRC of sensor-list bytes (8 lowercase hex).
 
     The glider's value is the CRC-32 register without the final inversion, i.e.
-    ``zlib.crc32(list_bytes) ^ 0xFFFFFFFF``; this reproduces the names of real ``.cac`` files
-    and the ``sensor_list_crc`` of real files with inline lists.
+    ``zlib.crc32(data) ^ 0xFFFFFFFF``; this reproduces the names of real ``.cac`` files (their
+    whole content) and the ``sensor_list_crc`` of real files with inline lists (all ``s:`` lines).
     """
-    return f"{zlib.crc32(_sensor_list_bytes(sensors)) ^ 0xFFFFFFFF:08x}"
+    return f"{zlib.crc32(data) ^ 0xFFFFFFFF:08x}"
+
+
+def sensor_list_crc(sensors: Sequence[Sensor]) -> str:
+    """CRC of the sensor list this module writes for `sensors` (header value and cache name)."""
+    return list_crc(_sensor_list_bytes(sensors))
 
 
 def _known_bytes(order: str) -> bytes:
@@ -139,9 +144,11 @@ def _encode_cycles(typed: list[np.ndarray], updated: list[np.ndarray], sensors: 
         states[:, j] = np.where(same, 1, np.where(upd, 2, 0))
         if last[-1] >= 0:
             prev[j] = col[last[-1] : last[-1] + 1].copy()
-        mat[:, off : off + s.size] = col.astype(s.dtype.newbyteorder("<" if order == "little" else ">")).view(np.uint8).reshape(n, s.size)
+        on_disk = col.astype(s.dtype.newbyteorder("<" if order == "little" else ">"))
+        mat[:, off : off + s.size] = on_disk.view(np.uint8).reshape(n, s.size)
         off += s.size
-    mat[:, 1 : 1 + sb] = (states.reshape(n, sb, 4) << np.array([6, 4, 2, 0], dtype=np.uint8)).sum(axis=2, dtype=np.uint8)
+    shifts = np.array([6, 4, 2, 0], dtype=np.uint8)  # first sensor in the most significant bits
+    mat[:, 1 : 1 + sb] = (states.reshape(n, sb, 4) << shifts).sum(axis=2, dtype=np.uint8)
     keep = np.empty((n, width), dtype=bool)
     keep[:, : 1 + sb] = True
     keep[:, 1 + sb :] = np.repeat(states[:, :m] == 2, sizes, axis=1)
