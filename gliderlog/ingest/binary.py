@@ -76,9 +76,11 @@ class BinaryAdapter:
         state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
         columns = result["columns"]
         masks = [updated_mask(c) for c in columns]
+        counts = np.array([np.count_nonzero(m) for m in masks])
+        first = np.array([bool(m[0]) if n else False for m in masks])
         # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
         # bytes beyond that (less a closing 'X') are records the decoder could not read.
-        upper = n * (1 + state_bytes) + sum(int(m.sum()) * s for m, s in zip(masks, sizes))
+        upper = n * (1 + state_bytes) + int(np.dot(counts, sizes))
         if data_len > upper + 1:
             flags.append(
                 f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
@@ -89,11 +91,12 @@ class BinaryAdapter:
         keep = slice(1, None)
         arrays, kept_names = [], []
         as_dict = {}
-        for name, col, mask in zip(names, columns, masks):
+        stored = counts - first  # updates after the dropped first cycle
+        for name, col, k in zip(names, columns, stored):
             col = col[keep]
             if name in TIME_SENSORS:
                 as_dict[name] = col
-            if not mask[keep].any():
+            if k == 0:
                 continue  # never updated in this file: listed in the metadata, not stored
             arrays.append(to_arrow(col))
             kept_names.append(name)

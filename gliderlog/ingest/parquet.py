@@ -36,7 +36,13 @@ def footer(decoded: DecodedLog, ident: LogIdentity, sha256: str, size: int, pair
 
 
 def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
-    pq.write_table(table.replace_schema_metadata(meta), path, **WRITE_OPTIONS)
+    """Write in memory, then to disk in one call: the writer's many small writes cost a third of its time."""
+    # Columns without nulls (floats mark "not updated" with NaN) need no definition levels.
+    schema = pa.schema([f.with_nullable(c.null_count > 0) for f, c in zip(table.schema, table.columns)], metadata=meta)
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_arrays(table.columns, schema=schema), sink, **WRITE_OPTIONS)
+    with open(path, "wb") as f:
+        f.write(sink.getvalue())
 
 
 def read_footer(path: Path) -> dict[str, str]:
