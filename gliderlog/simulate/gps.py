@@ -1,0 +1,66 @@
+"""Coordinate helpers the simulator shares with its tests: NMEA <-> degrees, ENU <-> geodetic on
+the ellipsoid surface (pymap3d), true ENU <-> the glider's magnetic LMC axes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pymap3d as pm
+
+NMEA_SENTINEL = 69696969.0
+_R_EARTH = 6371000.0
+
+
+def deg_to_nmea(deg) -> np.ndarray:
+    """Decimal degrees -> NMEA [-]DDMM.MMMM (sign kept on the whole number)."""
+    deg = np.asarray(deg, dtype=float)
+    a = np.abs(deg)
+    d = np.floor(a)
+    return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
+
+
+def nmea_to_deg(x) -> np.ndarray:
+    """NMEA [-]DDMM.MMMM -> decimal degrees: trunc(x/100) + (x - 100 trunc(x/100))/60."""
+    x = np.asarray(x, dtype=float)
+    d = np.trunc(x / 100.0)
+    return d + (x - 100.0 * d) / 60.0
+
+
+def quantize_nmea(x, decimals: int = 4) -> np.ndarray:
+    """Round the minutes of an NMEA value to `decimals` places (a GPS receiver's resolution)."""
+    x = np.asarray(x, dtype=float)
+    a = np.abs(x)
+    d = np.floor(a / 100.0)
+    return np.sign(x) * (d * 100.0 + np.round(a - d * 100.0, decimals))
+
+
+def enu_to_geodetic(east, north, lat0: float, lon0: float):
+    """(east, north) in the tangent plane at (lat0, lon0, h=0) -> (lat, lon) of the point on the
+    ellipsoid surface, chosen so that pymap3d.geodetic2enu(lat, lon, 0, lat0, lon0, 0) returns
+    (east, north) again (to well below a millimetre)."""
+    east = np.asarray(east, dtype=float)
+    north = np.asarray(north, dtype=float)
+    up = -(east * east + north * north) / (2.0 * _R_EARTH)
+    for _ in range(2):
+        lat, lon, h = pm.enu2geodetic(east, north, up, lat0, lon0, 0.0)
+        up = up - h
+    lat, lon, _ = pm.enu2geodetic(east, north, up, lat0, lon0, 0.0)
+    return np.asarray(lat, float), np.asarray(lon, float)
+
+
+def geodetic_to_enu(lat, lon, lat0: float, lon0: float):
+    e, n, _ = pm.geodetic2enu(np.asarray(lat, float), np.asarray(lon, float), 0.0, lat0, lon0, 0.0)
+    return np.asarray(e, float), np.asarray(n, float)
+
+
+def enu_to_lmc(east, north, mag_var: float):
+    """True east/north -> LMC x/y whose +y is magnetic north (m_heading = true + m_gps_mag_var)."""
+    c, s = np.cos(mag_var), np.sin(mag_var)
+    east, north = np.asarray(east, float), np.asarray(north, float)
+    return east * c + north * s, -east * s + north * c
+
+
+def lmc_to_enu(x, y, mag_var: float):
+    """Inverse of `enu_to_lmc`: rotate magnetic-axes vectors to true east/north."""
+    c, s = np.cos(mag_var), np.sin(mag_var)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return x * c - y * s, x * s + y * c
