@@ -207,3 +207,9 @@ def test_usf_bass_set_is_one_deployment_in_segment_order(real_ingest):
 def test_real_folders_are_left_untouched(real_ingest, real_logs):
     # the decoder writes caches for inline sensor lists: never into the user's folders
     assert not (real_logs / "mousebrains__dbd2netcdf" / "cache").exists()
+
+
+@pytest.mark.parametrize("name, order", [("amadeus-2014-204-05-000.dbd", "big"), ("01330000.dcd", "little"), ("modena-2015-174-7-0.dbd", "big")])
+def test_byte_order_is_recorded(real_ingest, name, order):
+    _, out = real_ingest
+    assert read_footer(raw_files(out)[name])["gliderlog.byte_order"] == order

@@ -72,7 +72,10 @@ class BinaryAdapter:
         n = int(result["n_records"])
         flags = []
 
-        data_len = len(plain) - self._data_offset(plain, end, fields)
+        data_start = self._data_offset(plain, end, fields)
+        data_len = len(plain) - data_start
+        known = plain[data_start - KNOWN_BYTES_LEN : data_start]
+        byte_order = {b"\x12\x34": "big", b"\x34\x12": "little"}.get(known[2:4], "unknown")
         state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
         columns = result["columns"]
         masks = [updated_mask(c) for c in columns]
@@ -114,6 +117,7 @@ class BinaryAdapter:
             sensors=list(zip(names, units, sizes)),
             header=fields,
             flags=flags,
+            metadata={"byte_order": byte_order},
         )
 
     @staticmethod
