@@ -677,11 +677,14 @@ class _Sim:
         chunks = self.chunks
         t = np.concatenate([c.t for c in chunks])
         N = len(t)
-        core = {key: np.concatenate([c.core[key] for c in chunks]) for key in chunks[0].core}
+        core = {}
+        for key in list(chunks[0].core):
+            core[key] = np.concatenate([c.core.pop(key) for c in chunks])
         cols: dict[str, np.ndarray] = {}
-        for s in FLIGHT_SENSORS:
-            parts = [c.s[s.name] if s.name in c.s else np.full(c.n, np.nan) for c in chunks]
+        for s in FLIGHT_SENSORS:  # popping as we go keeps the peak memory near one copy
+            parts = [c.s.pop(s.name) if s.name in c.s else np.full(c.n, np.nan) for c in chunks]
             cols[s.name] = np.concatenate(parts)
+        self.chunks = []
         under = core["under"]
         depth = core["depth"]
         cols["m_present_time"] = t
@@ -833,7 +836,7 @@ def simulate_mission(days: float, seed: int, *, glider: str = "sim_unit_01", sta
     """Simulate `days` of a Slocum deployment, deterministic for `seed` (numpy Generator).
 
     Knobs: the fields of `SimKnobs` (unknown names raise TypeError); `ideal=True` turns all
-    errors off. The default start is off Monterey Bay over ~600-1600 m of water.
+    errors off. The default start is off Monterey Bay; the sea floor undulates between ~450 and ~1150 m.
     """
     if days <= 0:
         raise ValueError("days must be positive")

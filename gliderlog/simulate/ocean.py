@@ -49,7 +49,7 @@ class CurrentField:
     @classmethod
     def random(cls, rng: np.random.Generator, t0: float, scale: float = 1.0) -> "CurrentField":
         """A plausible shelf-slope current: ~0.06-0.12 m/s mean at the surface decaying to about
-        a third at depth, a 4-6 cm/s M2 ellipse, 2 cm/s baroclinic tide, 2 cm/s slow variation and
+        a third at depth, a 3-5 cm/s M2 ellipse, 2 cm/s baroclinic tide, 2 cm/s slow variation and
         +-3 cm/s gradients over 60-80 km wavelengths. `scale` multiplies every amplitude."""
         th = rng.uniform(0, 2 * np.pi)
         mag = rng.uniform(0.06, 0.12) * scale
@@ -60,8 +60,8 @@ class CurrentField:
             mean_surf=(mag * np.sin(th), mag * np.cos(th)),
             mean_deep=(mag_d * np.sin(th_d), mag_d * np.cos(th_d)),
             shear_scale_m=rng.uniform(150.0, 350.0),
-            m2_major=rng.uniform(0.04, 0.06) * scale,
-            m2_minor=rng.uniform(0.01, 0.03) * scale,
+            m2_major=rng.uniform(0.03, 0.05) * scale,
+            m2_minor=rng.uniform(0.01, 0.02) * scale,
             m2_orient=rng.uniform(0, np.pi),
             m2_phase=rng.uniform(0, 2 * np.pi),
             bc_amp=rng.uniform(0.01, 0.025) * scale,
@@ -108,13 +108,13 @@ class CurrentField:
 class Seafloor:
     """Water depth (m): `base_m` +- `amp_m` in a gentle egg-crate of tens of km."""
 
-    base_m: float = 1100.0
-    amp_m: float = 500.0
+    base_m: float = 800.0
+    amp_m: float = 350.0
     wavelength_m: tuple[float, float] = (70e3, 90e3)
     phase: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
-    def random(cls, rng: np.random.Generator, base_m: float = 1100.0, amp_m: float = 500.0) -> "Seafloor":
+    def random(cls, rng: np.random.Generator, base_m: float = 800.0, amp_m: float = 350.0) -> "Seafloor":
         return cls(base_m, amp_m, (rng.uniform(50e3, 90e3), rng.uniform(60e3, 110e3)),
                    (rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi)))
 
