@@ -1,0 +1,104 @@
+"""Benchmark: `gliderlog ingest` against bare `xarray_dbd.read_dbd_file` over the same files.
+
+    python benchmarks/ingest.py [--days 30] [--rounds 3] [--work bench_out]
+
+Datasets: a simulated full-resolution deployment (default 30 days, over 300 .dbd/.ebd pairs,
+generated once into --work) and the real files in ../shared/real_logs. For each, the baseline
+(one process decoding every binary, all sensors, caches pre-normalised) and the ingest command
+run alternately, `--rounds` times each; the medians are printed with their ratio and the peak
+RSS of each process tree. Not a test: timings on shared machines are noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _measure import run  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+REAL = REPO.parent / "shared" / "real_logs"
+BINARY = {p + s for p in "demnst" for s in ("bd", "cd")}
+
+BASELINE = r"""
+import sys, time, xarray_dbd
+files, cache = sys.argv[2:], sys.argv[1]
+t = time.perf_counter(); n = 0
+for f in files:
+    try:
+        n += xarray_dbd.read_dbd_file(f, cache_dir=cache)["n_records"]
+    except RuntimeError:
+        pass
+print(n, time.perf_counter() - t)
+"""
+
+
+def simulated(work: Path, days: float) -> Path:
+    sim = work / f"sim{days:g}d"
+    if not (sim / "truth.parquet").exists():
+        print(f"simulating {days:g} days into {sim} ...", flush=True)
+        from gliderlog.simulate.files import simulate_to_folder
+
+        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5))
+    return sim
+
+
+def binaries(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.rglob("*") if p.suffix[1:].lower() in BINARY and "cache" not in p.parts)
+
+
+def normalised_caches(folder: Path, into: Path) -> None:
+    from gliderlog.ingest.cache import materialise
+
+    for c in folder.rglob("*"):
+        if c.parent.name.lower() == "cache" and c.suffix.lower() in (".cac", ".ccc"):
+            materialise(c.stem, c, into)
+
+
+def bench(label: str, folder: Path, rounds: int, work: Path) -> dict:
+    files = binaries(folder)
+    size = sum(f.stat().st_size for f in files)
+    cache = Path(tempfile.mkdtemp(dir=work, prefix="cache-"))
+    normalised_caches(folder, cache)
+    base, ours, base_rss, ours_rss = [], [], 0, 0
+    for r in range(rounds):
+        wall, rss, res = run([sys.executable, "-c", BASELINE, str(cache), *map(str, files)])
+        assert res.returncode == 0, res.stderr
+        base.append(wall)
+        base_rss = max(base_rss, rss)
+        out = work / f"out-{label}"
+        shutil.rmtree(out, ignore_errors=True)
+        wall, rss, res = run([sys.executable, "-m", "gliderlog", "ingest", str(folder), "--out", str(out), "--quiet"])
+        assert res.returncode in (0, 1), res.stderr
+        ours.append(wall)
+        ours_rss = max(ours_rss, rss)
+        print(f"  {label} round {r + 1}: baseline {base[-1]:.2f} s, ingest {ours[-1]:.2f} s", flush=True)
+    shutil.rmtree(cache, ignore_errors=True)
+    b, o = statistics.median(base), statistics.median(ours)
+    return dict(label=label, files=len(files), mb=size / 1e6, base=b, ours=o, ratio=o / b, base_rss=base_rss, ours_rss=ours_rss)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--days", type=float, default=30)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    args = ap.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    rows = [bench(f"simulated-{args.days:g}d", simulated(args.work, args.days), args.rounds, args.work)]
+    if REAL.is_dir():
+        rows.append(bench("real_logs", REAL, args.rounds, args.work))
+    print()
+    print(f"{'dataset':18s} {'files':>6s} {'MB':>7s} {'bare decode s':>14s} {'ingest s':>9s} {'ratio':>6s} {'peak RSS bare':>14s} {'peak RSS ingest':>16s}")
+    for r in rows:
+        print(f"{r['label']:18s} {r['files']:6d} {r['mb']:7.1f} {r['base']:14.2f} {r['ours']:9.2f} {r['ratio']:6.2f} "
+              f"{r['base_rss'] / 2**20:11.0f} MiB {r['ours_rss'] / 2**20:13.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
