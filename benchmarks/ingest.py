@@ -38,13 +38,13 @@ print(n, time.perf_counter() - t)
 """
 
 
-def simulated(work: Path, days: float) -> Path:
-    sim = work / f"sim{days:g}d"
+def simulated(work: Path, days: float, extra: int) -> Path:
+    sim = work / f"sim{days:g}d-{extra}x"
     if not (sim / "truth.parquet").exists():
-        print(f"simulating {days:g} days into {sim} ...", flush=True)
+        print(f"simulating {days:g} days, {extra} extra sensors, into {sim} ...", flush=True)
         from gliderlog.simulate.files import simulate_to_folder
 
-        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5))
+        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5), extra_sensors=extra)
     return sim
 
 
@@ -87,10 +87,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--days", type=float, default=30)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--extra-sensors", type=int, default=1650,
+                    help="pad flight logs to a real full-resolution width (~1700 sensors); 0 for the lean set")
     ap.add_argument("--work", type=Path, default=REPO / "bench_out")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    rows = [bench(f"simulated-{args.days:g}d", simulated(args.work, args.days), args.rounds, args.work)]
+    sim = simulated(args.work, args.days, args.extra_sensors)
+    rows = [bench(f"sim-{args.days:g}d-{args.extra_sensors}x", sim, args.rounds, args.work)]
     if REAL.is_dir():
         rows.append(bench("real_logs", REAL, args.rounds, args.work))
     print()

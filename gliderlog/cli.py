@@ -37,6 +37,7 @@ def _simulate(args) -> int:
         factored=not args.inline_sensor_list,
         compress=args.compress,
         ideal=args.ideal,
+        extra_sensors=args.extra_sensors,
     )
     if not args.quiet:
         print(f"{args.out}: {written} files")
@@ -65,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inline-sensor-list", action="store_true", help="write the sensor list in each file instead of a .cac cache")
     p.add_argument("--compress", action="store_true", help="write LZ4-compressed .dcd/.ecd instead of .dbd/.ebd")
     p.add_argument("--ideal", action="store_true", help="no sensor or GPS errors and a constant current (exactness tests)")
+    p.add_argument("--extra-sensors", type=int, default=0, metavar="N",
+                   help="pad flight logs with N rarely updated sensors, to the width of a real full-resolution .dbd (~1700)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
     return parser

@@ -118,6 +118,17 @@ def test_simulated_binaries_decode_with_dbdreader(mission, tmp_path):
                 np.testing.assert_array_equal(lat[have], table.columns["m_gps_lat"][have])
 
 
+def test_full_width_flight_logs_round_trip(tmp_path):
+    sim, out = tmp_path / "sim", tmp_path / "out"
+    assert main(["simulate", "--out", str(sim), "--days", "0.2", "--seed", "3", "--extra-sensors", "300", "--quiet"]) == 0
+    assert main(["ingest", str(sim), "--out", str(out), "--quiet"]) == 0
+    flight = sorted(out.glob("*/raw/*.dbd.parquet"))[0]
+    listed = json.loads(read_footer(flight)["gliderlog.sensors"])
+    assert len(listed) >= 350 and sum(s[0].startswith("u_sim_extra_") for s in listed) == 300
+    types = {pq.read_schema(flight).field(f"u_sim_extra_{i:04d}").type.byte_width for i in range(6)}
+    assert types == {1, 2, 4, 8}
+
+
 def test_simulate_rejects_unknown_format(tmp_path, capsys):
     assert main(["simulate", "--out", str(tmp_path), "--format", "netcdf"]) == 2
     assert "netcdf" in capsys.readouterr().err

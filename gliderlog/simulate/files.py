@@ -22,7 +22,7 @@ from gliderlog.simulate.dba_writer import write_dba
 from gliderlog.simulate.dbd_writer import write_dbd
 from gliderlog.simulate.gps import NMEA_SENTINEL, nmea_to_deg
 from gliderlog.simulate.mission import Mission, simulate_mission
-from gliderlog.simulate.tables import SensorTable
+from gliderlog.simulate.tables import Sensor, SensorTable
 
 # The simulator's GPS error is 1.5 m per axis per unit HDOP: horizontal 1-sigma in metres.
 ACCURACY_M_PER_HDOP = 1.5 * np.sqrt(2.0)
@@ -61,6 +61,27 @@ def export_columns(flight: SensorTable) -> dict[str, np.ndarray]:
     }
 
 
+def padded(table: SensorTable, n_extra: int, rng: np.random.Generator) -> SensorTable:
+    """The table plus `n_extra` rarely updated sensors, to the width of a real full-resolution log.
+
+    Real `.dbd` files list ~1700 sensors, most updated a few times per file; per-column costs
+    dominate their conversion, so benchmarks need that width. Names are `u_sim_extra_NNNN`.
+    """
+    if n_extra <= 0:
+        return table
+    n = table.n_records
+    sizes = np.array([4, 4, 4, 1, 8, 2])[np.arange(n_extra) % 6]
+    updates = rng.random((n_extra, n)) < 0.005
+    updates[:, 0] = True
+    sensors, columns = list(table.sensors), dict(table.columns)
+    for i, size in enumerate(sizes):
+        name = f"u_sim_extra_{i:04d}"
+        raw = rng.integers(-100, 100, n).astype("float64") if size <= 2 else np.float32(rng.normal(0, 10, n)).astype("float64")
+        columns[name] = np.where(updates[i], raw, np.nan)
+        sensors.append(Sensor(name, "nodim", int(size)))
+    return SensorTable(sensors, columns, table.header)
+
+
 def _write_truth(mission: Mission, out: Path) -> None:
     for name, frame in (("truth", mission.truth), ("truth_currents", mission.truth_currents)):
         table = pa.Table.from_pandas(frame, preserve_index=False)
@@ -83,10 +104,14 @@ def simulate_to_folder(
     factored: bool = True,
     compress: bool = False,
     ideal: bool = False,
+    extra_sensors: int = 0,
     **knobs,
 ) -> int:
     """Simulate a deployment and write it in the chosen formats; returns the number of log files."""
     mission = simulate_mission(days, seed, ideal=ideal, **knobs)
+    rng = np.random.default_rng(seed + 1)
+    for seg in mission.segments:
+        seg.flight = padded(seg.flight, extra_sensors, rng)
     for sub in ["cache", *formats]:
         (out / sub).mkdir(parents=True, exist_ok=True)
     written = 0
