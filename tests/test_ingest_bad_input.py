@@ -98,3 +98,18 @@ def test_truncated_binary_is_rejected_and_earlier_outputs_survive(real_logs, tmp
     assert run(logs, "--out", out) == 1
     assert first.read_bytes() == before
     assert not list(out.rglob("*.tmp"))
+
+
+def test_clock_going_backwards_is_flagged_and_kept(tmp_path):
+    log = tmp_path / "ok-2024-001-0-0.csv"
+    log.write_text(
+        "timeofday,depth,roll,pitch,hspeed,latitude,longitude,gps_status,gps_accuracy\n"
+        "1700000008.0,1.5,0.01,-0.4,0.3,,,,\n1700000004.0,2.5,0.02,-0.45,0.31,,,,\n1700000012.0,3.5,0.02,-0.45,0.31,,,,\n"
+    )
+    assert run(log, "--out", tmp_path / "out") == 0
+    [parquet] = (tmp_path / "out").glob("*/raw/*.parquet")
+    assert pq.read_metadata(parquet).num_rows == 3
+    flags = json.loads(read_footer(parquet)["gliderlog.flags"])
+    assert flags == ["clock goes backwards 1 times (first after record 1)"]
+    report = json.loads((parquet.parents[1] / "report.json").read_text())
+    assert report["counts"]["flagged"] == 1

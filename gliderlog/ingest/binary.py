@@ -10,7 +10,7 @@ import xarray_dbd
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
-from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds, to_arrow, updated_mask
+from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds, to_arrow, updated_mask
 from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, parse_ascii_header, plain_bytes
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
@@ -109,9 +109,7 @@ class BinaryAdapter:
         seconds = merged_time(as_dict)
         table = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *kept_names])
         assert table.num_rows == n_out
-        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
-        if back.size:
-            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        flags.extend(clock_flags(seconds))
         return DecodedLog(
             table=table,
             sensors=list(zip(names, units, sizes)),

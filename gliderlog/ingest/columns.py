@@ -49,3 +49,12 @@ def merged_time(columns: dict[str, np.ndarray]) -> np.ndarray:
     if out is None:
         raise KeyError("no time sensor")
     return out
+
+
+def clock_flags(seconds: np.ndarray) -> list[str]:
+    """A flag when the record clock steps backwards (kept, not rejected: the data may still be good)."""
+    finite = seconds[np.isfinite(seconds)]
+    back = np.flatnonzero(np.diff(finite) < 0)
+    if not back.size:
+        return []
+    return [f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})"]

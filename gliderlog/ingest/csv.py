@@ -19,7 +19,7 @@ import pyarrow.csv as pacsv
 
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, parse_long_name
-from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
 
 MAPPINGS_DIR = Path(__file__).resolve().parents[2] / "pipelines" / "mappings"
 LONG_NAME_IN = re.compile(r"(.+?-\d{4}-\d{1,3}-\d+-\d+)")
@@ -121,10 +121,7 @@ class CsvAdapter:
             sensors_of = {c: spec["sensor"] for c, spec in mapping["columns"].items() if c in columns}
             metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
         out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
-        flags = []
-        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
-        if back.size:
-            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        flags = clock_flags(seconds)
         sizes = {pa.int8(): 1, pa.int16(): 2, pa.float32(): 4}
         sensors = [(c, units.get(c, ""), sizes.get(table.column(c).type, 8)) for c in table.column_names]
         return DecodedLog(table=out, sensors=sensors, header=ident.header, flags=flags, metadata=metadata)

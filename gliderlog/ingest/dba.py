@@ -10,7 +10,7 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
-from gliderlog.ingest.columns import TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
 
 ARROW_OF_SIZE = {1: pa.int8(), 2: pa.int16(), 4: pa.float32(), 8: pa.float64()}
@@ -96,8 +96,5 @@ class DbaAdapter:
             arrays.append(col)
         seconds = merged_time({t: table.column(t).to_numpy(zero_copy_only=False) for t in TIME_SENSORS if t in names})
         out = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *names])
-        flags = []
-        back = np.flatnonzero(np.diff(seconds[np.isfinite(seconds)]) < 0)
-        if back.size and ident.kind != "merged":  # a merged file interleaves two clocks
-            flags.append(f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})")
+        flags = [] if ident.kind == "merged" else clock_flags(seconds)  # merged: flight rows, then science rows
         return DecodedLog(table=out, sensors=list(zip(names, units, sizes)), header=fields, flags=flags)
