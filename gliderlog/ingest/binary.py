@@ -10,7 +10,7 @@ import xarray_dbd
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
-from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds, to_arrow, updated_mask
+from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, parse_ascii_header, plain_bytes
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
@@ -78,9 +78,7 @@ class BinaryAdapter:
         byte_order = {b"\x12\x34": "big", b"\x34\x12": "little"}.get(known[2:4], "unknown")
         state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
         columns = result["columns"]
-        masks = [updated_mask(c) for c in columns]
-        counts = np.array([np.count_nonzero(m) for m in masks])
-        first = np.array([bool(m[0]) if n else False for m in masks])
+        arrays, counts = decoded_to_arrow(columns)
         # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
         # bytes beyond that (less a closing 'X') are records the decoder could not read.
         upper = n * (1 + state_bytes) + int(np.dot(counts, sizes))
@@ -89,25 +87,14 @@ class BinaryAdapter:
                 f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
-
-        # The first cycle repeats the previous file's last values (SLOCUM.md 2.5): drop it.
-        keep = slice(1, None)
-        arrays, kept_names = [], []
-        as_dict = {}
-        stored = counts - first  # updates after the dropped first cycle
-        for name, col, k in zip(names, columns, stored):
-            col = col[keep]
-            if name in TIME_SENSORS:
-                as_dict[name] = col
-            if k == 0:
-                continue  # never updated in this file: listed in the metadata, not stored
-            arrays.append(to_arrow(col))
-            kept_names.append(name)
+        # never-updated sensors stay listed in the metadata but are not stored
+        kept = [(name, a) for name, a in zip(names, arrays) if a is not None]
+        as_dict = {name: col[1:] for name, col in zip(names, columns) if name in TIME_SENSORS}
         n_out = max(n - 1, 0)
         if not any(k in as_dict for k in TIME_SENSORS):
             raise RejectedFile("no m_present_time or sci_m_present_time sensor in the file")
         seconds = merged_time(as_dict)
-        table = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *kept_names])
+        table = pa.Table.from_arrays([time_from_seconds(seconds), *(a for _, a in kept)], names=["time", *(k for k, _ in kept)])
         assert table.num_rows == n_out
         flags.extend(clock_flags(seconds))
         return DecodedLog(

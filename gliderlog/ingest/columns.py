@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
+
 import numpy as np
 import pyarrow as pa
 
@@ -10,23 +12,40 @@ INT_FILL = {np.dtype("int8"): -127, np.dtype("int16"): -32768}
 TIME_SENSORS = ("m_present_time", "sci_m_present_time")
 
 
-def updated_mask(column: np.ndarray) -> np.ndarray:
-    """True where the record updated the sensor."""
-    if column.dtype.kind == "f":
-        return ~np.isnan(column)
-    fill = INT_FILL.get(column.dtype)
-    return np.ones(column.shape, bool) if fill is None else column != fill
+def decoded_to_arrow(columns: list[np.ndarray]) -> tuple[list[pa.Array | None], np.ndarray]:
+    """Arrow arrays of decoded columns without their first cycle, and each column's update count.
 
-
-def to_arrow(column: np.ndarray) -> pa.Array:
-    """Floats keep NaN for not updated (zero copy); integers get nulls."""
-    if column.dtype.kind == "f":
-        return pa.array(column)
-    fill = INT_FILL.get(column.dtype)
-    if fill is None:
-        return pa.array(column)
-    mask = column == fill
-    return pa.array(column, mask=mask) if mask.any() else pa.array(column)
+    The first cycle of a binary file repeats the previous file (SLOCUM.md 2.5) and is dropped;
+    a column not updated after it is None. Counts include the first cycle (the decoder read it).
+    Full-resolution logs have ~1700 columns: the work is done per dtype on stacked 2-D arrays,
+    not per column, and the Arrow arrays wrap the stacked rows without another copy.
+    """
+    counts = np.zeros(len(columns), dtype=np.int64)
+    arrays: list[pa.Array | None] = [None] * len(columns)
+    groups: dict[np.dtype, list[int]] = defaultdict(list)
+    for i, col in enumerate(columns):
+        groups[col.dtype].append(i)
+    for dtype, idx in groups.items():
+        stacked = np.stack([columns[i] for i in idx])
+        if dtype.kind == "f":
+            missing = np.isnan(stacked)
+        else:
+            missing = stacked == INT_FILL[dtype] if dtype in INT_FILL else np.zeros(stacked.shape, bool)
+        counts[idx] = stacked.shape[1] - missing.sum(axis=1)
+        rest = missing[:, 1:]
+        nulls = rest.sum(axis=1)
+        length = rest.shape[1]
+        validity = None if dtype.kind == "f" else np.packbits(~rest, axis=1, bitorder="little")
+        arrow_type = pa.from_numpy_dtype(dtype)
+        for j, i in enumerate(idx):
+            if nulls[j] == length:
+                continue
+            # NaN marks "not updated" in floats; integers need a validity bitmap.
+            bitmap = None if validity is None or nulls[j] == 0 else pa.py_buffer(validity[j])
+            arrays[i] = pa.Array.from_buffers(
+                arrow_type, length, [bitmap, pa.py_buffer(stacked[j, 1:])], null_count=int(nulls[j]) if bitmap else 0
+            )
+    return arrays, counts
 
 
 def time_from_seconds(seconds: np.ndarray) -> pa.Array:
