@@ -78,7 +78,7 @@ class BinaryAdapter:
         byte_order = {b"\x12\x34": "big", b"\x34\x12": "little"}.get(known[2:4], "unknown")
         state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
         columns = result["columns"]
-        arrays, counts = decoded_to_arrow(columns)
+        sensors, counts = decoded_to_arrow(names, columns)
         # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
         # bytes beyond that (less a closing 'X') are records the decoder could not read.
         upper = n * (1 + state_bytes) + int(np.dot(counts, sizes))
@@ -87,14 +87,13 @@ class BinaryAdapter:
                 f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
-        # never-updated sensors stay listed in the metadata but are not stored
-        kept = [(name, a) for name, a in zip(names, arrays) if a is not None]
         as_dict = {name: col[1:] for name, col in zip(names, columns) if name in TIME_SENSORS}
         n_out = max(n - 1, 0)
         if not any(k in as_dict for k in TIME_SENSORS):
             raise RejectedFile("no m_present_time or sci_m_present_time sensor in the file")
         seconds = merged_time(as_dict)
-        table = pa.Table.from_arrays([time_from_seconds(seconds), *(a for _, a in kept)], names=["time", *(k for k, _ in kept)])
+        time = time_from_seconds(seconds)
+        table = sensors.add_column(0, pa.field("time", time.type, nullable=time.null_count > 0), time)
         assert table.num_rows == n_out
         flags.extend(clock_flags(seconds))
         return DecodedLog(

@@ -12,16 +12,18 @@ INT_FILL = {np.dtype("int8"): -127, np.dtype("int16"): -32768}
 TIME_SENSORS = ("m_present_time", "sci_m_present_time")
 
 
-def decoded_to_arrow(columns: list[np.ndarray]) -> tuple[list[pa.Array | None], np.ndarray]:
-    """Arrow arrays of decoded columns without their first cycle, and each column's update count.
+def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Table, np.ndarray]:
+    """The decoded columns without their first cycle as a table, and each column's update count.
 
     The first cycle of a binary file repeats the previous file (SLOCUM.md 2.5) and is dropped;
-    a column not updated after it is None. Counts include the first cycle (the decoder read it).
+    a column not updated after it is left out. Counts include the first cycle (the decoder read
+    it). Fields are nullable only where they hold nulls: NaN-marked floats need no definition levels.
     Full-resolution logs have ~1700 columns: the work is done per dtype on stacked 2-D arrays,
     not per column, and the Arrow arrays wrap the stacked rows without another copy.
     """
     counts = np.zeros(len(columns), dtype=np.int64)
     arrays: list[pa.Array | None] = [None] * len(columns)
+    fields: list[pa.Field | None] = [None] * len(columns)
     groups: dict[np.dtype, list[int]] = defaultdict(list)
     for i, col in enumerate(columns):
         groups[col.dtype].append(i)
@@ -45,7 +47,10 @@ def decoded_to_arrow(columns: list[np.ndarray]) -> tuple[list[pa.Array | None], 
             arrays[i] = pa.Array.from_buffers(
                 arrow_type, length, [bitmap, pa.py_buffer(stacked[j, 1:])], null_count=int(nulls[j]) if bitmap else 0
             )
-    return arrays, counts
+            fields[i] = pa.field(names[i], arrow_type, nullable=bitmap is not None)
+    kept = [i for i, a in enumerate(arrays) if a is not None]
+    schema = pa.schema([fields[i] for i in kept])
+    return pa.Table.from_arrays([arrays[i] for i in kept], schema=schema), counts
 
 
 def time_from_seconds(seconds: np.ndarray) -> pa.Array:

@@ -40,10 +40,13 @@ def footer(decoded: DecodedLog, ident: LogIdentity, sha256: str, size: int, pair
 def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
     """Write in memory, then to disk in one call: the writer's many small writes cost a third of its time."""
     # Columns without nulls (floats mark "not updated" with NaN) need no definition levels.
-    schema = pa.schema([f.with_nullable(c.null_count > 0) for f, c in zip(table.schema, table.columns)])
+    loose = {i for i, f in enumerate(table.schema) if f.nullable and table.column(i).null_count == 0}
+    if loose:
+        fields = [f.with_nullable(False) if i in loose else f for i, f in enumerate(table.schema)]
+        table = pa.Table.from_arrays(table.columns, schema=pa.schema(fields))
     sink = pa.BufferOutputStream()
-    with pq.ParquetWriter(sink, schema, **WRITE_OPTIONS) as writer:
-        writer.write_table(pa.Table.from_arrays(table.columns, schema=schema))
+    with pq.ParquetWriter(sink, table.schema, **WRITE_OPTIONS) as writer:
+        writer.write_table(table)
         writer.add_key_value_metadata(meta)  # without store_schema this is the only place it goes
     with open(path, "wb") as f:
         f.write(sink.getvalue())
