@@ -1,0 +1,66 @@
+"""One deployment's flight records, the input of every navigation function.
+
+Navigation needs the flight computer's records in time order with the sensors of SLOCUM.md §4.
+They come from several raw files per segment (full-resolution .dbd, decimated .sbd, their LZ4
+forms, DBA or CSV renderings of the same data); `FlightRecords` is the one shape they are brought
+to, so navigation never sees where they came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class FlightRecords:
+    """Flight records of one deployment, strictly increasing in time.
+
+    sensors: Slocum sensor name -> float64 array (NaN where the record did not update it), in
+    the units the glider logs them: `m_gps_lat/lon`, `m_lat/lon` NMEA, angles in radians,
+    `m_water_vx/vy` in magnetic axes. Inputs that carry a fix accuracy in metres add
+    `gps_accuracy_m`. segment: index into `segment_names` per record.
+    """
+
+    time_s: np.ndarray
+    segment: np.ndarray
+    segment_names: list[str]
+    sensors: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.time_s)
+        bad = [k for k, v in self.sensors.items() if len(v) != n]
+        if bad or len(self.segment) != n:
+            raise ValueError(f"columns not aligned with time ({n} records): {bad or ['segment']}")
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def get(self, name: str) -> np.ndarray:
+        """A sensor, or all-NaN when the deployment never logged it."""
+        col = self.sensors.get(name)
+        return np.full(len(self.time_s), np.nan) if col is None else col
+
+    def has(self, name: str) -> bool:
+        col = self.sensors.get(name)
+        return col is not None and bool(np.isfinite(col).any())
+
+
+def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) -> FlightRecords:
+    """Join per-segment (name, time_s, sensors) in the order given; drop records whose time does
+    not increase (a repeated or backwards clock) so that time is strictly increasing."""
+    names = [p[0] for p in parts]
+    times = [np.asarray(p[1], dtype="float64") for p in parts]
+    all_sensors = sorted({k for p in parts for k in p[2]})
+    time_s = np.concatenate(times) if times else np.zeros(0)
+    segment = np.concatenate([np.full(len(t), i, dtype=np.int32) for i, t in enumerate(times)]) if times else np.zeros(0, np.int32)
+    sensors = {}
+    for k in all_sensors:
+        sensors[k] = np.concatenate(
+            [np.asarray(p[2][k], dtype="float64") if k in p[2] else np.full(len(t), np.nan) for p, t in zip(parts, times)]
+        )
+    finite = np.isfinite(time_s)
+    running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if len(time_s) else time_s
+    keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if len(time_s) else finite
+    return FlightRecords(time_s[keep], segment[keep], names, {k: v[keep] for k, v in sensors.items()})
