@@ -20,6 +20,24 @@ def _ingest(args) -> int:
     return 0 if result.ok else 1
 
 
+def _process(args) -> int:
+    from gliderlog.pipeline import PipelineError, process
+
+    try:
+        ingest, failed = process(
+            args.inputs, args.out, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir),
+            workers=args.workers, quiet=args.quiet,
+        )
+    except PipelineError as exc:
+        print(f"gliderlog process: {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        for d in ingest.deployments:
+            state = "navigation FAILED (see report.json)" if d.name in failed else "navigation/ written"
+            print(f"{d.folder}: {len(d.files)} files, {len(d.rejects)} rejected; {state}")
+    return 0 if ingest.ok and not failed else 1
+
+
 def _simulate(args) -> int:
     from gliderlog.simulate.files import simulate_to_folder
 
@@ -56,6 +74,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_ingest)
+
+    p = sub.add_parser("process", help="ingest, then rebuild each deployment's track and currents")
+    p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
+    p.add_argument("--out", required=True, type=Path, help="output folder; one subfolder per deployment")
+    p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
+    p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
+                   help="folder of sensor-list caches (.cac/.ccc); may repeat")
+    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=_process)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)

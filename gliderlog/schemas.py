@@ -6,6 +6,7 @@ import json
 import re
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
@@ -62,3 +63,35 @@ def raw_problems(path: Path) -> list[str]:
     if not re.fullmatch(re.escape(meta.get("gliderlog.segment", "")) + r"\.[a-z0-9]+\.parquet", path.name):
         problems.append(f"file name {path.name} is not <segment>.<ext>.parquet")
     return problems
+
+
+def table_problems(path: Path, name: str) -> list[str]:
+    """What a navigation table breaks of `schemas/<name>.json`: missing or mistyped columns."""
+    spec = load(name)
+    schema = pq.read_schema(path)
+    problems = []
+    for column, rule in spec["columns"].items():
+        if column not in schema.names:
+            problems.append(f"column {column} missing")
+        elif str(schema.field(column).type) != rule["type"]:
+            problems.append(f"column {column} is {schema.field(column).type}, not {rule['type']}")
+    extra = set(schema.names) - set(spec["columns"])
+    if extra:
+        problems.append(f"columns not in the schema: {sorted(extra)}")
+    return problems
+
+
+ARROW_TYPES = {
+    "timestamp[ns, tz=UTC]": pa.timestamp("ns", tz="UTC"),
+    "double": pa.float64(),
+    "int64": pa.int64(),
+    "bool": pa.bool_(),
+    "string": pa.string(),
+}
+
+
+def arrow_schema(name: str) -> pa.Schema:
+    """The Arrow schema of `schemas/<name>.json`, columns in their documented order."""
+    spec = load(name)
+    return pa.schema([pa.field(c, ARROW_TYPES[r["type"]]) for c, r in spec["columns"].items()],
+                     metadata={"gliderlog.format": spec["name"]})

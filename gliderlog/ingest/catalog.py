@@ -71,7 +71,7 @@ def _sort_key(log: LogIdentity) -> tuple:
     return (order, log.fileopen_s if log.fileopen_s is not None else math.inf, log.segment, kind_rank, log.ext)
 
 
-def build_catalog(inputs: list[Path], explicit: set[Path] | None = None) -> Catalog:
+def build_catalog(inputs: list[Path], explicit: set[Path] | None = None, gap_s: float = DEPLOYMENT_GAP_S) -> Catalog:
     """Identify every file; group each glider's logs into deployments by time gaps."""
     files, rejects = walk(inputs)
     explicit = {p.resolve() for p in (explicit or {p for p in inputs if p.is_file()})}
@@ -101,7 +101,7 @@ def build_catalog(inputs: list[Path], explicit: set[Path] | None = None) -> Cata
         last_t = None
         for log in logs:
             t = log.fileopen_s
-            if current is None or (t is not None and last_t is not None and t - last_t > DEPLOYMENT_GAP_S):
+            if current is None or (t is not None and last_t is not None and t - last_t > gap_s):
                 current = Deployment(glider)
                 deployments.append(current)
             current.logs.append(log)

@@ -1,0 +1,104 @@
+"""`gliderlog process`: ingest, then navigation, for every deployment found.
+
+Each stage is a function of files to files; this module only chains them and reads the
+pipeline file (`pipelines/default.toml`, or another with the same shape).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+from gliderlog.atomic import write_json
+from gliderlog.ingest.catalog import build_catalog
+from gliderlog.ingest.run import IngestResult, logs_to_raw_parquet
+from gliderlog.nav.inputs import flight_records
+from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.tables import write_frame
+
+DEFAULT_PIPELINE = Path(__file__).resolve().parents[1] / "pipelines" / "default.toml"
+
+
+class PipelineError(ValueError):
+    """A pipeline file that cannot be used; the message names the file and the key."""
+
+
+def load_pipeline(path: Path | None = None) -> dict:
+    """The default pipeline, with the sections and keys of `path` (if any) laid over it."""
+    config = tomllib.loads(DEFAULT_PIPELINE.read_text())
+    if path is None:
+        return config
+    try:
+        given = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise PipelineError(f"{path}: {exc}") from None
+    for section, values in given.items():
+        if section not in config:
+            raise PipelineError(f"{path}: unknown section [{section}]; known: {', '.join(config)}")
+        unknown = set(values) - set(config[section])
+        if unknown:
+            raise PipelineError(f"{path}: unknown key(s) {', '.join(sorted(unknown))} in [{section}]")
+        config[section] = {**config[section], **values}
+    return config
+
+
+def nav_params(config: dict) -> NavParams:
+    names = {f.name for f in dataclasses.fields(NavParams)}
+    section = config.get("navigation", {})
+    unknown = set(section) - names
+    if unknown:
+        raise PipelineError(f"[navigation] key(s) {', '.join(sorted(unknown))} are not navigation parameters")
+    return NavParams(**section)
+
+
+def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
+    """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`.
+
+    Returns the report's navigation section.
+    """
+    records, used = flight_records(deployment / "raw")
+    result = navigate(records, params)
+    out = deployment / "navigation"
+    out.mkdir(exist_ok=True)
+    meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
+    write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
+    write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
+    write_frame(result.currents, out / "currents.parquet", "currents", meta)
+    return {"sources": used, "parameters": dataclasses.asdict(params), **result.report}
+
+
+def process(
+    inputs: list[Path],
+    out: Path,
+    *,
+    pipeline: Path | None = None,
+    cache_dirs: tuple[Path, ...] = (),
+    workers: int | None = None,
+    quiet: bool = False,
+) -> tuple[IngestResult, list[str]]:
+    """Ingest every log under `inputs`, then derive each deployment's navigation.
+
+    Returns the ingest result and the deployments whose navigation failed (named on stderr
+    and in their report); the other deployments are still processed.
+    """
+    config = load_pipeline(pipeline)
+    params = nav_params(config)
+    gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
+    catalog = build_catalog(inputs, gap_s=gap_s)
+    ingest = logs_to_raw_parquet(inputs, out, cache_dirs=cache_dirs, workers=workers, quiet=quiet, catalog=catalog)
+    failed = []
+    for dep in ingest.deployments:
+        report_path = dep.folder / "report.json"
+        report = json.loads(report_path.read_text())
+        try:
+            report["navigation"] = raw_to_navigation(dep.folder, params)
+        except Exception as exc:  # one deployment's failure must not stop the others
+            reason = f"navigation failed: {type(exc).__name__}: {exc}"
+            report["navigation"] = {"error": reason}
+            failed.append(dep.name)
+            print(f"gliderlog: {dep.name}: {reason}", file=sys.stderr)
+        write_json(report_path, report)
+    return ingest, failed
