@@ -1,0 +1,87 @@
+"""Dead reckoning: the glider's velocity through water from its compass and speed, integrated.
+
+Velocity east/north = speed x (sin h, cos h) with h the TRUE heading, h = m_heading - m_gps_mag_var
+(SLOCUM.md section 4). m_gps_mag_var is logged only at the surface: it is carried forward, and
+back to the records before its first value; where it was never logged, h = m_heading +
+`declination_deg` (declination positive east, i.e. mag_var = -declination). Every sensor is carried
+forward over the records that did not update it.
+
+Integration is the glider's own scheme (and the simulator's): the velocity of record i acts over the
+step (t_{i-1}, t_i], only for underwater records (the glider does not swim at the surface):
+`displacement_i = sum_{k<=i} v_k (t_k - t_{k-1})`. Cumulative sums make every restart a
+difference of two entries.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gliderlog.nav.arrays import ffill, ffill_bfill
+
+__all__ = [
+    "true_heading_rad",
+    "speed_from_m_speed",
+    "speed_from_pitch",
+    "water_velocity_mps",
+    "cumulative_displacement_m",
+    "underwater_time_s",
+]
+
+
+def true_heading_rad(m_heading_rad, mag_var_rad=None, declination_deg: float = 0.0) -> np.ndarray:
+    """True heading (radians) per record from the magnetic m_heading and m_gps_mag_var."""
+    h = ffill(m_heading_rad)
+    mv = None if mag_var_rad is None else ffill_bfill(mag_var_rad)
+    if mv is None or not np.isfinite(mv).any():
+        mv = np.full(len(h), -math.radians(declination_deg))
+    return h - mv
+
+
+def speed_from_m_speed(m_speed_mps) -> np.ndarray:
+    """Horizontal speed through water (m/s) from m_speed, carried forward; negative values (logged
+    now and then by real gliders) count as 0."""
+    s = ffill(m_speed_mps)
+    return np.where(np.isfinite(s), np.maximum(s, 0.0), np.nan)
+
+
+def speed_from_pitch(time_s, depth_m, pitch_rad, *, angle_of_attack_deg: float = 0.0,
+                     min_pitch_deg: float = 5.0, max_speed_mps: float = 1.0) -> np.ndarray:
+    """Horizontal speed through water (m/s) from the vertical speed and the glide angle:
+    |dz/dt| / tan(|pitch| + angle_of_attack) (the glide path is steeper than the body by the angle
+    of attack). Depth rate: central differences of the carried-forward depth. Records pitched less
+    than `min_pitch_deg` (inflections, surface) get 0; results are capped at `max_speed_mps`."""
+    t = np.asarray(time_s, "float64")
+    z = ffill_bfill(depth_m)
+    p = np.abs(ffill_bfill(pitch_rad))
+    if len(t) < 2 or not np.isfinite(z).any():
+        return np.zeros(len(t))
+    w = np.gradient(z, t)
+    glide = p + math.radians(angle_of_attack_deg)
+    with np.errstate(all="ignore"):
+        u = np.abs(w) / np.tan(glide)
+    u = np.where((p >= math.radians(min_pitch_deg)) & np.isfinite(u), u, 0.0)
+    return np.minimum(u, max_speed_mps)
+
+
+def water_velocity_mps(speed_mps, heading_true_rad) -> tuple[np.ndarray, np.ndarray]:
+    """(east, north) velocity through water, m/s; 0 where speed or heading is unknown."""
+    ve = speed_mps * np.sin(heading_true_rad)
+    vn = speed_mps * np.cos(heading_true_rad)
+    return np.nan_to_num(ve), np.nan_to_num(vn)
+
+
+def cumulative_displacement_m(time_s, ve_mps, vn_mps, underwater) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative (east_m, north_m) of the velocity over underwater steps (backward rectangle)."""
+    t = np.asarray(time_s, "float64")
+    dt = np.diff(t, prepend=t[:1]) if len(t) else t
+    w = np.where(underwater, dt, 0.0)
+    return np.cumsum(ve_mps * w), np.cumsum(vn_mps * w)
+
+
+def underwater_time_s(time_s, underwater) -> np.ndarray:
+    """Cumulative time (s) spent in underwater steps: a current c moves the glider c x difference."""
+    t = np.asarray(time_s, "float64")
+    dt = np.diff(t, prepend=t[:1]) if len(t) else t
+    return np.cumsum(np.where(underwater, dt, 0.0))

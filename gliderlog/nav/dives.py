@@ -1,0 +1,103 @@
+"""Dives and surfacings: which flight records are underwater, numbered into dives and surface
+intervals.
+
+Sources, best first: `x_dr_state` where logged (1 = underwater DR, SLOCUM.md section 4; carried
+forward, since it is logged on change), otherwise depth: deeper than `surface_depth_m` is
+underwater, shallow excursions that never reach `min_dive_depth_m` are surface, and short shallow
+moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A GPS fix always marks
+its record as surface. Works on any run of records: one holding only a surface interval gives no
+dive, one that starts or ends mid-dive gives a dive without a surfacing on that side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill, runs
+
+__all__ = ["Phases", "detect_phases"]
+
+
+@dataclass
+class Phases:
+    """Per record: `underwater` (bool), `dive` (id, -1 at the surface), `surfacing` (id, -1
+    underwater). Tables: `dives` (dive, i_start, i_end inclusive, surfacing_before,
+    surfacing_after; -1 where the records begin or end underwater) and `surfacings` (surfacing,
+    i_start, i_end inclusive)."""
+
+    underwater: np.ndarray
+    dive: np.ndarray
+    surfacing: np.ndarray
+    dives: pd.DataFrame
+    surfacings: pd.DataFrame
+
+    @property
+    def phase(self) -> np.ndarray:
+        return np.where(self.underwater, "underwater", "surface").astype(object)
+
+
+def _clean_state(x: np.ndarray | None) -> np.ndarray | None:
+    if x is None:
+        return None
+    x = np.asarray(x, dtype="float64").copy()
+    x[np.isin(x, NOT_UPDATED_INTS) | (x < 0)] = np.nan
+    return x if np.isfinite(x).any() else None
+
+
+def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, min_surface_s) -> np.ndarray:
+    d = ffill_bfill(depth_m)
+    if not np.isfinite(d).any():
+        return np.zeros(len(time_s), bool)
+    under = d > surface_depth_m
+    under &= ~fix_record
+    # underwater excursions that never reach a dive's depth are surface bobbing
+    s, e = runs(under)
+    if len(s):
+        padded = np.append(d, -np.inf)  # reduceat needs every index < len
+        deepest = np.maximum.reduceat(padded, np.column_stack([s, e]).ravel())[::2]
+        for a, b in zip(s[deepest < min_dive_depth_m], e[deepest < min_dive_depth_m]):
+            under[a:b] = False
+    # short shallow moments inside a dive (no fix, bounded by underwater on both sides)
+    s, e = runs(~under)
+    for a, b in zip(s, e):
+        if a == 0 or b == len(under):
+            continue
+        if time_s[b - 1] - time_s[a] < min_surface_s and not fix_record[a:b].any():
+            under[a:b] = True
+    return under
+
+
+def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_depth_m: float = 1.0,
+                  min_dive_depth_m: float = 3.0, min_surface_s: float = 60.0) -> Phases:
+    """Classify records and number dives/surfacings (see module doc). `fix_record`: bool per
+    record, True where a GPS position was logged."""
+    time_s = np.asarray(time_s, dtype="float64")
+    n = len(time_s)
+    fix_record = np.zeros(n, bool) if fix_record is None else np.asarray(fix_record, bool)
+    depth_m = np.full(n, np.nan) if depth_m is None else np.asarray(depth_m, "float64")
+    under = _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, min_surface_s)
+    state = _clean_state(x_dr_state)
+    if state is not None:
+        st = ffill(state)
+        known = np.isfinite(st)
+        deep = ffill_bfill(depth_m) > min_dive_depth_m if np.isfinite(depth_m).any() else np.zeros(n, bool)
+        under = np.where(known, (st == 1) | deep, under)
+        under &= ~fix_record
+    dive = np.full(n, -1, np.int64)
+    surf = np.full(n, -1, np.int64)
+    ds, de = runs(under)
+    ss, se = runs(~under)
+    for k, (a, b) in enumerate(zip(ds, de)):
+        dive[a:b] = k
+    for k, (a, b) in enumerate(zip(ss, se)):
+        surf[a:b] = k
+    before = np.array([surf[a - 1] if a > 0 else -1 for a in ds], np.int64)
+    after = np.array([surf[b] if b < n else -1 for b in de], np.int64)
+    dives = pd.DataFrame({"dive": np.arange(len(ds), dtype=np.int64), "i_start": ds.astype(np.int64),
+                          "i_end": (de - 1).astype(np.int64), "surfacing_before": before, "surfacing_after": after})
+    surfacings = pd.DataFrame({"surfacing": np.arange(len(ss), dtype=np.int64), "i_start": ss.astype(np.int64),
+                               "i_end": (se - 1).astype(np.int64)})
+    return Phases(under, dive, surf, dives, surfacings)

@@ -1,0 +1,275 @@
+"""Navigation of one deployment: flight records -> fixes, trajectory, currents and a report.
+
+    result = navigate(records, NavParams())          # method "surface" (default) or "linear"
+
+Steps: dives/surfacings (`dives`), GPS QC (`fixes`), true-heading dead reckoning (`deadreckon`),
+anchors and linear spreading (`correct`), per-dive currents (`currents`). Positions are reckoned
+per span in the tangent plane of its starting anchor, converted to lat/lon, and only then to the
+deployment frame (origin: the first valid fix). Frames carry times as datetime64[ns, UTC].
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from gliderlog.nav import correct
+from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill
+from gliderlog.nav.currents import dive_currents, glider_currents, to_datetime
+from gliderlog.nav.deadreckon import (
+    cumulative_displacement_m,
+    speed_from_m_speed,
+    speed_from_pitch,
+    true_heading_rad,
+    underwater_time_s,
+    water_velocity_mps,
+)
+from gliderlog.nav.dives import Phases, detect_phases
+from gliderlog.nav.fixes import extract_fixes
+from gliderlog.nav.geodesy import geodetic_to_enu_m
+from gliderlog.nav.records import FlightRecords
+
+__all__ = ["NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
+
+TRAJECTORY_COLUMNS = ["time", "segment", "dive", "phase", "lat", "lon", "north_m", "east_m", "depth_m",
+                      "dr_north_m", "dr_east_m", "source"]
+
+
+@dataclass(frozen=True)
+class NavParams:
+    """Every navigation parameter, with its default.
+
+    method: "surface" (robust per-surfacing drift fits, default) or "linear" (the reference method).
+    GPS QC: accuracy_max_m (for inputs with `gps_accuracy_m`), hdop_max (for HDOP-only inputs,
+    None = no limit), max_speed_mps (implied speed between fixes), qc_neighbours (fixes per side in
+    the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
+    Heading/speed: declination_deg (positive east; used where m_gps_mag_var was never logged),
+    speed_source ("m_speed", or "pitch" = |dz/dt| / tan(|pitch| + angle_of_attack); "pitch" is
+    used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg.
+    Phases: surface_depth_m, min_dive_depth_m, min_surface_s, use_x_dr_state.
+    Surface fits: fit_window_s, fit_reject_min_m, fit_reject_k, min_fit_fixes.
+    """
+
+    method: str = "surface"
+    accuracy_max_m: float = 5.0
+    hdop_max: float | None = 5.0
+    max_speed_mps: float = 3.0
+    qc_neighbours: int = 2
+    uere_m: float = 2.0
+    declination_deg: float = 0.0
+    speed_source: str = "m_speed"
+    angle_of_attack_deg: float = 0.0
+    min_pitch_deg: float = 5.0
+    surface_depth_m: float = 1.0
+    min_dive_depth_m: float = 3.0
+    min_surface_s: float = 60.0
+    use_x_dr_state: bool = True
+    fit_window_s: float = 1200.0
+    fit_reject_min_m: float = 15.0
+    fit_reject_k: float = 4.0
+    min_fit_fixes: int = 3
+
+    def __post_init__(self):
+        if self.method not in ("surface", "linear"):
+            raise ValueError(f"method must be 'surface' or 'linear', not {self.method!r}")
+        if self.speed_source not in ("m_speed", "pitch"):
+            raise ValueError(f"speed_source must be 'm_speed' or 'pitch', not {self.speed_source!r}")
+
+
+@dataclass
+class NavResult:
+    fixes: pd.DataFrame
+    trajectory: pd.DataFrame
+    currents: pd.DataFrame
+    report: dict
+    origin: tuple[float, float] | None = None
+    phases: Phases | None = field(default=None, repr=False)
+
+
+def _stats(x) -> dict:
+    x = np.asarray([v for v in x if v is not None and np.isfinite(v)], "float64")
+    if len(x) == 0:
+        return {"n": 0}
+    return {"n": int(len(x)), "median": float(np.median(x)), "p90": float(np.percentile(x, 90)),
+            "max": float(x.max())}
+
+
+def _last_in_surfacing(dives, surfacings, col):
+    """Per dive: the last finite, non-zero value of `col` in the surfacing after it (else NaN)."""
+    out = np.full(len(dives), np.nan)
+    if col is None:
+        return out
+    c = np.asarray(col, "float64")
+    upd = np.isfinite(c) & (c != 0)
+    last = np.where(upd, np.arange(len(c)), -1)
+    np.maximum.accumulate(last, out=last)
+    for d, s in enumerate(dives.surfacing_after.to_numpy()):
+        if s >= 0:
+            a, b = surfacings.i_start.iat[s], surfacings.i_end.iat[s]
+            j = last[b]
+            if j >= a:
+                out[d] = c[j]
+    return out
+
+
+def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResult:
+    """Reconstruct the deployment's track and currents (see module doc)."""
+    t = np.asarray(records.time_s, "float64")
+    n = len(t)
+    warnings: list[str] = []
+    g = records.get
+    lat_n, lon_n = g("m_gps_lat"), g("m_gps_lon")
+    fix_record = np.isfinite(lat_n) | np.isfinite(lon_n)
+    xs = g("x_dr_state") if (params.use_x_dr_state and records.has("x_dr_state")) else None
+    phases = detect_phases(t, g("m_depth"), x_dr_state=xs, fix_record=fix_record,
+                           surface_depth_m=params.surface_depth_m, min_dive_depth_m=params.min_dive_depth_m,
+                           min_surface_s=params.min_surface_s)
+    under = phases.underwater
+
+    fixes, frec = extract_fixes(
+        t, lat_n, lon_n, status=g("m_gps_status") if records.has("m_gps_status") else None,
+        hdop=g("m_gps_uncertainty") if records.has("m_gps_uncertainty") else None,
+        accuracy_m=g("gps_accuracy_m") if records.has("gps_accuracy_m") else None, surfacing=phases.surfacing,
+        accuracy_max_m=params.accuracy_max_m, hdop_max=params.hdop_max, max_speed_mps=params.max_speed_mps,
+        neighbours=params.qc_neighbours, uere_m=params.uere_m)
+    origin = fixes.attrs.get("origin")
+    if origin is None:
+        warnings.append("no valid GPS fix: positions unknown")
+
+    # dead reckoning
+    mag_var = g("m_gps_mag_var") if records.has("m_gps_mag_var") else None
+    if mag_var is None:
+        warnings.append(f"m_gps_mag_var never logged: declination {params.declination_deg} deg used")
+    heading = true_heading_rad(g("m_heading"), mag_var, params.declination_deg)
+    source = params.speed_source
+    if source == "m_speed" and not records.has("m_speed"):
+        source = "pitch"
+        warnings.append("m_speed absent: speed from depth rate and pitch")
+    if source == "m_speed":
+        speed = speed_from_m_speed(g("m_speed"))
+    else:
+        speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
+                                 min_pitch_deg=params.min_pitch_deg)
+    ve, vn = water_velocity_mps(speed, heading)
+    cum_e, cum_n = cumulative_displacement_m(t, ve, vn, under)
+    cum_u = underwater_time_s(t, under)
+
+    # anchors
+    sigma = fixes.accuracy_m.to_numpy(dtype="float64")
+    valid = fixes.valid.to_numpy(bool)
+    flat, flon = fixes.lat.to_numpy(), fixes.lon.to_numpy()
+    if params.method == "linear":
+        anchors = correct.linear_anchors(frec, flat, flon, sigma, valid)
+    else:
+        anchors = correct.surface_anchors(t, under, phases.surfacing, phases.surfacings, frec, flat, flon, sigma,
+                                          valid, fit_window_s=params.fit_window_s,
+                                          reject_min_m=params.fit_reject_min_m, reject_k=params.fit_reject_k,
+                                          min_fit_fixes=params.min_fit_fixes)
+    dives = phases.dives
+    # the tail (after the last anchor) is dead-reckoned with the last dive's rate (the glider's practice)
+    df_e, df_n, dur, _ = correct.span_discrepancies(t, cum_e, cum_n, anchors)
+    k0 = np.searchsorted(anchors.index, dives.i_start.to_numpy(), side="right") - 1
+    k0 = k0[(k0 >= 0) & (k0 < len(df_e))]
+    tail = (float(df_e[k0[-1]] / dur[k0[-1]]), float(df_n[k0[-1]] / dur[k0[-1]])) if len(k0) else (0.0, 0.0)
+    sp = correct.spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=tail)
+
+    # deployment frame
+    if origin is not None:
+        east, north = geodetic_to_enu_m(sp.lat, sp.lon, *origin)
+        dr_e, dr_n = geodetic_to_enu_m(sp.dr_lat, sp.dr_lon, *origin)
+    else:
+        east = north = dr_e = dr_n = np.full(n, np.nan)
+    step = np.hypot(np.diff(east, prepend=east[:1]), np.diff(north, prepend=north[:1])) if n else np.zeros(0)
+    along = np.cumsum(np.nan_to_num(step))
+    last_valid = frec[valid][-1] if valid.any() else None
+    total = float(along[last_valid]) if last_valid is not None else 0.0
+
+    glider_uv = glider_currents(dives, phases.surfacings, g("m_water_vx") if records.has("m_water_vx") else None,
+                                g("m_water_vy") if records.has("m_water_vy") else None, mag_var, xs,
+                                params.declination_deg)
+    currents = dive_currents(t, dives, sp.span, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m, sp.lat, sp.lon,
+                             along, total, glider_uv)
+
+    seg_names = np.asarray(records.segment_names, dtype=object)
+    trajectory = pd.DataFrame({
+        "time": to_datetime(t),
+        "segment": seg_names[records.segment] if len(seg_names) else np.full(n, None, object),
+        "dive": phases.dive, "phase": phases.phase, "lat": sp.lat, "lon": sp.lon, "north_m": north, "east_m": east,
+        "depth_m": ffill(g("m_depth")), "dr_north_m": dr_n, "dr_east_m": dr_e,
+        "source": correct.SOURCE_NAMES[sp.source],
+    })
+
+    report = _report(params, source, t, phases, fixes, anchors, sp, currents, cum_u, speed, under, along, total,
+                     xs, records, warnings)
+    return NavResult(fixes, trajectory, currents, report, origin, phases)
+
+
+def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u, speed, under, along, total, xs,
+            records, warnings) -> dict:
+    dives = phases.dives
+    nd = len(dives)
+    # DR with the previous dive's current, as the glider predicts its surfacing (m_dr_*_ini_err)
+    u = currents.u_mps.to_numpy()
+    v = currents.v_mps.to_numpy()
+    k0 = sp.span[dives.i_start.to_numpy()] if nd else np.zeros(0, np.int64)
+    A = anchors.index
+    mission_start = np.zeros(nd, bool)
+    if xs is not None:
+        st = ffill(np.where(np.isin(xs, NOT_UPDATED_INTS), np.nan, xs))
+        for d, s in enumerate(dives.surfacing_before.to_numpy()):
+            if s >= 0:
+                a, b = phases.surfacings.i_start.iat[s], phases.surfacings.i_end.iat[s]
+                mission_start[d] = bool((st[a:b + 1] == 0).any())
+    pu = np.r_[0.0, np.nan_to_num(u[:-1])] if nd else np.zeros(0)
+    pv = np.r_[0.0, np.nan_to_num(v[:-1])] if nd else np.zeros(0)
+    pu[mission_start] = 0.0
+    pv[mission_start] = 0.0
+    pred = np.full(nd, np.nan)
+    ok = (k0 >= 0) & (k0 < len(sp.df_e_m))
+    if ok.any():
+        kk = k0[ok]
+        tu = cum_u[A[kk + 1]] - cum_u[A[kk]]
+        pred[ok] = np.hypot(sp.df_e_m[kk] - pu[ok] * tu, sp.df_n_m[kk] - pv[ok] * tu)
+    gx = _last_in_surfacing(dives, phases.surfacings, records.get("m_dr_x_ini_err") if records.has("m_dr_x_ini_err") else None)
+    gy = _last_in_surfacing(dives, phases.surfacings, records.get("m_dr_y_ini_err") if records.has("m_dr_y_ini_err") else None)
+    glider_ini = np.hypot(gx, gy)
+    shared = np.zeros(nd, bool)
+    if ok.any():
+        cnt = Counter(k0[ok].tolist())
+        shared[ok] = [cnt[k] > 1 for k in k0[ok]]
+    dt = np.diff(t, prepend=t[:1]) if len(t) else t
+    through_water = float(np.nansum(np.where(under, speed * dt, 0.0)))
+    rejected = Counter(str(r) for r in fixes.reject_reason if r)
+    per_dive = []
+    for d in range(nd):
+        per_dive.append({
+            "dive": int(d), "t_start": str(currents.t_start.iat[d]), "t_end": str(currents.t_end.iat[d]),
+            "underwater_s": float(t[dives.i_end.iat[d]] - t[max(dives.i_start.iat[d] - 1, 0)]),
+            "closing_error_m": None if not np.isfinite(currents.closing_error_m.iat[d]) else float(currents.closing_error_m.iat[d]),
+            "prediction_error_m": None if not np.isfinite(pred[d]) else float(pred[d]),
+            "glider_ini_err_m": None if not np.isfinite(glider_ini[d]) else float(glider_ini[d]),
+            "shares_span": bool(shared[d]),
+        })
+    info = anchors.info or {}
+    return {
+        "method": params.method,
+        "speed_source": speed_source,
+        "params": asdict(params),
+        "records": int(len(t)),
+        "dives": int(nd),
+        "surfacings": int(len(phases.surfacings)),
+        "fixes": {"total": int(len(fixes)), "valid": int(fixes.valid.sum()), "rejected": dict(rejected)},
+        "surface_fit_outliers": len(info.get("fit_outlier_records", [])),
+        "distance_over_ground_m": float(along[-1]) if len(along) else 0.0,
+        "distance_to_last_fix_m": float(total),
+        "distance_through_water_m": through_water,
+        "closing_error_m": _stats(currents.closing_error_m),
+        "prediction_error_m": _stats(pred),
+        "glider_ini_err_m": _stats(glider_ini),
+        "per_dive": per_dive,
+        "warnings": warnings,
+    }

@@ -1,0 +1,61 @@
+"""gliderlog.nav.deadreckon: true heading, speed, integration over record steps."""
+
+import math
+
+import numpy as np
+
+from gliderlog.nav.deadreckon import (
+    cumulative_displacement_m,
+    speed_from_m_speed,
+    speed_from_pitch,
+    true_heading_rad,
+    underwater_time_s,
+    water_velocity_mps,
+)
+
+
+def test_true_heading_uses_mag_var_carried_both_ways():
+    hm = np.full(6, math.radians(90.0))
+    mv = np.array([np.nan, np.nan, math.radians(-14.0), np.nan, math.radians(-13.0), np.nan])
+    h = np.degrees(true_heading_rad(hm, mv))
+    np.testing.assert_allclose(h, [104, 104, 104, 104, 103, 103])
+
+
+def test_declination_when_mag_var_absent():
+    h = true_heading_rad(np.full(3, 0.0), None, declination_deg=14.0)
+    np.testing.assert_allclose(np.degrees(h), 14.0)
+    h = true_heading_rad(np.full(3, 0.0), np.full(3, np.nan), declination_deg=-5.0)
+    np.testing.assert_allclose(np.degrees(h), -5.0)
+
+
+def test_sensors_carried_over_gaps():
+    heading = np.array([0.0, np.nan, np.nan, math.pi / 2, np.nan])
+    speed = speed_from_m_speed(np.array([0.3, np.nan, -0.1, np.nan, 0.5]))
+    np.testing.assert_allclose(speed, [0.3, 0.3, 0.0, 0.0, 0.5])
+    ve, vn = water_velocity_mps(speed, true_heading_rad(heading, np.zeros(5)))
+    np.testing.assert_allclose(vn, [0.3, 0.3, 0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(ve, [0.0, 0.0, 0.0, 0.0, 0.5], atol=1e-12)
+
+
+def test_backward_rectangle_only_underwater():
+    t = np.array([0.0, 10.0, 30.0, 60.0, 100.0])
+    ve = np.array([9.0, 1.0, 2.0, 3.0, 9.0])
+    under = np.array([False, True, True, True, False])
+    e, n = cumulative_displacement_m(t, ve, np.zeros(5), under)
+    np.testing.assert_allclose(e, [0, 10, 50, 140, 140])
+    np.testing.assert_allclose(underwater_time_s(t, under), [0, 10, 30, 60, 60])
+
+
+def test_speed_from_pitch_and_angle_of_attack():
+    t = np.arange(0.0, 100.0, 4.0)
+    pitch = np.full(len(t), math.radians(-26.0))
+    w = 0.15
+    z = w * t
+    u = speed_from_pitch(t, z, pitch)
+    np.testing.assert_allclose(u, w / math.tan(math.radians(26.0)))
+    u3 = speed_from_pitch(t, z, pitch, angle_of_attack_deg=3.0)
+    np.testing.assert_allclose(u3, w / math.tan(math.radians(29.0)))
+    assert u3[0] < u[0]  # the glide path is steeper than the body: less horizontal speed
+    flat = speed_from_pitch(t, z, np.full(len(t), math.radians(2.0)))
+    np.testing.assert_allclose(flat, 0.0)
+    np.testing.assert_allclose(speed_from_pitch(t, np.full(len(t), np.nan), pitch), 0.0)  # no depth: no speed

@@ -1,0 +1,69 @@
+"""gliderlog.nav.dives: dives and surfacings from depth, fixes and x_dr_state."""
+
+import numpy as np
+
+from gliderlog.nav.dives import detect_phases
+
+
+def _profile():
+    """surface 10 min (fix at 5 min), dive to 100 m with a yo top at 5 m, surface 10 min (fixes), dive, surface."""
+    t = np.arange(0.0, 4 * 3600.0, 4.0)
+    z = np.full(len(t), 0.3)
+    dive1 = (t >= 600) & (t < 6000)
+    dive2 = (t >= 6600) & (t < 12000)
+    for d, a, b in ((dive1, 600, 6000), (dive2, 6600, 12000)):
+        s = (t[d] - a) / (b - a)
+        z[d] = 100 * np.abs(np.sin(2 * np.pi * s)) + 5 * (1 - np.abs(np.sin(2 * np.pi * s))) * (s > 0.05) * (s < 0.95)
+    fix = np.zeros(len(t), bool)
+    fix[np.searchsorted(t, [300.0, 6100.0, 6300.0, 12200.0])] = True
+    return t, z, fix, dive1, dive2
+
+
+def test_depth_only():
+    t, z, fix, dive1, dive2 = _profile()
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.dives) == 2 and len(ph.surfacings) == 3
+    # a dive starts and ends in water shallower than 1 m: what counts is depth > 1 m
+    np.testing.assert_array_equal(ph.underwater, z > 1.0)
+    assert ph.dives.surfacing_before.tolist() == [0, 1] and ph.dives.surfacing_after.tolist() == [1, 2]
+    assert (ph.dive[ph.underwater] >= 0).all() and (ph.dive[~ph.underwater] == -1).all()
+    assert set(ph.phase) == {"surface", "underwater"}
+
+
+def test_shallow_excursions_and_yo_tops():
+    t, z, fix, *_ = _profile()
+    z = z.copy()
+    z[(t > 100) & (t < 140)] = 2.0  # bobbing at the surface, never a dive
+    i = np.flatnonzero(t > 3000)[0]
+    z[i:i + 5] = 0.8  # a yo top nearly breaking surface, no fix: still the same dive
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.dives) == 2
+    assert not ph.underwater[(t > 100) & (t < 140)].any()
+    assert ph.underwater[i:i + 5].all()
+
+
+def test_x_dr_state_decides_where_logged():
+    t, z, fix, dive1, dive2 = _profile()
+    st = np.full(len(t), np.nan)
+    under = dive1 | dive2
+    # logged on change only, like real files
+    change = np.r_[True, under[1:] != under[:-1]]
+    st[change] = np.where(under[change], 1.0, 4.0)
+    ph = detect_phases(t, z, x_dr_state=st, fix_record=fix)
+    np.testing.assert_array_equal(ph.underwater, under)
+
+
+def test_surface_only_no_depth_and_mid_dive_starts():
+    t = np.arange(0.0, 600.0, 4.0)
+    ph = detect_phases(t, np.full(len(t), 0.2))
+    assert len(ph.dives) == 0 and len(ph.surfacings) == 1 and not ph.underwater.any()
+    ph = detect_phases(t, None)
+    assert len(ph.dives) == 0 and not ph.underwater.any()
+    ph = detect_phases(t, np.full(len(t), np.nan))
+    assert len(ph.dives) == 0
+    # records that begin and end underwater: one dive without surfacings
+    ph = detect_phases(t, np.full(len(t), 50.0))
+    assert ph.dives.surfacing_before.tolist() == [-1] and ph.dives.surfacing_after.tolist() == [-1]
+    assert len(ph.surfacings) == 0
+    ph = detect_phases(np.zeros(0), np.zeros(0))
+    assert len(ph.dives) == 0 and len(ph.surfacings) == 0

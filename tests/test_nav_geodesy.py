@@ -1,0 +1,62 @@
+"""gliderlog.nav.geodesy: NMEA, position validity, local frames, magnetic -> true axes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gliderlog.nav.geodesy import (
+    NMEA_SENTINEL,
+    enu_m_to_geodetic,
+    geodetic_to_enu_m,
+    magnetic_to_true,
+    nmea_to_deg,
+    position_reject_reason,
+)
+
+
+def test_nmea_to_degrees_keeps_the_sign():
+    got = nmea_to_deg([3642.0, -12224.0, 4130.5, -3.0, 0.0, -0.3])
+    np.testing.assert_allclose(got, [36.7, -122.4, 41 + 30.5 / 60, -0.05, 0.0, -0.005], atol=1e-12)
+
+
+def test_reject_reasons():
+    lat = [3642.0, NMEA_SENTINEL, 0.0, 9130.0, 3642.0, np.nan, 3675.0]
+    lon = [-12224.0, NMEA_SENTINEL, 0.0, -12224.0, 18130.0, -12224.0, -12224.0]
+    assert position_reject_reason(lat, lon).tolist() == [
+        "", "sentinel", "zero_zero", "out_of_range", "out_of_range", "missing", "out_of_range"]
+    # only one of the pair zero is a real place (on the equator or the Greenwich meridian)
+    assert position_reject_reason([0.0, 3642.0], [-12224.0, 0.0]).tolist() == ["", ""]
+
+
+@pytest.mark.parametrize("dist_m", [10.0, 10_000.0, 100_000.0])
+def test_local_frame_round_trip(dist_m):
+    ang = np.linspace(0, 2 * np.pi, 9)
+    e, n = dist_m * np.sin(ang), dist_m * np.cos(ang)
+    lat, lon = enu_m_to_geodetic(e, n, 36.7, -122.4)
+    e2, n2 = geodetic_to_enu_m(lat, lon, 36.7, -122.4)
+    np.testing.assert_allclose(e2, e, atol=1e-4)
+    np.testing.assert_allclose(n2, n, atol=1e-4)
+
+
+def test_per_point_origins_broadcast():
+    lat0 = np.array([36.7, 10.0, -60.0])
+    lon0 = np.array([-122.4, 20.0, 150.0])
+    lat, lon = enu_m_to_geodetic(np.array([100.0, 0.0, -50.0]), np.array([0.0, 200.0, 5.0]), lat0, lon0)
+    e, n = geodetic_to_enu_m(lat, lon, lat0, lon0)
+    np.testing.assert_allclose(e, [100.0, 0.0, -50.0], atol=1e-6)
+    np.testing.assert_allclose(n, [0.0, 200.0, 5.0], atol=1e-6)
+    # 1 km north is ~0.009 degrees of latitude
+    lat, _ = enu_m_to_geodetic(0.0, 1000.0, 0.0, 0.0)
+    assert lat == pytest.approx(1000.0 / 110574.0, rel=1e-4)
+
+
+def test_magnetic_to_true_axes():
+    var = math.radians(-14.0)  # m_gps_mag_var off Monterey: declination 14 deg east
+    # a current flowing to magnetic north flows to true 14 deg (east of north)
+    e, n = magnetic_to_true(0.0, 1.0, var)
+    assert math.degrees(math.atan2(e, n)) == pytest.approx(14.0)
+    # consistent with true heading = m_heading - m_gps_mag_var
+    hm = math.radians(30.0)
+    e, n = magnetic_to_true(math.sin(hm), math.cos(hm), var)
+    assert math.atan2(e, n) == pytest.approx(hm - var)

@@ -1,0 +1,234 @@
+"""gliderlog.nav.navigate on simulated missions: contracts, exactness, accuracy against truth."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pytest
+
+from gliderlog.nav.geodesy import geodetic_to_enu_m, nmea_to_deg
+from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
+from gliderlog.nav.records import concat_segments
+from gliderlog.schemas import arrow_schema
+from gliderlog.simulate.mission import simulate_mission
+
+METHODS = ("linear", "surface")
+
+
+def records_of(mission, drop=(), keep=None):
+    parts = []
+    for s in mission.segments:
+        cols = {k: v for k, v in s.flight.columns.items() if k not in drop}
+        parts.append((s.name, s.flight.columns["m_present_time"], cols))
+    r = concat_segments(parts)
+    return r
+
+
+def truth_enu(mission, origin):
+    return geodetic_to_enu_m(mission.truth.lat.to_numpy(), mission.truth.lon.to_numpy(), *origin)
+
+
+def current_errors(result, mission):
+    c, tc = result.currents, mission.truth_currents
+    assert len(c) == len(tc)
+    assert (np.abs((c.t_start - tc.t_start).dt.total_seconds()) < 1e-3).all()
+    return np.hypot(c.u_mps - tc.u_mps, c.v_mps - tc.v_mps).to_numpy()
+
+
+# ---------------------------------------------------------------- exactness (ideal mode)
+
+@pytest.fixture(scope="module")
+def meridian_mission():
+    """Ideal mode flown along one meridian: the simulator integrates truth in the start's tangent
+    plane with grid headings, which a locally anchored DR only reproduces where the meridian
+    convergence (longitude offset x sin(lat)) is negligible."""
+    return simulate_mission(2, 11, ideal=True, ideal_current=(0.0, 0.1),
+                            waypoints=((36.70, -122.40), (36.88, -122.40)))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_ideal_mission_is_recovered_exactly(meridian_mission, method):
+    m = meridian_mission
+    res = navigate(records_of(m), NavParams(method=method))
+    te, tn = truth_enu(m, res.origin)
+    tr = res.trajectory
+    err = np.hypot(tr.east_m - te, tr.north_m - tn).to_numpy()
+    between_fixes = (tr.source != "dead_reckoned").to_numpy()
+    assert err[m.aux.underwater.to_numpy()].max() < 0.05
+    assert err[between_fixes].max() < 0.05
+    if method == "surface":  # the drift fits also place the records before the first / after the last fix
+        assert err.max() < 0.05
+    assert current_errors(res, m).max() < 1e-5
+    assert res.report["fixes"]["valid"] == res.report["fixes"]["total"]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_ideal_default_geometry_within_1mm_per_s(method):
+    """Default box (20 km east): meridian convergence reaches ~2.3 mrad, which the simulator's
+    single-plane truth does not have; it costs < 1 mm/s of current and a few metres mid-dive where
+    the track turns a corner."""
+    m = simulate_mission(2, 1, ideal=True)
+    res = navigate(records_of(m), NavParams(method=method))
+    assert current_errors(res, m).max() < 1e-3
+    te, tn = truth_enu(m, res.origin)
+    err = np.hypot(res.trajectory.east_m - te, res.trajectory.north_m - tn).to_numpy()
+    assert err[m.aux.underwater.to_numpy()].max() < 1.0
+
+
+# ---------------------------------------------------------------- against truth (default errors)
+
+SEEDS = (1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def realistic():
+    out = []
+    for seed in SEEDS:
+        m = simulate_mission(10, seed)
+        r = records_of(m)
+        out.append((m, r, {meth: navigate(r, NavParams(method=meth)) for meth in METHODS}))
+    return out
+
+
+def _dive_position_errors(m, res):
+    te, tn = truth_enu(m, res.origin)
+    under = m.aux.underwater.to_numpy()
+    tr = res.trajectory
+    best = np.hypot(tr.east_m - te, tr.north_m - tn).to_numpy()[under]
+    raw = np.hypot(tr.dr_east_m - te, tr.dr_north_m - tn).to_numpy()[under]
+    return best, raw
+
+
+def test_surface_beats_linear_beats_raw_dr(realistic):
+    pos = {k: [] for k in ("raw", "linear", "surface", "glider")}
+    cur = {k: [] for k in ("raw", "linear", "surface", "glider")}
+    for m, r, res in realistic:
+        for meth in METHODS:
+            best, raw = _dive_position_errors(m, res[meth])
+            pos[meth].append(best)
+            if meth == "linear":
+                pos["raw"].append(raw)
+            cur[meth].append(current_errors(res[meth], m))
+            # per mission too, on positions
+        assert np.sqrt(np.mean(pos["surface"][-1] ** 2)) < np.sqrt(np.mean(pos["linear"][-1] ** 2))
+        assert np.sqrt(np.mean(pos["linear"][-1] ** 2)) < np.sqrt(np.mean(pos["raw"][-1] ** 2))
+        tc = m.truth_currents
+        cur["raw"].append(np.hypot(tc.u_mps, tc.v_mps).to_numpy())  # DR alone knows no current
+        c = res["surface"].currents
+        cur["glider"].append(np.hypot(c.glider_u_mps - tc.u_mps, c.glider_v_mps - tc.v_mps).to_numpy())
+    rms = {k: float(np.sqrt(np.nanmean(np.concatenate(v) ** 2))) for k, v in cur.items()}
+    prms = {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in pos.items() if v}
+    assert prms["surface"] < prms["linear"] < prms["raw"]
+    assert rms["surface"] < rms["linear"] < rms["raw"]
+    assert rms["surface"] < rms["glider"]
+    # worst dives: the surface fits remove stale first fixes, the linear method cannot
+    worst = {k: float(np.nanmax(np.concatenate(cur[k]))) for k in METHODS}
+    assert worst["surface"] < worst["linear"]
+
+
+def test_outputs_follow_the_contracts(realistic):
+    m, r, res = realistic[0]
+    out = res["surface"]
+    assert list(out.trajectory.columns) == TRAJECTORY_COLUMNS and len(out.trajectory) == len(r)
+    for name, df in (("fixes", out.fixes), ("trajectory", out.trajectory), ("currents", out.currents)):
+        schema = arrow_schema(name)
+        assert list(df.columns) == schema.names
+        pa.Table.from_pandas(df, schema=schema, preserve_index=False)  # raises on a mistyped column
+    tr = out.trajectory
+    assert set(tr.source) <= {"gps", "corrected", "dead_reckoned", "interpolated"}
+    assert set(tr.phase) == {"surface", "underwater"}
+    assert tr.segment.iloc[0] == m.segments[0].name and tr.segment.iloc[-1] == m.segments[-1].name
+    assert str(tr.time.dtype) == "datetime64[ns, UTC]"
+    # dives numbered like the simulator's; no dive id at the surface
+    assert tr.dive.max() + 1 == len(m.truth_currents)
+    np.testing.assert_array_equal(tr.phase == "underwater", m.aux.underwater)
+    # origin = first valid fix
+    f = out.fixes
+    first = f[f.valid].iloc[0]
+    assert first.north_m == pytest.approx(0.0, abs=1e-9) and first.east_m == pytest.approx(0.0, abs=1e-9)
+    assert f.surfacing.min() >= 0
+    # rejects with reasons: the simulator's sentinels, 0,0 and bad-status fixes are all caught
+    reasons = out.report["fixes"]["rejected"]
+    assert {"sentinel", "status", "zero_zero"} <= set(reasons)
+    assert (f.reject_reason[~f.valid] != "").all() and (f.reject_reason[f.valid] == "").all()
+    rep = json.loads(json.dumps(out.report))
+    assert rep["dives"] == len(m.truth_currents) and len(rep["per_dive"]) == rep["dives"]
+    assert rep["prediction_error_m"]["n"] > 0 and rep["closing_error_m"]["median"] > 0
+    c = out.currents
+    assert c.glider_u_mps.notna().all() and c.lat_uv.notna().all()
+    assert (c.t_start < c.time_uv).all() and (c.time_uv < c.t_end).all()
+    assert (c.err_mps > 0).all() and (c.err_mps < 0.005).all()
+
+
+def test_prediction_error_is_the_glider_figure():
+    """DR with the previous dive's current predicts the surfacing (the glider logs the miss as
+    m_dr_x/y_ini_err). Ideal mode, constant current: the first dive (no current known yet) misses
+    by its whole drift, exactly the glider's figure for the linear method's fix-to-fix spans; later
+    dives miss by nothing with the surface method and by the surface drift between fix and dive
+    with the linear one."""
+    m = simulate_mission(1, 5, ideal=True, ideal_current=(0.0, 0.1), waypoints=((36.70, -122.40), (36.88, -122.40)))
+    r = records_of(m)
+    lin = navigate(r, NavParams(method="linear")).report["per_dive"]
+    sur = navigate(r, NavParams(method="surface")).report["per_dive"]
+    assert lin[0]["prediction_error_m"] > 100.0
+    assert lin[0]["prediction_error_m"] == pytest.approx(lin[0]["glider_ini_err_m"], rel=1e-4)
+    assert all(p["prediction_error_m"] < 0.1 for p in sur[1:])
+    assert all(1.0 < p["prediction_error_m"] < 20.0 for p in lin[1:])
+
+
+# ---------------------------------------------------------------- robustness
+
+@pytest.fixture(scope="module")
+def short_mission():
+    return simulate_mission(1, 3)
+
+
+def test_pitch_speed_and_declination_fallbacks(short_mission):
+    m = short_mission
+    res = navigate(records_of(m, drop=("m_speed", "m_gps_mag_var")),
+                   NavParams(declination_deg=-np.degrees(m.params["mag_var_rad"])))
+    assert res.report["speed_source"] == "pitch" and len(res.report["warnings"]) == 2
+    base = navigate(records_of(m))
+    assert np.nanmax(np.abs(res.currents.u_mps - base.currents.u_mps)) < 0.03
+    assert res.currents.glider_u_mps.isna().all() or res.currents.glider_u_mps.notna().all()
+
+
+def test_sparse_sensors_are_carried_forward():
+    m = simulate_mission(2, 4, ideal=True, ideal_current=(0.0, 0.1), waypoints=((36.70, -122.40), (36.88, -122.40)))
+    parts = []
+    for s in m.segments:
+        cols = dict(s.flight.columns)
+        for name in ("m_heading", "m_speed", "m_depth"):
+            v = cols[name].copy()
+            v[np.arange(len(v)) % 3 != 0] = np.nan  # like a decimated .sbd
+            cols[name] = v
+        parts.append((s.name, cols["m_present_time"], cols))
+    res = navigate(concat_segments(parts))
+    assert current_errors(res, m).max() < 2e-3
+
+
+def test_no_fixes_surface_only_and_a_missing_segment(short_mission):
+    m = short_mission
+    res = navigate(records_of(m, drop=("m_gps_lat", "m_gps_lon")))
+    assert len(res.fixes) == 0 and res.trajectory.lat.isna().all() and res.currents.u_mps.isna().all()
+    assert "no valid GPS fix" in res.report["warnings"][0]
+    json.dumps(res.report)
+    # a segment cut to its opening surface interval (before the first dive)
+    s0 = m.segments[0]
+    cols = s0.flight.columns
+    n0 = int(np.argmax(cols["x_dr_state"] == 1))
+    part = {k: v[:n0] for k, v in cols.items()}
+    res = navigate(concat_segments([(s0.name, part["m_present_time"], part)]))
+    assert len(res.currents) == 0 and res.trajectory.lat.notna().all()
+    assert set(res.trajectory.phase) == {"surface"} and set(res.trajectory.dive) == {-1}
+    # without x_dr_state, and with a whole segment missing in the middle
+    parts = [(s.name, s.flight.columns["m_present_time"],
+              {k: v for k, v in s.flight.columns.items() if k != "x_dr_state"})
+             for i, s in enumerate(m.segments) if i != 3]
+    res = navigate(concat_segments(parts))
+    assert len(res.currents) == len(m.truth_currents) - 1
+    assert res.currents.u_mps.notna().sum() >= len(res.currents) - 1
+    # nothing at all
+    res = navigate(concat_segments([]))
+    assert len(res.trajectory) == 0 and len(res.currents) == 0
