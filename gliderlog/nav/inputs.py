@@ -18,11 +18,11 @@ from gliderlog.ingest.parquet import read_footer
 from gliderlog.nav.records import FlightRecords, concat_segments
 
 NAV_SENSORS = (
-    "m_present_time", "m_depth", "m_pitch", "m_roll", "m_heading", "m_speed", "m_avg_speed", "m_depth_rate",
+    "m_present_time", "m_present_secs_into_mission", "m_depth", "m_pitch", "m_roll", "m_heading", "m_speed", "m_avg_speed", "m_depth_rate",
     "m_gps_lat", "m_gps_lon", "m_gps_status", "m_gps_uncertainty", "m_gps_mag_var", "m_lat", "m_lon",
     "m_x_lmc", "m_y_lmc", "m_vx_lmc", "m_vy_lmc", "m_water_vx", "m_water_vy", "x_dr_state",
     "m_dr_time", "m_dr_fix_time", "m_dr_postfix_time", "m_dr_surf_x_lmc", "m_dr_surf_y_lmc",
-    "m_gps_fix_x_lmc", "m_gps_fix_y_lmc", "m_dr_x_ini_err", "m_dr_y_ini_err",
+    "m_gps_x_lmc", "m_gps_y_lmc", "m_gps_fix_x_lmc", "m_gps_fix_y_lmc", "m_dr_x_ini_err", "m_dr_y_ini_err",
     "m_dr_x_postfix_drift", "m_dr_y_postfix_drift", "m_dr_x_ta_postfix_drift", "m_dr_y_ta_postfix_drift",
     "m_dr_x_actual_err", "m_dr_y_actual_err", "m_altitude", "m_water_depth", "c_heading",
 )
