@@ -98,7 +98,7 @@ def test_surface_anchors_extrapolate_to_leaving_and_regaining_the_surface():
     fn = np.where(t[fr] < 600, 0.0, 500.0 + 0.1 * (t[fr] - 4000.0))
     fe[fr == fr[fr > 1000][0]] += 300.0  # the first fix after the dive is stale
     lat, lon = enu_m_to_geodetic(fe, fn, LAT0, LON0)
-    a = surface_anchors(t, ph.underwater, ph.surfacing, ph.surfacings, fr, lat, lon, np.full(len(fr), 3.0),
+    a = surface_anchors(t, ph.underwater, ph.surfacings, fr, ph.surfacing[fr], lat, lon, np.full(len(fr), 3.0),
                         np.ones(len(fr), bool))
     e, n = geodetic_to_enu_m(a.lat, a.lon, LAT0, LON0)
     last_surf = np.flatnonzero(t < 600)[-1]

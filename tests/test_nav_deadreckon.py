@@ -59,3 +59,15 @@ def test_speed_from_pitch_and_angle_of_attack():
     flat = speed_from_pitch(t, z, np.full(len(t), math.radians(2.0)))
     np.testing.assert_allclose(flat, 0.0)
     np.testing.assert_allclose(speed_from_pitch(t, np.full(len(t), np.nan), pitch), 0.0)  # no depth: no speed
+
+
+def test_forward_rule_holds_each_velocity_over_the_following_step():
+    from gliderlog.nav.deadreckon import moving_steps
+
+    t = np.array([0.0, 10.0, 30.0, 60.0, 100.0])
+    ve = np.array([9.0, 1.0, 2.0, 3.0, 9.0])
+    under = np.array([False, True, True, True, False])
+    moving, fe, fn = moving_steps(under, ve, np.zeros(5), "forward")
+    e, _ = cumulative_displacement_m(t, fe, fn, moving)
+    np.testing.assert_allclose(e, [0, 0, 20, 80, 200])  # 1 x 20 + 2 x 30 + 3 x 40
+    np.testing.assert_allclose(underwater_time_s(t, moving), [0, 0, 20, 50, 90])

@@ -67,3 +67,20 @@ def test_surface_only_no_depth_and_mid_dive_starts():
     assert len(ph.surfacings) == 0
     ph = detect_phases(np.zeros(0), np.zeros(0))
     assert len(ph.dives) == 0 and len(ph.surfacings) == 0
+
+
+def test_a_fix_logged_late_in_the_descent_belongs_to_its_surfacing():
+    from gliderlog.nav.dives import fix_nav_record, fix_surfacing
+
+    t, z, fix, dive1, dive2 = _profile()
+    late = np.flatnonzero(dive1)[20]  # 80 s into the first dive, as decimated .sbd files log it
+    very_late = np.flatnonzero(dive1)[400]  # half an hour in: nobody's
+    fix[[late, very_late]] = True
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.dives) == 2  # the late fix does not split the dive
+    sid = fix_surfacing(ph, t, latency_s=600.0)
+    assert sid[late] == 0 and sid[very_late] == -1
+    rec = np.flatnonzero(fix)
+    placed = fix_nav_record(ph, rec, sid[rec])
+    assert placed[rec == late][0] == ph.surfacings.i_end.iat[0]
+    assert (placed[rec != late] == rec[rec != late]).all()

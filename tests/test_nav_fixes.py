@@ -104,3 +104,16 @@ def test_no_fixes_at_all():
     t = np.arange(10.0)
     df, rec = extract_fixes(t, np.full(10, np.nan), np.full(10, np.nan))
     assert list(df.columns) == FIX_COLUMNS and len(df) == 0 and len(rec) == 0
+
+
+def test_fix_logged_underwater_without_a_surfacing_is_rejected():
+    t, lat, lon, st, hd = _records(_surfacing(0.0, n=4))
+    under = np.zeros(len(t), bool)
+    last = np.flatnonzero(np.isfinite(lat))[-1]
+    under[last:] = True
+    surf = np.where(under, -1, 0)
+    df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd, surfacing=surf, underwater=under)
+    assert df.reject_reason.tolist() == ["", "", "", "underwater"]
+    surf[last] = 0  # claimed by the surfacing it was taken in
+    df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd, surfacing=surf, underwater=under)
+    assert df.valid.all() and df.surfacing.tolist() == [0, 0, 0, 0]

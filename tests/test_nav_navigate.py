@@ -208,6 +208,27 @@ def test_sparse_sensors_are_carried_forward():
     assert current_errors(res, m).max() < 2e-3
 
 
+def test_last_fix_logged_in_the_descent_like_decimated_files():
+    """.sbd files log the surfacing's last fix late, metres into the next dive (usf-bass): it must
+    neither split the dive nor be taken as a position underwater."""
+    m = simulate_mission(2, 6)
+    r = records_of(m)
+    base = navigate(r)
+    lat, lon = r.sensors["m_gps_lat"].copy(), r.sensors["m_gps_lon"].copy()
+    under = m.aux.underwater.to_numpy()
+    starts = np.flatnonzero(under[1:] & ~under[:-1]) + 1
+    for s in starts:
+        last = np.flatnonzero(np.isfinite(lat[:s]))[-1]
+        lat[s + 20], lon[s + 20] = lat[last], lon[last]  # ~80 s and ~10 m down
+        lat[last] = lon[last] = np.nan
+    r.sensors["m_gps_lat"], r.sensors["m_gps_lon"] = lat, lon
+    res = navigate(r)
+    assert len(res.currents) == len(m.truth_currents)
+    assert (res.fixes.reject_reason != "underwater").all()
+    err = current_errors(res, m)
+    assert np.sqrt(np.mean(err**2)) < np.sqrt(np.mean(current_errors(base, m) ** 2)) + 0.002
+
+
 def test_no_fixes_surface_only_and_a_missing_segment(short_mission):
     m = short_mission
     res = navigate(records_of(m, drop=("m_gps_lat", "m_gps_lon")))

@@ -134,24 +134,29 @@ def linear_anchors(fix_record, fix_lat, fix_lon, fix_sigma_m, valid) -> Anchors:
     idx = np.asarray(fix_record, np.int64)[v]
     lat, lon = np.asarray(fix_lat)[v], np.asarray(fix_lon)[v]
     sig = np.nan_to_num(np.asarray(fix_sigma_m, "float64")[v], nan=5.0)
-    # one anchor per record (a record holds one fix)
-    idx, first = np.unique(idx, return_index=True)
-    return Anchors(idx, lat[first], lon[first], sig[first])
+    # one anchor per record: where two fixes share one (a late-logged fix placed at the end of its
+    # surfacing), the later one
+    order = np.argsort(idx, kind="stable")[::-1]
+    idx, last = np.unique(idx[order], return_index=True)
+    last = order[last]
+    return Anchors(idx, lat[last], lon[last], sig[last])
 
 
-def surface_anchors(time_s, underwater, surfacing, surf_table, fix_record, fix_lat, fix_lon, fix_sigma_m, valid, *,
+def surface_anchors(time_s, moving, surf_table, fix_record, fix_surfacing, fix_lat, fix_lon, fix_sigma_m, valid, *,
                     fit_window_s: float = 1200.0, reject_min_m: float = 15.0, reject_k: float = 4.0,
                     min_fit_fixes: int = 3) -> Anchors:
-    """The surface method's anchors (see module doc). `surfacing`: id per record; `surf_table`:
-    the `Phases.surfacings` table. info["fits"]: per surfacing with fixes, its drift and how many
-    fixes the fit kept; info["fit_outlier_records"]: record indices of fixes the fits left out."""
+    """The surface method's anchors (see module doc). `moving`: per record, whether the step that
+    ends at it is through-water motion (`deadreckon.moving_steps`); `fix_surfacing`: surfacing id
+    per fix (-1: none); `surf_table`: the `Phases.surfacings` table. info["fits"]: per surfacing
+    with fixes, its drift and how many fixes the fit kept; info["fit_outlier_records"]: record
+    indices of fixes the fits left out."""
     t = np.asarray(time_s, "float64")
     nrec = len(t)
     v = np.asarray(valid, bool)
     frec = np.asarray(fix_record, np.int64)[v]
     flat, flon = np.asarray(fix_lat, "float64")[v], np.asarray(fix_lon, "float64")[v]
     fsig = np.nan_to_num(np.asarray(fix_sigma_m, "float64")[v], nan=5.0)
-    fsurf = np.asarray(surfacing, np.int64)[frec]
+    fsurf = np.asarray(fix_surfacing, np.int64)[v]
     ids = np.unique(fsurf[fsurf >= 0])
     # each surfacing's fixes in the plane of its first valid fix
     first_of = {s: int(np.flatnonzero(fsurf == s)[0]) for s in ids}
@@ -191,8 +196,9 @@ def surface_anchors(time_s, underwater, surfacing, surf_table, fix_record, fix_l
     fits_info = []
     for s, fit, lo, hi, oi, nf in pieces:
         recs = np.arange(lo, hi + 1)
-        # the last underwater record before the surfacing's start sits on the line too
-        if lo == int(surf_table.i_start.iat[s]) and lo > 0 and underwater[lo - 1]:
+        # the record where through-water motion ended, just before the surfacing, sits on the line
+        # too (the step into the surfacing's first record is pure drift)
+        if lo == int(surf_table.i_start.iat[s]) and lo > 0 and moving[lo - 1] and not moving[lo]:
             recs = np.concatenate([[lo - 1], recs])
         pe, pn = fit.at(t[recs])
         idx_parts.append(recs)

@@ -18,7 +18,8 @@ import pandas as pd
 from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill
 from gliderlog.nav.geodesy import magnetic_to_true
 
-__all__ = ["CURRENT_COLUMNS", "dive_currents", "glider_currents", "running_field", "to_datetime"]
+__all__ = ["CURRENT_COLUMNS", "dive_currents", "glider_currents", "glider_current_in_use", "running_field",
+           "to_datetime"]
 
 CURRENT_COLUMNS = ["dive", "t_start", "t_end", "time_uv", "lat_uv", "lon_uv", "u_mps", "v_mps", "err_mps",
                    "closing_error_m", "glider_u_mps", "glider_v_mps", "field_u_mps", "field_v_mps"]
@@ -63,6 +64,29 @@ def glider_currents(dives: pd.DataFrame, surfacings: pd.DataFrame, water_vx, wat
     jj = j[ok]
     e, n = magnetic_to_true(vx[jj], vy[jj], mv[jj])
     u[ok], v[ok] = e, n
+    return u, v
+
+
+def glider_current_in_use(dives: pd.DataFrame, water_vx, water_vy, mag_var_rad,
+                          declination_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per dive, the current the glider's own DR uses during it: m_water_vx/vy as last logged
+    before the dive's first record, rotated to true east/north (NaN where never logged)."""
+    nd = len(dives)
+    u = np.full(nd, np.nan)
+    v = np.full(nd, np.nan)
+    if water_vx is None or water_vy is None or nd == 0:
+        return u, v
+    vx = np.asarray(water_vx, "float64")
+    vy = np.asarray(water_vy, "float64")
+    upd = np.isfinite(vx) & np.isfinite(vy)
+    last = np.where(upd, np.arange(len(vx)), -1)
+    np.maximum.accumulate(last, out=last)
+    i0 = dives.i_start.to_numpy()
+    j = np.where(i0 > 0, last[np.maximum(i0 - 1, 0)], -1)
+    ok = j >= 0
+    mv = ffill_bfill(mag_var_rad) if mag_var_rad is not None else np.full(len(vx), np.nan)
+    mv = np.where(np.isfinite(mv), mv, -np.radians(declination_deg))
+    u[ok], v[ok] = magnetic_to_true(vx[j[ok]], vy[j[ok]], mv[j[ok]])
     return u, v
 
 

@@ -6,10 +6,11 @@ back to the records before its first value; where it was never logged, h = m_hea
 `declination_deg` (declination positive east, i.e. mag_var = -declination). Every sensor is carried
 forward over the records that did not update it.
 
-Integration is the glider's own scheme (and the simulator's): the velocity of record i acts over the
-step (t_{i-1}, t_i], only for underwater records (the glider does not swim at the surface):
-`displacement_i = sum_{k<=i} v_k (t_k - t_{k-1})`. Cumulative sums make every restart a
-difference of two entries.
+Integration, only over underwater records (the glider does not swim at the surface), by one of two
+rectangle rules (`moving_steps`): "backward" (the simulator's scheme, the default) -- the velocity
+of record i acts over (t_{i-1}, t_i], `displacement_i = sum_{k<=i} v_k (t_k - t_{k-1})`; or
+"forward" (the firmware's, measured on real osu684 files, see `gliderlog.nav.glider`) -- over
+(t_i, t_{i+1}]. Cumulative sums make every restart a difference of two entries.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ __all__ = [
     "speed_from_m_speed",
     "speed_from_pitch",
     "water_velocity_mps",
+    "moving_steps",
     "cumulative_displacement_m",
     "underwater_time_s",
 ]
@@ -72,16 +74,29 @@ def water_velocity_mps(speed_mps, heading_true_rad) -> tuple[np.ndarray, np.ndar
     return np.nan_to_num(ve), np.nan_to_num(vn)
 
 
-def cumulative_displacement_m(time_s, ve_mps, vn_mps, underwater) -> tuple[np.ndarray, np.ndarray]:
-    """Cumulative (east_m, north_m) of the velocity over underwater steps (backward rectangle)."""
+def moving_steps(underwater, ve_mps, vn_mps, step: str = "backward"):
+    """(moving, ve, vn) per record for the step (t_{i-1}, t_i] that ends at it: with "backward"
+    the record's own values, with "forward" the previous record's (so that the cumulative sums of
+    `cumulative_displacement_m` serve both rules). `moving`: the glider swims during that step."""
+    under = np.asarray(underwater, bool)
+    if step == "backward":
+        return under, ve_mps, vn_mps
+    if step != "forward":
+        raise ValueError(f"step must be 'backward' or 'forward', not {step!r}")
+    shift = lambda x, fill: np.concatenate([[fill], np.asarray(x)[:-1]]) if len(x) else np.asarray(x)  # noqa: E731
+    return shift(under, False).astype(bool), shift(ve_mps, 0.0), shift(vn_mps, 0.0)
+
+
+def cumulative_displacement_m(time_s, ve_mps, vn_mps, moving) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative (east_m, north_m): sum over steps (t_{i-1}, t_i] where `moving` of v_i dt_i."""
     t = np.asarray(time_s, "float64")
     dt = np.diff(t, prepend=t[:1]) if len(t) else t
-    w = np.where(underwater, dt, 0.0)
+    w = np.where(moving, dt, 0.0)
     return np.cumsum(ve_mps * w), np.cumsum(vn_mps * w)
 
 
-def underwater_time_s(time_s, underwater) -> np.ndarray:
-    """Cumulative time (s) spent in underwater steps: a current c moves the glider c x difference."""
+def underwater_time_s(time_s, moving) -> np.ndarray:
+    """Cumulative time (s) of the moving steps: a current c moves the glider c x a difference."""
     t = np.asarray(time_s, "float64")
     dt = np.diff(t, prepend=t[:1]) if len(t) else t
-    return np.cumsum(np.where(underwater, dt, 0.0))
+    return np.cumsum(np.where(moving, dt, 0.0))

@@ -4,8 +4,10 @@ intervals.
 Sources, best first: `x_dr_state` where logged (1 = underwater DR, SLOCUM.md section 4; carried
 forward, since it is logged on change), otherwise depth: deeper than `surface_depth_m` is
 underwater, shallow excursions that never reach `min_dive_depth_m` are surface, and short shallow
-moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A GPS fix always marks
-its record as surface. Works on any run of records: one holding only a surface interval gives no
+moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A fix does not make
+its record a surface record: decimated files log the last fix seconds into the descent (e.g. at
+3.4 m in usf-bass .sbd): `fix_surfacing` gives such a fix to the surfacing it came from and
+`fix_nav_record` places it at that surfacing's last record. Works on any run of records: one holding only a surface interval gives no
 dive, one that starts or ends mid-dive gives a dive without a surfacing on that side.
 """
 
@@ -18,7 +20,7 @@ import pandas as pd
 
 from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill, runs
 
-__all__ = ["Phases", "detect_phases"]
+__all__ = ["Phases", "detect_phases", "fix_surfacing", "fix_nav_record"]
 
 
 @dataclass
@@ -52,7 +54,6 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
     if not np.isfinite(d).any():
         return np.zeros(len(time_s), bool)
     under = d > surface_depth_m
-    under &= ~fix_record
     # underwater excursions that never reach a dive's depth are surface bobbing
     s, e = runs(under)
     if len(s):
@@ -85,7 +86,6 @@ def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_
         known = np.isfinite(st)
         deep = ffill_bfill(depth_m) > min_dive_depth_m if np.isfinite(depth_m).any() else np.zeros(n, bool)
         under = np.where(known, (st == 1) | deep, under)
-        under &= ~fix_record
     dive = np.full(n, -1, np.int64)
     surf = np.full(n, -1, np.int64)
     ds, de = runs(under)
@@ -101,3 +101,34 @@ def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_
     surfacings = pd.DataFrame({"surfacing": np.arange(len(ss), dtype=np.int64), "i_start": ss.astype(np.int64),
                                "i_end": (se - 1).astype(np.int64)})
     return Phases(under, dive, surf, dives, surfacings)
+
+
+def fix_surfacing(phases: Phases, time_s, latency_s: float = 600.0) -> np.ndarray:
+    """Per record, the surfacing a fix logged there belongs to: its own at the surface; for a
+    record already underwater, the surfacing just before when the record is at most `latency_s`
+    after that surfacing's last record (decimated files log the last surface fix late, into the
+    descent: minutes late in usf-bass .sbd); else -1."""
+    t = np.asarray(time_s, "float64")
+    out = phases.surfacing.copy()
+    if len(phases.surfacings) == 0:
+        return out
+    ends = phases.surfacings.i_end.to_numpy()
+    uw = np.flatnonzero(phases.underwater)
+    k = np.searchsorted(ends, uw, side="right") - 1  # the last surfacing ending before the record
+    ok = k >= 0
+    late = t[uw[ok]] - t[ends[k[ok]]] <= latency_s
+    out[uw[ok][late]] = phases.surfacings.surfacing.to_numpy()[k[ok][late]]
+    return out
+
+
+def fix_nav_record(phases: Phases, fix_record, fix_surfacing_id) -> np.ndarray:
+    """The record at which navigation places each fix: its own, except that a fix logged
+    underwater but claimed by a surfacing is placed at that surfacing's last record (the fix was
+    taken at the surface, before the glider left it)."""
+    rec = np.asarray(fix_record, np.int64)
+    sid = np.asarray(fix_surfacing_id, np.int64)
+    late = phases.underwater[rec] & (sid >= 0) if len(rec) else np.zeros(0, bool)
+    out = rec.copy()
+    if late.any():
+        out[late] = phases.surfacings.i_end.to_numpy()[sid[late]]
+    return out

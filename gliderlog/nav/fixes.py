@@ -4,7 +4,8 @@ A fix is a record where `m_gps_lat` or `m_gps_lon` was updated (the other is car
 Checks, in the order their reason is reported: position ("missing", "sentinel", "out_of_range",
 "zero_zero"), "status" (m_gps_status != 0; SLOCUM.md: status 0 alone does not make a fix good),
 "accuracy" (`gps_accuracy_m` above `accuracy_max_m` where the input carries it), "hdop"
-(`m_gps_uncertainty` above `hdop_max`, for HDOP-only inputs), then "speed": the implied speed over
+(`m_gps_uncertainty` above `hdop_max`, for HDOP-only inputs), "underwater" (logged underwater too
+long after the last surfacing to be that surfacing's late fix), then "speed": the implied speed over
 ground between consecutive surviving fixes must not exceed `max_speed_mps`. For each pair that
 does, the fix blamed is the one less consistent with its neighbourhood (the median implied speed to
 up to `neighbours` surviving fixes on each side; ties blame the later fix); removal is iterated
@@ -69,13 +70,15 @@ def speed_outliers(time_s, east_m, north_m, max_speed_mps: float = 3.0, neighbou
         bad[keep[np.unique(blame)]] = True
 
 
-def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accuracy_m=None, surfacing=None,
+def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accuracy_m=None, surfacing=None, underwater=None,
                   accuracy_max_m: float = 5.0, hdop_max: float | None = None, max_speed_mps: float = 3.0,
                   neighbours: int = 2, uere_m: float = 2.0, origin: tuple[float, float] | None = None):
     """The fixes table (columns `FIX_COLUMNS`, one row per logged fix) and the record index of each
     row. `accuracy_m` (the output column) is the input's own `gps_accuracy_m` where given, else
     HDOP x `uere_m`, else NaN. north_m/east_m are in the frame whose origin is `origin` (lat, lon
-    degrees), by default the first valid fix. `surfacing`: surfacing id per record (or None)."""
+    degrees), by default the first valid fix. `surfacing`: surfacing id per record (or None);
+    `underwater` (bool per record, optional): a fix logged underwater that no surfacing claims
+    (see `dives.fix_surfacing`) is rejected as "underwater"."""
     time_s = np.asarray(time_s, "float64")
     nrec = len(time_s)
     lat_nmea = np.asarray(lat_nmea, "float64")
@@ -109,13 +112,18 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
         bad_hdop = ok & ~np.isfinite(acc_in) & np.isfinite(hd) & (hd > hdop_max)
         reason[bad_hdop] = "hdop"
         ok &= ~bad_hdop
+    surf = np.full(len(rec), -1, np.int64) if surfacing is None else np.asarray(surfacing, np.int64)[rec]
+    if underwater is not None:
+        orphan = ok & np.asarray(underwater, bool)[rec] & (surf < 0)
+        reason[orphan] = "underwater"
+        ok &= ~orphan
     lat = np.where(reason == "missing", np.nan, nmea_to_deg(la))
     lon = np.where(reason == "missing", np.nan, nmea_to_deg(lo))
     if origin is None:
         first = np.flatnonzero(ok)
         origin = (float(lat[first[0]]), float(lon[first[0]])) if len(first) else None
     if origin is not None:
-        pos_ok = np.isin(reason, ["", "status", "accuracy", "hdop"])
+        pos_ok = np.isin(reason, ["", "status", "accuracy", "hdop", "underwater"])
         east = np.full(len(rec), np.nan)
         north = np.full(len(rec), np.nan)
         if pos_ok.any():
@@ -127,7 +135,6 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
     else:
         east = north = np.full(len(rec), np.nan)
     accuracy = np.where(np.isfinite(acc_in), acc_in, hd * uere_m)
-    surf = np.full(len(rec), -1, np.int64) if surfacing is None else np.asarray(surfacing, np.int64)[rec]
     time = pd.to_datetime(np.round(time_s[rec] * 1e9).astype("int64"), utc=True)
     df = pd.DataFrame({
         "time": time, "lat": lat, "lon": lon, "north_m": north, "east_m": east,

@@ -19,16 +19,17 @@ import pandas as pd
 
 from gliderlog.nav import correct
 from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill
-from gliderlog.nav.currents import dive_currents, glider_currents, to_datetime
+from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, to_datetime
 from gliderlog.nav.deadreckon import (
     cumulative_displacement_m,
+    moving_steps,
     speed_from_m_speed,
     speed_from_pitch,
     true_heading_rad,
     underwater_time_s,
     water_velocity_mps,
 )
-from gliderlog.nav.dives import Phases, detect_phases
+from gliderlog.nav.dives import Phases, detect_phases, fix_nav_record, fix_surfacing
 from gliderlog.nav.fixes import extract_fixes
 from gliderlog.nav.geodesy import geodetic_to_enu_m
 from gliderlog.nav.records import FlightRecords
@@ -49,8 +50,11 @@ class NavParams:
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
     Heading/speed: declination_deg (positive east; used where m_gps_mag_var was never logged),
     speed_source ("m_speed", or "pitch" = |dz/dt| / tan(|pitch| + angle_of_attack); "pitch" is
-    used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg.
-    Phases: surface_depth_m, min_dive_depth_m, min_surface_s, use_x_dr_state.
+    used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg, dr_step ("backward":
+    record i's velocity over (t_{i-1}, t_i], the simulator's scheme; "forward": over (t_i, t_{i+1}],
+    the firmware's).
+    Phases: surface_depth_m, min_dive_depth_m, min_surface_s, use_x_dr_state, fix_latency_s (a fix
+    logged up to this long into the next descent still belongs to its surfacing).
     Surface fits: fit_window_s, fit_reject_min_m, fit_reject_k, min_fit_fixes.
     """
 
@@ -62,12 +66,14 @@ class NavParams:
     uere_m: float = 2.0
     declination_deg: float = 0.0
     speed_source: str = "m_speed"
+    dr_step: str = "backward"
     angle_of_attack_deg: float = 0.0
     min_pitch_deg: float = 5.0
     surface_depth_m: float = 1.0
     min_dive_depth_m: float = 3.0
     min_surface_s: float = 60.0
     use_x_dr_state: bool = True
+    fix_latency_s: float = 600.0
     fit_window_s: float = 1200.0
     fit_reject_min_m: float = 15.0
     fit_reject_k: float = 4.0
@@ -76,6 +82,8 @@ class NavParams:
     def __post_init__(self):
         if self.method not in ("surface", "linear"):
             raise ValueError(f"method must be 'surface' or 'linear', not {self.method!r}")
+        if self.dr_step not in ("backward", "forward"):
+            raise ValueError(f"dr_step must be 'backward' or 'forward', not {self.dr_step!r}")
         if self.speed_source not in ("m_speed", "pitch"):
             raise ValueError(f"speed_source must be 'm_speed' or 'pitch', not {self.speed_source!r}")
 
@@ -133,7 +141,8 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     fixes, frec = extract_fixes(
         t, lat_n, lon_n, status=g("m_gps_status") if records.has("m_gps_status") else None,
         hdop=g("m_gps_uncertainty") if records.has("m_gps_uncertainty") else None,
-        accuracy_m=g("gps_accuracy_m") if records.has("gps_accuracy_m") else None, surfacing=phases.surfacing,
+        accuracy_m=g("gps_accuracy_m") if records.has("gps_accuracy_m") else None,
+        surfacing=fix_surfacing(phases, t, params.fix_latency_s), underwater=under,
         accuracy_max_m=params.accuracy_max_m, hdop_max=params.hdop_max, max_speed_mps=params.max_speed_mps,
         neighbours=params.qc_neighbours, uere_m=params.uere_m)
     origin = fixes.attrs.get("origin")
@@ -155,18 +164,21 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
         speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
                                  min_pitch_deg=params.min_pitch_deg)
     ve, vn = water_velocity_mps(speed, heading)
-    cum_e, cum_n = cumulative_displacement_m(t, ve, vn, under)
-    cum_u = underwater_time_s(t, under)
+    moving, ve, vn = moving_steps(under, ve, vn, params.dr_step)
+    cum_e, cum_n = cumulative_displacement_m(t, ve, vn, moving)
+    cum_u = underwater_time_s(t, moving)
+    through_water = float(np.sum(np.where(moving, np.hypot(ve, vn) * np.diff(t, prepend=t[:1]), 0.0))) if n else 0.0
 
-    # anchors
+    # anchors; a fix logged late, in the descent, counts as taken when the glider left the surface
+    nav_rec = fix_nav_record(phases, frec, fixes.surfacing.to_numpy())
     sigma = fixes.accuracy_m.to_numpy(dtype="float64")
     valid = fixes.valid.to_numpy(bool)
     flat, flon = fixes.lat.to_numpy(), fixes.lon.to_numpy()
     if params.method == "linear":
-        anchors = correct.linear_anchors(frec, flat, flon, sigma, valid)
+        anchors = correct.linear_anchors(nav_rec, flat, flon, sigma, valid)
     else:
-        anchors = correct.surface_anchors(t, under, phases.surfacing, phases.surfacings, frec, flat, flon, sigma,
-                                          valid, fit_window_s=params.fit_window_s,
+        anchors = correct.surface_anchors(t, moving, phases.surfacings, nav_rec, fixes.surfacing.to_numpy(), flat, flon,
+                                          sigma, valid, fit_window_s=params.fit_window_s,
                                           reject_min_m=params.fit_reject_min_m, reject_k=params.fit_reject_k,
                                           min_fit_fixes=params.min_fit_fixes)
     dives = phases.dives
@@ -185,12 +197,13 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
         east = north = dr_e = dr_n = np.full(n, np.nan)
     step = np.hypot(np.diff(east, prepend=east[:1]), np.diff(north, prepend=north[:1])) if n else np.zeros(0)
     along = np.cumsum(np.nan_to_num(step))
-    last_valid = frec[valid][-1] if valid.any() else None
+    last_valid = nav_rec[valid].max() if valid.any() else None
     total = float(along[last_valid]) if last_valid is not None else 0.0
 
-    glider_uv = glider_currents(dives, phases.surfacings, g("m_water_vx") if records.has("m_water_vx") else None,
-                                g("m_water_vy") if records.has("m_water_vy") else None, mag_var, xs,
-                                params.declination_deg)
+    wvx = g("m_water_vx") if records.has("m_water_vx") else None
+    wvy = g("m_water_vy") if records.has("m_water_vy") else None
+    glider_uv = glider_currents(dives, phases.surfacings, wvx, wvy, mag_var, xs, params.declination_deg)
+    in_use = glider_current_in_use(dives, wvx, wvy, mag_var, params.declination_deg)
     currents = dive_currents(t, dives, sp.span, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m, sp.lat, sp.lon,
                              along, total, glider_uv)
 
@@ -203,13 +216,13 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
         "source": correct.SOURCE_NAMES[sp.source],
     })
 
-    report = _report(params, source, t, phases, fixes, anchors, sp, currents, cum_u, speed, under, along, total,
-                     xs, records, warnings)
+    report = _report(params, source, t, phases, fixes, anchors, sp, currents, cum_u, through_water, along, total,
+                     xs, records, warnings, in_use)
     return NavResult(fixes, trajectory, currents, report, origin, phases)
 
 
-def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u, speed, under, along, total, xs,
-            records, warnings) -> dict:
+def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u, through_water, along, total, xs,
+            records, warnings, glider_in_use) -> dict:
     dives = phases.dives
     nd = len(dives)
     # DR with the previous dive's current, as the glider predicts its surfacing (m_dr_*_ini_err)
@@ -224,10 +237,13 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
             if s >= 0:
                 a, b = phases.surfacings.i_start.iat[s], phases.surfacings.i_end.iat[s]
                 mission_start[d] = bool((st[a:b + 1] == 0).any())
-    pu = np.r_[0.0, np.nan_to_num(u[:-1])] if nd else np.zeros(0)
-    pv = np.r_[0.0, np.nan_to_num(v[:-1])] if nd else np.zeros(0)
-    pu[mission_start] = 0.0
-    pv[mission_start] = 0.0
+    # previous dive's estimate; for the first dive and after a mission start (the glider resets),
+    # the current the glider itself carried into the dive, else 0
+    pu = np.r_[np.nan, u[:-1]] if nd else np.zeros(0)
+    pv = np.r_[np.nan, v[:-1]] if nd else np.zeros(0)
+    fresh = mission_start | (np.arange(nd) == 0)
+    pu[fresh], pv[fresh] = glider_in_use[0][fresh], glider_in_use[1][fresh]
+    pu, pv = np.nan_to_num(pu), np.nan_to_num(pv)
     pred = np.full(nd, np.nan)
     ok = (k0 >= 0) & (k0 < len(sp.df_e_m))
     if ok.any():
@@ -241,8 +257,6 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
     if ok.any():
         cnt = Counter(k0[ok].tolist())
         shared[ok] = [cnt[k] > 1 for k in k0[ok]]
-    dt = np.diff(t, prepend=t[:1]) if len(t) else t
-    through_water = float(np.nansum(np.where(under, speed * dt, 0.0)))
     rejected = Counter(str(r) for r in fixes.reject_reason if r)
     per_dive = []
     for d in range(nd):
