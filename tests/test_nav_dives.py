@@ -84,3 +84,15 @@ def test_a_fix_logged_late_in_the_descent_belongs_to_its_surfacing():
     placed = fix_nav_record(ph, rec, sid[rec])
     assert placed[rec == late][0] == ph.surfacings.i_end.iat[0]
     assert (placed[rec != late] == rec[rec != late]).all()
+
+
+def test_fix_without_its_own_depth_is_at_the_surface():
+    """Decimated files log depth underwater only: the last depth carried over a surfacing's fixes
+    (3.3 m, climbing) must not make them underwater."""
+    t = np.arange(0.0, 2000.0, 10.0)
+    z = np.where((t > 100) & (t < 1500), 20.0, np.nan)
+    z[(t > 100) & (t < 1500)] = 3.0 + 20.0 * np.sin(np.pi * (t[(t > 100) & (t < 1500)] - 100) / 1400)
+    fix = (t < 100) | (t > 1500)
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.dives) == 1 and len(ph.surfacings) == 2
+    assert not ph.underwater[fix].any()

@@ -117,3 +117,14 @@ def test_fix_logged_underwater_without_a_surfacing_is_rejected():
     surf[last] = 0  # claimed by the surfacing it was taken in
     df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd, surfacing=surf, underwater=under)
     assert df.valid.all() and df.surfacing.tolist() == [0, 0, 0, 0]
+
+
+def test_origin_is_the_first_fix_that_passes_every_check():
+    pts = _surfacing(1000.0, n=6)
+    pts[0] = (pts[0][0], pts[0][1] + 1600.0, pts[0][2], 0, 1.0)  # power-on fix far off
+    t, lat, lon, st, hd = _records(pts)
+    df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd)
+    assert df.reject_reason.tolist() == ["speed"] + [""] * 5
+    assert df.north_m.iat[1] == pytest.approx(0.0, abs=1e-9) and df.east_m.iat[1] == pytest.approx(0.0, abs=1e-9)
+    assert df.attrs["origin"] == (df.lat.iat[1], df.lon.iat[1])
+    assert df.east_m.iat[0] == pytest.approx(1600.0 - 6.0, abs=0.05)  # rejected fixes keep a position

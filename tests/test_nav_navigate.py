@@ -3,11 +3,10 @@
 import json
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pytest
 
-from gliderlog.nav.geodesy import geodetic_to_enu_m, nmea_to_deg
+from gliderlog.nav.geodesy import geodetic_to_enu_m
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
 from gliderlog.schemas import arrow_schema
@@ -16,13 +15,9 @@ from gliderlog.simulate.mission import simulate_mission
 METHODS = ("linear", "surface")
 
 
-def records_of(mission, drop=(), keep=None):
-    parts = []
-    for s in mission.segments:
-        cols = {k: v for k, v in s.flight.columns.items() if k not in drop}
-        parts.append((s.name, s.flight.columns["m_present_time"], cols))
-    r = concat_segments(parts)
-    return r
+def records_of(mission, drop=()):
+    return concat_segments([(s.name, s.flight.columns["m_present_time"],
+                             {k: v for k, v in s.flight.columns.items() if k not in drop}) for s in mission.segments])
 
 
 def truth_enu(mission, origin):
@@ -110,7 +105,6 @@ def test_surface_beats_linear_beats_raw_dr(realistic):
             if meth == "linear":
                 pos["raw"].append(raw)
             cur[meth].append(current_errors(res[meth], m))
-            # per mission too, on positions
         assert np.sqrt(np.mean(pos["surface"][-1] ** 2)) < np.sqrt(np.mean(pos["linear"][-1] ** 2))
         assert np.sqrt(np.mean(pos["linear"][-1] ** 2)) < np.sqrt(np.mean(pos["raw"][-1] ** 2))
         tc = m.truth_currents
@@ -191,7 +185,16 @@ def test_pitch_speed_and_declination_fallbacks(short_mission):
     assert res.report["speed_source"] == "pitch" and len(res.report["warnings"]) == 2
     base = navigate(records_of(m))
     assert np.nanmax(np.abs(res.currents.u_mps - base.currents.u_mps)) < 0.03
-    assert res.currents.glider_u_mps.isna().all() or res.currents.glider_u_mps.notna().all()
+    # the glider's own currents are rotated by the declination instead: the same figures
+    np.testing.assert_allclose(res.currents.glider_u_mps, base.currents.glider_u_mps, atol=1e-6)
+
+
+def test_without_a_compass_there_is_no_current(short_mission):
+    res = navigate(records_of(short_mission, drop=("m_heading",)))
+    assert res.currents.u_mps.isna().all() and res.currents.closing_error_m.notna().all()
+    assert "m_heading never logged" in " ".join(res.report["warnings"])
+    under = res.trajectory[res.trajectory.phase == "underwater"]
+    assert "corrected" not in set(under.source) and "interpolated" in set(under.source)
 
 
 def test_sparse_sensors_are_carried_forward():

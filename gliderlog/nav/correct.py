@@ -151,7 +151,6 @@ def surface_anchors(time_s, moving, surf_table, fix_record, fix_surfacing, fix_l
     with fixes, its drift and how many fixes the fit kept; info["fit_outlier_records"]: record
     indices of fixes the fits left out."""
     t = np.asarray(time_s, "float64")
-    nrec = len(t)
     v = np.asarray(valid, bool)
     frec = np.asarray(fix_record, np.int64)[v]
     flat, flon = np.asarray(fix_lat, "float64")[v], np.asarray(fix_lon, "float64")[v]

@@ -4,11 +4,14 @@ intervals.
 Sources, best first: `x_dr_state` where logged (1 = underwater DR, SLOCUM.md section 4; carried
 forward, since it is logged on change), otherwise depth: deeper than `surface_depth_m` is
 underwater, shallow excursions that never reach `min_dive_depth_m` are surface, and short shallow
-moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A fix does not make
-its record a surface record: decimated files log the last fix seconds into the descent (e.g. at
-3.4 m in usf-bass .sbd): `fix_surfacing` gives such a fix to the surfacing it came from and
-`fix_nav_record` places it at that surfacing's last record. Works on any run of records: one holding only a surface interval gives no
-dive, one that starts or ends mid-dive gives a dive without a surfacing on that side.
+moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A fix on a record
+without a depth of its own is at the surface (decimated files log depth only underwater), but a fix
+does not make a record with a logged depth a surface record: decimated files log the last fix seconds into the descent (e.g. at
+3.4 m, and up to minutes in, in usf-bass .sbd): `fix_surfacing` gives such a fix to the
+surfacing it came from and `fix_nav_record` places it at that surfacing's last record (it was taken
+before the glider left). Where x_dr_state is logged, a record deeper than `min_dive_depth_m` is
+underwater whatever the state says. Works on any run of records: one holding only a surface interval gives no dive, one
+that starts or ends mid-dive gives a dive without a surfacing on that side.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
     if not np.isfinite(d).any():
         return np.zeros(len(time_s), bool)
     under = d > surface_depth_m
+    # a fix where depth was not logged (decimated files) is at the surface, whatever depth was last
+    under &= ~(fix_record & ~np.isfinite(np.asarray(depth_m, "float64")))
     # underwater excursions that never reach a dive's depth are surface bobbing
     s, e = runs(under)
     if len(s):

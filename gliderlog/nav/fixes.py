@@ -70,8 +70,8 @@ def speed_outliers(time_s, east_m, north_m, max_speed_mps: float = 3.0, neighbou
         bad[keep[np.unique(blame)]] = True
 
 
-def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accuracy_m=None, surfacing=None, underwater=None,
-                  accuracy_max_m: float = 5.0, hdop_max: float | None = None, max_speed_mps: float = 3.0,
+def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accuracy_m=None, surfacing=None,
+                  underwater=None, accuracy_max_m: float = 5.0, hdop_max: float | None = None, max_speed_mps: float = 3.0,
                   neighbours: int = 2, uere_m: float = 2.0, origin: tuple[float, float] | None = None):
     """The fixes table (columns `FIX_COLUMNS`, one row per logged fix) and the record index of each
     row. `accuracy_m` (the output column) is the input's own `gps_accuracy_m` where given, else
@@ -80,7 +80,6 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
     `underwater` (bool per record, optional): a fix logged underwater that no surfacing claims
     (see `dives.fix_surfacing`) is rejected as "underwater"."""
     time_s = np.asarray(time_s, "float64")
-    nrec = len(time_s)
     lat_nmea = np.asarray(lat_nmea, "float64")
     lon_nmea = np.asarray(lon_nmea, "float64")
     rec = np.flatnonzero(np.isfinite(lat_nmea) | np.isfinite(lon_nmea))
@@ -119,21 +118,27 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
         ok &= ~orphan
     lat = np.where(reason == "missing", np.nan, nmea_to_deg(la))
     lon = np.where(reason == "missing", np.nan, nmea_to_deg(lo))
-    if origin is None:
-        first = np.flatnonzero(ok)
-        origin = (float(lat[first[0]]), float(lon[first[0]])) if len(first) else None
-    if origin is not None:
-        pos_ok = np.isin(reason, ["", "status", "accuracy", "hdop", "underwater"])
-        east = np.full(len(rec), np.nan)
-        north = np.full(len(rec), np.nan)
+    pos_ok = np.isin(reason, ["", "status", "accuracy", "hdop", "underwater"])
+    east = np.full(len(rec), np.nan)
+    north = np.full(len(rec), np.nan)
+
+    def project(o):
         if pos_ok.any():
-            east[pos_ok], north[pos_ok] = geodetic_to_enu_m(lat[pos_ok], lon[pos_ok], *origin)
-        iv = np.flatnonzero(ok)
+            east[pos_ok], north[pos_ok] = geodetic_to_enu_m(lat[pos_ok], lon[pos_ok], *o)
+
+    iv = np.flatnonzero(ok)
+    if len(iv):
+        # the speed test in any metric frame (a provisional one when no origin is given)
+        project(origin if origin is not None else (float(lat[iv[0]]), float(lon[iv[0]])))
         sp_bad = speed_outliers(time_s[rec][iv], east[iv], north[iv], max_speed_mps, neighbours)
         reason[iv[sp_bad]] = "speed"
         ok[iv[sp_bad]] = False
-    else:
-        east = north = np.full(len(rec), np.nan)
+        if origin is None:  # the deployment frame: origin at the first fix that passed every check
+            first = np.flatnonzero(ok)[0]
+            origin = (float(lat[first]), float(lon[first]))
+            project(origin)
+    elif origin is not None:
+        project(origin)
     accuracy = np.where(np.isfinite(acc_in), acc_in, hd * uere_m)
     time = pd.to_datetime(np.round(time_s[rec] * 1e9).astype("int64"), utc=True)
     df = pd.DataFrame({

@@ -10,7 +10,6 @@ deployment frame (origin: the first valid fix). Frames carry times as datetime64
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 
@@ -18,8 +17,8 @@ import numpy as np
 import pandas as pd
 
 from gliderlog.nav import correct
-from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill
-from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, to_datetime
+from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill
+from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, running_field, to_datetime
 from gliderlog.nav.deadreckon import (
     cumulative_displacement_m,
     moving_steps,
@@ -55,6 +54,8 @@ class NavParams:
     the firmware's).
     Phases: surface_depth_m, min_dive_depth_m, min_surface_s, use_x_dr_state, fix_latency_s (a fix
     logged up to this long into the next descent still belongs to its surfacing).
+    max_unknown_dr_fraction: a dive whose underwater time without a known speed and heading
+    exceeds this fraction gets no current (NaN) and an "interpolated" track.
     Surface fits: fit_window_s, fit_reject_min_m, fit_reject_k, min_fit_fixes.
     """
 
@@ -74,6 +75,7 @@ class NavParams:
     min_surface_s: float = 60.0
     use_x_dr_state: bool = True
     fix_latency_s: float = 600.0
+    max_unknown_dr_fraction: float = 0.1
     fit_window_s: float = 1200.0
     fit_reject_min_m: float = 15.0
     fit_reject_k: float = 4.0
@@ -104,6 +106,10 @@ def _stats(x) -> dict:
         return {"n": 0}
     return {"n": int(len(x)), "median": float(np.median(x)), "p90": float(np.percentile(x, 90)),
             "max": float(x.max())}
+
+
+def _num(x) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _last_in_surfacing(dives, surfacings, col):
@@ -163,7 +169,12 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     else:
         speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
                                  min_pitch_deg=params.min_pitch_deg)
+    known = np.isfinite(speed) & np.isfinite(heading)
+    if not records.has("m_heading"):
+        warnings.append("m_heading never logged: no dead reckoning; currents unknown, dives interpolated between fixes")
     ve, vn = water_velocity_mps(speed, heading)
+    moving, step_known, _ = moving_steps(under, known.astype(float), known.astype(float), params.dr_step)
+    unknown_s = underwater_time_s(t, moving & (step_known < 0.5))  # moving steps of unknown velocity
     moving, ve, vn = moving_steps(under, ve, vn, params.dr_step)
     cum_e, cum_n = cumulative_displacement_m(t, ve, vn, moving)
     cum_u = underwater_time_s(t, moving)
@@ -206,6 +217,19 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     in_use = glider_current_in_use(dives, wvx, wvy, mag_var, params.declination_deg)
     currents = dive_currents(t, dives, sp.span, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m, sp.lat, sp.lon,
                              along, total, glider_uv)
+    # a dive whose velocity through water is mostly unknown has no current, and no corrected track
+    if len(dives):
+        i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
+        before = np.maximum(i0 - 1, 0)
+        frac = (unknown_s[i1] - unknown_s[before]) / np.maximum(cum_u[i1] - cum_u[before], 1e-9)
+        blind = frac > params.max_unknown_dr_fraction
+        if blind.any():
+            currents.loc[blind, ["u_mps", "v_mps", "err_mps"]] = np.nan
+            fu, fv = running_field(currents.u_mps.to_numpy(), currents.v_mps.to_numpy(),
+                                   total - along[i1], total)
+            currents["field_u_mps"], currents["field_v_mps"] = fu, fv
+            blind_rec = np.isin(phases.dive, np.flatnonzero(blind)) & (sp.source == correct.CORRECTED)
+            sp.source[blind_rec] = correct.INTERPOLATED
 
     seg_names = np.asarray(records.segment_names, dtype=object)
     trajectory = pd.DataFrame({
@@ -250,8 +274,11 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
         kk = k0[ok]
         tu = cum_u[A[kk + 1]] - cum_u[A[kk]]
         pred[ok] = np.hypot(sp.df_e_m[kk] - pu[ok] * tu, sp.df_n_m[kk] - pv[ok] * tu)
-    gx = _last_in_surfacing(dives, phases.surfacings, records.get("m_dr_x_ini_err") if records.has("m_dr_x_ini_err") else None)
-    gy = _last_in_surfacing(dives, phases.surfacings, records.get("m_dr_y_ini_err") if records.has("m_dr_y_ini_err") else None)
+    def logged(name):
+        return records.get(name) if records.has(name) else None
+
+    gx = _last_in_surfacing(dives, phases.surfacings, logged("m_dr_x_ini_err"))
+    gy = _last_in_surfacing(dives, phases.surfacings, logged("m_dr_y_ini_err"))
     glider_ini = np.hypot(gx, gy)
     shared = np.zeros(nd, bool)
     if ok.any():
@@ -263,9 +290,9 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
         per_dive.append({
             "dive": int(d), "t_start": str(currents.t_start.iat[d]), "t_end": str(currents.t_end.iat[d]),
             "underwater_s": float(t[dives.i_end.iat[d]] - t[max(dives.i_start.iat[d] - 1, 0)]),
-            "closing_error_m": None if not np.isfinite(currents.closing_error_m.iat[d]) else float(currents.closing_error_m.iat[d]),
-            "prediction_error_m": None if not np.isfinite(pred[d]) else float(pred[d]),
-            "glider_ini_err_m": None if not np.isfinite(glider_ini[d]) else float(glider_ini[d]),
+            "closing_error_m": _num(currents.closing_error_m.iat[d]),
+            "prediction_error_m": _num(pred[d]),
+            "glider_ini_err_m": _num(glider_ini[d]),
             "shares_span": bool(shared[d]),
         })
     info = anchors.info or {}
