@@ -1,0 +1,109 @@
+"""`gliderlog process`: ingest + navigation for every deployment, outputs in their schemas."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.schemas import table_problems
+
+REPO = Path(__file__).resolve().parents[1]
+TABLES = ("fixes", "trajectory", "currents")
+
+
+@pytest.fixture(scope="module")
+def sample_processed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sample_processed")
+    status = main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"])
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    return status, deployment
+
+
+def test_process_writes_every_navigation_table_in_its_schema(sample_processed):
+    status, deployment = sample_processed
+    assert status == 0
+    for name in TABLES:
+        path = deployment / "navigation" / f"{name}.parquet"
+        assert table_problems(path, name) == [], name
+    trajectory = pd.read_parquet(deployment / "navigation" / "trajectory.parquet")
+    raw_flight = sum(pq.read_metadata(p).num_rows for p in (deployment / "raw").glob("*.dbd.parquet"))
+    assert len(trajectory) == raw_flight
+    assert trajectory["time"].is_monotonic_increasing
+    assert set(trajectory["phase"]) == {"surface", "underwater"}
+    assert trajectory[["lat", "lon", "north_m", "east_m"]].notna().all().all()
+    currents = pd.read_parquet(deployment / "navigation" / "currents.parquet")
+    truth = pd.read_parquet(REPO / "sample_logs" / "truth_currents.parquet")
+    assert len(currents) == len(truth)
+    assert (currents["t_start"] < currents["time_uv"]).all() and (currents["time_uv"] < currents["t_end"]).all()
+
+
+def test_report_gains_navigation_figures(sample_processed):
+    _, deployment = sample_processed
+    report = json.loads((deployment / "report.json").read_text())
+    nav = report["navigation"]
+    assert nav["parameters"]["method"] == "surface"
+    assert "error" not in nav
+    text = json.dumps(nav)
+    for key in ("closing_error_m", "prediction_error_m", "distance"):
+        assert key in text, key
+    assert report["counts"]["files"] == 12  # the ingest part is still there
+
+
+def test_fixes_table_keeps_rejected_fixes_with_reasons(sample_processed):
+    _, deployment = sample_processed
+    fixes = pd.read_parquet(deployment / "navigation" / "fixes.parquet")
+    raw = pd.concat([pd.read_parquet(p, columns=["m_gps_lat"]) for p in sorted((deployment / "raw").glob("*.dbd.parquet"))])
+    assert len(fixes) == int(raw["m_gps_lat"].notna().sum())
+    assert fixes["valid"].any() and (~fixes["valid"]).any()
+    assert (fixes.loc[~fixes["valid"], "reject_reason"].str.len() > 0).all()
+    assert (fixes.loc[fixes["valid"], "reject_reason"].fillna("") == "").all()
+    first_valid = fixes[fixes["valid"]].iloc[0]
+    assert abs(first_valid["north_m"]) < 1e-6 and abs(first_valid["east_m"]) < 1e-6
+
+
+def test_pipeline_file_selects_the_method_and_unknown_keys_are_refused(tmp_path, capsys):
+    linear = tmp_path / "linear.toml"
+    linear.write_text('[navigation]\nmethod = "linear"\n')
+    out = tmp_path / "out"
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--pipeline", str(linear), "--quiet"]) == 0
+    [report] = out.glob("*/report.json")
+    assert json.loads(report.read_text())["navigation"]["parameters"]["method"] == "linear"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[navigation]\nmethd = 'surface'\n")
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "o2"), "--pipeline", str(bad), "--quiet"]) == 2
+    assert "methd" in capsys.readouterr().err
+
+
+def test_every_real_deployment_processes_without_an_error(real_logs, tmp_path, capsys):
+    out = tmp_path / "out"
+    status = main(["process", str(real_logs), "--out", str(out), "--quiet"])
+    assert status == 1  # the two damaged files are rejected
+    err = capsys.readouterr().err
+    assert "navigation failed" not in err
+    deployments = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    assert len(deployments) >= 9
+    for d in deployments:
+        report = json.loads((d / "report.json").read_text())
+        assert "error" not in report["navigation"], (d.name, report["navigation"])
+        for name in TABLES:
+            assert table_problems(d / "navigation" / f"{name}.parquet", name) == [], (d.name, name)
+        trajectory = pd.read_parquet(d / "navigation" / "trajectory.parquet")
+        assert trajectory["time"].is_monotonic_increasing
+        assert np.isfinite(trajectory["depth_m"]).any()
+
+
+def test_default_pipeline_names_every_navigation_parameter_with_its_default():
+    import dataclasses
+
+    from gliderlog.nav.navigate import NavParams
+    from gliderlog.pipeline import load_pipeline
+
+    section = load_pipeline()["navigation"]
+    defaults = {f.name: f.default for f in dataclasses.fields(NavParams)}
+    assert section == defaults
