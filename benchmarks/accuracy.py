@@ -1,0 +1,105 @@
+"""Benchmark: navigation accuracy against the simulator's truth.
+
+    python benchmarks/accuracy.py [--days 10] [--seeds 1 2 3 4 5]
+
+For each seed a mission with the default errors (stale first fixes, outliers, surface drift,
+compass bias, speed-scale error, tides and shear) is simulated and navigated with both methods.
+Printed per estimator, pooled over the seeds: RMS, p95 and max horizontal position error of
+underwater records (m), RMS error of the per-dive depth-averaged current (cm/s) against the
+time-mean current the glider felt, and the median prediction error at surfacing (m): where
+dead reckoning with the previous dive's current put the glider, against where it surfaced.
+Raw DR predicts with no current; the glider's own figure is its logged m_dr_x/y_ini_err.
+Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pandas as pd
+
+from gliderlog.nav.geodesy import enu_m_to_geodetic, geodetic_to_enu_m, nmea_to_deg
+from gliderlog.nav.arrays import ffill
+from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.nav.records import concat_segments
+from gliderlog.simulate.mission import simulate_mission
+
+
+def horizontal_error_m(lat, lon, lat_true, lon_true) -> np.ndarray:
+    e, n = geodetic_to_enu_m(lat, lon, lat_true, lon_true)
+    return np.hypot(e, n)
+
+
+def current_error(currents: pd.DataFrame, truth: pd.DataFrame, u_col: str, v_col: str) -> np.ndarray:
+    """Vector error (m/s) per estimated dive, matched to the truth dive containing its mid-time."""
+    t_mid = currents["time_uv"].to_numpy()
+    idx = np.searchsorted(truth["t_start"].to_numpy(), t_mid, side="right") - 1
+    ok = (idx >= 0) & (t_mid <= truth["t_end"].to_numpy()[np.clip(idx, 0, None)])
+    u = currents[u_col].to_numpy(float)[ok] if u_col else np.zeros(ok.sum())
+    v = currents[v_col].to_numpy(float)[ok] if v_col else np.zeros(ok.sum())
+    du = u - truth["u_mps"].to_numpy()[idx[ok]]
+    dv = v - truth["v_mps"].to_numpy()[idx[ok]]
+    err = np.hypot(du, dv)
+    return err[np.isfinite(err)]
+
+
+def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
+    mission = simulate_mission(days, seed)
+    records = concat_segments([(s.name, s.flight.columns["m_present_time"], s.flight.columns) for s in mission.segments])
+    truth = mission.truth
+    t_true = truth["time"].astype("int64").to_numpy() / 1e9
+    pick = np.searchsorted(t_true, records.time_s)
+    lat_t, lon_t = truth["lat"].to_numpy()[pick], truth["lon"].to_numpy()[pick]
+    out = {}
+    for method in ("linear", "surface"):
+        res = navigate(records, NavParams(method=method))
+        traj = res.trajectory
+        under = (traj["phase"] == "underwater").to_numpy()
+        per_dive = pd.DataFrame(res.report["per_dive"])
+        out[method] = {
+            "pos": horizontal_error_m(traj["lat"].to_numpy(), traj["lon"].to_numpy(), lat_t, lon_t)[under],
+            "cur": current_error(res.currents, mission.truth_currents, "u_mps", "v_mps"),
+            "pred": per_dive["prediction_error_m"].to_numpy(float),
+        }
+        if method == "surface":  # raw DR and the glider's own figures do not depend on the method
+            lat_dr, lon_dr = enu_m_to_geodetic(traj["dr_east_m"].to_numpy(), traj["dr_north_m"].to_numpy(), *res.origin)
+            out["raw DR"] = {
+                "pos": horizontal_error_m(lat_dr, lon_dr, lat_t, lon_t)[under],
+                "cur": current_error(res.currents, mission.truth_currents, "", ""),
+                "pred": per_dive["closing_error_m"].to_numpy(float),
+            }
+            glat = nmea_to_deg(ffill(records.get("m_lat")))
+            glon = nmea_to_deg(ffill(records.get("m_lon")))
+            out["glider m_lat/m_lon"] = {
+                "pos": horizontal_error_m(glat, glon, lat_t, lon_t)[under],
+                "cur": current_error(res.currents, mission.truth_currents, "glider_u_mps", "glider_v_mps"),
+                "pred": per_dive["glider_ini_err_m"].to_numpy(float),
+            }
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--days", type=float, default=10)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    args = ap.parse_args()
+    pooled: dict[str, dict[str, list]] = {}
+    for seed in args.seeds:
+        for name, figs in one_seed(args.days, seed).items():
+            for k, v in figs.items():
+                pooled.setdefault(name, {}).setdefault(k, []).append(v)
+    print(f"{len(args.seeds)} seeds x {args.days:g} days, default simulated errors")
+    print(f"{'estimator':20s} {'RMS m':>8s} {'p95 m':>8s} {'max m':>8s} {'current RMS cm/s':>17s} {'prediction median m':>20s}")
+    for name in ("raw DR", "glider m_lat/m_lon", "linear", "surface"):
+        pos = np.concatenate(pooled[name]["pos"])
+        pos = pos[np.isfinite(pos)]
+        cur = np.concatenate(pooled[name]["cur"])
+        pred = np.concatenate(pooled[name]["pred"])
+        pred = pred[np.isfinite(pred)]
+        print(f"{name:20s} {np.sqrt(np.mean(pos ** 2)):8.1f} {np.percentile(pos, 95):8.1f} {pos.max():8.1f} "
+              f"{100 * np.sqrt(np.mean(cur ** 2)):17.2f} {np.median(pred):20.1f}")
+
+
+if __name__ == "__main__":
+    main()
