@@ -62,27 +62,27 @@ def _simulate(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gliderlog", description="Slocum glider logs to Parquet, tracks, currents and replay.")
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("ingest", help="decode every Slocum log (binary, DBA, CSV) into raw Parquet")
+def _log_inputs(p: argparse.ArgumentParser) -> None:
+    """The arguments every command that reads Slocum logs takes."""
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
     p.add_argument("--out", required=True, type=Path, help="output folder; one subfolder per deployment")
     p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
                    help="folder of sensor-list caches (.cac/.ccc); may repeat. Also searched: cache/ beside or above the logs")
     p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gliderlog", description="Slocum glider logs to Parquet, tracks, currents and replay.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("ingest", help="decode every Slocum log (binary, DBA, CSV) into raw Parquet")
+    _log_inputs(p)
     p.set_defaults(func=_ingest)
 
     p = sub.add_parser("process", help="ingest, then rebuild each deployment's track and currents")
-    p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
-    p.add_argument("--out", required=True, type=Path, help="output folder; one subfolder per deployment")
+    _log_inputs(p)
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
-    p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
-                   help="folder of sensor-list caches (.cac/.ccc); may repeat")
-    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_process)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
