@@ -8,6 +8,7 @@ import pytest
 from gliderlog.nav.geodesy import (
     NMEA_SENTINEL,
     enu_m_to_geodetic,
+    enu_m_to_geodetic_runs,
     geodetic_to_enu_m,
     magnetic_to_true,
     nmea_to_deg,
@@ -49,6 +50,36 @@ def test_per_point_origins_broadcast():
     # 1 km north is ~0.009 degrees of latitude
     lat, _ = enu_m_to_geodetic(0.0, 1000.0, 0.0, 0.0)
     assert lat == pytest.approx(1000.0 / 110574.0, rel=1e-4)
+
+
+@pytest.mark.parametrize("lat0", [0.0, 36.7, -45.0, 60.0, 75.0])
+@pytest.mark.parametrize("half_width_m", [1_000.0, 50_000.0])
+def test_runs_surrogate_matches_pymap3d(lat0, half_width_m):
+    # runs of points in planes of origins spread over a degree, two sets of points at once
+    rng = np.random.default_rng(7)
+    lat_o, lon_o = lat0 + rng.uniform(-0.5, 0.5, 30), -122.4 + rng.uniform(-1.0, 1.0, 30)
+    lens = rng.integers(1, 120, 30)
+    run = np.repeat(np.arange(30), lens)
+    e, n = rng.uniform(-half_width_m, half_width_m, (2, len(run), 2))
+    frame = (lat0 + 0.3, -122.0)
+    lat, lon, fe, fn = enu_m_to_geodetic_runs(e, n, np.r_[0, np.cumsum(lens)[:-1]], lat_o, lon_o, frame)
+    ref_lat, ref_lon = enu_m_to_geodetic(e, n, lat_o[run, None], lon_o[run, None])
+    de, dn = geodetic_to_enu_m(lat, lon, ref_lat, ref_lon)
+    assert np.hypot(de, dn).max() < 1e-3
+    ref_e, ref_n = geodetic_to_enu_m(ref_lat, ref_lon, *frame)
+    assert np.hypot(fe - ref_e, fn - ref_n).max() < 1e-3
+
+
+def test_runs_surrogate_edges():
+    # no frame; a NaN point stays NaN; a run wider than the surrogate's box goes to pymap3d
+    e = np.array([0.0, 10.0, np.nan, 200_000.0, 5.0])
+    n = np.array([0.0, -20.0, 1.0, 100.0, 5.0])
+    lat, lon = enu_m_to_geodetic_runs(e, n, [0, 3], [36.7, 37.0], [-122.4, -122.0])
+    assert np.isnan(lat[2]) and np.isnan(lon[2])
+    ok = [0, 1, 3, 4]
+    ref_lat, ref_lon = enu_m_to_geodetic(e[ok], n[ok], [36.7, 36.7, 37.0, 37.0], [-122.4, -122.4, -122.0, -122.0])
+    de, dn = geodetic_to_enu_m(lat[ok], lon[ok], ref_lat, ref_lon)
+    assert np.hypot(de, dn).max() < 1e-3
 
 
 def test_magnetic_to_true_axes():

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gliderlog.nav.geodesy import enu_m_to_geodetic, geodetic_to_enu_m
+from gliderlog.nav.geodesy import enu_m_to_geodetic, enu_m_to_geodetic_runs, geodetic_to_enu_m
 
 __all__ = ["Anchors", "LineFit", "Spread", "robust_line_fit", "linear_anchors", "surface_anchors", "spread",
            "span_discrepancies",
@@ -233,7 +233,8 @@ class Spread:
     """Positions of every record from anchors + DR. Per record: lat, lon, dr_lat, dr_lon
     (uncorrected DR restarted at the previous anchor), source (index into SOURCE_NAMES), span (index
     of the previous anchor, -1 before the first). Per span k (anchor k -> k+1): df_e_m, df_n_m
-    (discrepancy, in the plane of anchor k), duration_s, sigma_m (both ends, root-sum-square)."""
+    (discrepancy, in the plane of anchor k), duration_s, sigma_m (both ends, root-sum-square).
+    With a frame, east_m/north_m and dr_east_m/dr_north_m: lat/lon and dr_lat/dr_lon in its plane."""
 
     lat: np.ndarray
     lon: np.ndarray
@@ -245,6 +246,10 @@ class Spread:
     df_n_m: np.ndarray
     duration_s: np.ndarray
     sigma_m: np.ndarray
+    east_m: np.ndarray | None = None
+    north_m: np.ndarray | None = None
+    dr_east_m: np.ndarray | None = None
+    dr_north_m: np.ndarray | None = None
 
 
 def span_discrepancies(time_s, cum_e_m, cum_n_m, anchors: Anchors):
@@ -262,23 +267,26 @@ def span_discrepancies(time_s, cum_e_m, cum_n_m, anchors: Anchors):
 
 
 def spread(time_s, cum_e_m, cum_n_m, underwater, anchors: Anchors, *, cum_under_s=None,
-           tail_current_mps: tuple[float, float] = (0.0, 0.0)) -> Spread:
+           tail_current_mps: tuple[float, float] = (0.0, 0.0), frame_deg: tuple[float, float] | None = None,
+           discrepancies=None) -> Spread:
     """Positions of every record (see module doc and `Spread`). Records after the last anchor are
     dead-reckoned from it with `tail_current_mps` (east, north) acting over underwater time
     (`cum_under_s`, the cumulative underwater time); records before the first anchor are
-    dead-reckoned back from it."""
+    dead-reckoned back from it. frame_deg: (lat, lon) of a frame to give positions in too.
+    discrepancies: `span_discrepancies` of these anchors, when already computed."""
     t = np.asarray(time_s, "float64")
     nrec = len(t)
     A = anchors.index
     m = len(A)
     nan = np.full(nrec, np.nan)
     if m == 0:
+        frame = (nan.copy(), nan.copy(), nan.copy(), nan.copy()) if frame_deg is not None else (None,) * 4
         return Spread(nan, nan.copy(), nan.copy(), nan.copy(), np.full(nrec, DEAD_RECKONED), np.full(nrec, -1),
-                      np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+                      np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), *frame)
     i = np.arange(nrec)
     ka = np.searchsorted(A, i, side="right") - 1
     is_anchor = (ka >= 0) & (A[np.maximum(ka, 0)] == i)
-    df_e, df_n, dur, sig = span_discrepancies(t, cum_e_m, cum_n_m, anchors)
+    df_e, df_n, dur, sig = discrepancies if discrepancies is not None else span_discrepancies(t, cum_e_m, cum_n_m, anchors)
     k = np.where(ka >= 0, ka, 0)  # origin anchor of each record (the first one for the leading part)
     de = cum_e_m - cum_e_m[A[k]]
     dn = cum_n_m - cum_n_m[A[k]]
@@ -296,9 +304,11 @@ def spread(time_s, cum_e_m, cum_n_m, underwater, anchors: Anchors, *, cum_under_
         tu = cum_under_s - cum_under_s[A[m - 1]]
         ce[trailing] += tail_current_mps[0] * tu[trailing]
         cn[trailing] += tail_current_mps[1] * tu[trailing]
-    olat, olon = anchors.lat[k], anchors.lon[k]
-    lat, lon = enu_m_to_geodetic(ce, cn, olat, olon)
-    dlat, dlon = enu_m_to_geodetic(de, dn, olat, olon)
+    # records are in runs by origin anchor (those before the first one in its plane too); the
+    # corrected and the DR positions are converted together
+    geo = enu_m_to_geodetic_runs(np.column_stack([ce, de]), np.column_stack([cn, dn]), np.r_[0, A[1:]],
+                                 anchors.lat, anchors.lon, frame_deg)
+    (lat, dlat), (lon, dlon) = geo[0].T, geo[1].T
     lat[is_anchor], lon[is_anchor] = anchors.lat[ka[is_anchor]], anchors.lon[ka[is_anchor]]
     dlat[is_anchor], dlon[is_anchor] = lat[is_anchor], lon[is_anchor]
     under = np.asarray(underwater, bool)
@@ -307,4 +317,5 @@ def spread(time_s, cum_e_m, cum_n_m, underwater, anchors: Anchors, *, cum_under_
     source[is_anchor & under] = CORRECTED
     source[between & under] = CORRECTED
     source[between & ~under] = INTERPOLATED
-    return Spread(lat, lon, dlat, dlon, source, ka, df_e, df_n, dur, sig)
+    frame = (geo[2][:, 0], geo[3][:, 0], geo[2][:, 1], geo[3][:, 1]) if frame_deg is not None else (None,) * 4
+    return Spread(lat, lon, dlat, dlon, source, ka, df_e, df_n, dur, sig, *frame)

@@ -4,12 +4,17 @@ Degrees in and out, radians only inside. Every local frame is the tangent plane 
 WGS-84 ellipsoid surface (height 0); `origin_lat_deg/origin_lon_deg` may be arrays (one origin per
 point) so that each dive can be dead-reckoned in the plane of its own starting fix and still be
 converted in one vectorised call (DESIGN: a single plane is 4 m off at 100 km).
+
+pymap3d is the implementation of record. `enu_m_to_geodetic_runs` is its fast form for many
+points in few planes (every record of a deployment): it evaluates pymap3d on a small grid only
+and a polynomial fitted to it per point, checked against pymap3d to `tol_m`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pymap3d as pm
+from numpy.polynomial.chebyshev import chebvander
 
 __all__ = [
     "NMEA_SENTINEL",
@@ -17,6 +22,7 @@ __all__ = [
     "position_reject_reason",
     "geodetic_to_enu_m",
     "enu_m_to_geodetic",
+    "enu_m_to_geodetic_runs",
     "magnetic_to_true",
 ]
 
@@ -80,6 +86,136 @@ def enu_m_to_geodetic(east_m, north_m, origin_lat_deg, origin_lon_deg):
         up = up - h
         lat, lon, h = pm.enu2geodetic(east_m, north_m, up, lat0, lon0, 0.0)
     return np.asarray(lat, "float64"), np.asarray(lon, "float64")
+
+
+# the surrogate: boxes beyond this half-width go to pymap3d directly; polynomial degrees tried
+_SURROGATE_MAX_HALF_WIDTH_M = 64e3
+_SURROGATE_DEGREES = range(2, 7)
+_SMALL_RUN = 32  # runs shorter than this are evaluated together (a loop per run costs more)
+
+
+def _monomials(e, n, degree):
+    """e^i n^j for i + j <= degree, ordered by total degree; leading axis the term."""
+    pe, pn = [np.ones_like(e), e], [np.ones_like(n), n]
+    for _ in range(degree - 1):
+        pe.append(pe[-1] * e)
+        pn.append(pn[-1] * n)
+    return np.stack([pe[d - j] * pn[j] for d in range(degree + 1) for j in range(d + 1)])
+
+
+def _plane_truth(e, n, lat0):
+    """pymap3d's (lat - lat0 deg, lon - lon0 deg, up m) of the surface point under (e, n) in the
+    plane of (lat0, 0); e, n broadcast against lat0. Longitude of the origin does not matter
+    (the ellipsoid is symmetric about its axis), so every plane at one latitude is the same."""
+    lat, lon = enu_m_to_geodetic(e, n, lat0, 0.0)
+    up = pm.geodetic2enu(lat, lon, 0.0, lat0, 0.0, 0.0)[2]
+    return np.stack([lat - lat0, lon, np.asarray(up, "float64")])
+
+
+def _plane_surrogate(lat_lo, lat_hi, half_width_m, tol_m):
+    """Polynomial (lat - lat0, lon - lon0, up) of (e, n) in the plane of latitude lat0, for any
+    lat0 in [lat_lo, lat_hi] and |e|, |n| <= half_width_m: a least-squares fit on a Chebyshev grid
+    per latitude node, interpolated in lat0 through the nodes. Returns (degree, coefficients(lat0) ->
+    (len(lat0), terms, 3)), or None when no degree meets tol_m at the check points."""
+    mid, half = 0.5 * (lat_lo + lat_hi), 0.5 * (lat_hi - lat_lo)
+    n_lat = 1 if half < 1e-9 else min(4 + int(np.ceil(half / 0.1)), 32)  # nodes 0.2 deg apart or closer
+    x_nodes = np.cos(np.pi * (np.arange(n_lat) + 0.5) / n_lat)
+    lat_nodes = mid + half * x_nodes
+    rng = np.random.default_rng(0)  # check points: anywhere in the box, at latitudes between nodes
+    ce, cn = rng.uniform(-half_width_m, half_width_m, (2, 64))
+    cx = rng.uniform(-1.0, 1.0, 64) if n_lat > 1 else np.zeros(64)
+    check = _plane_truth(ce, cn, mid + half * cx)
+    scale = np.array([np.pi / 180 * 6.4e6, np.pi / 180 * 6.4e6, 1.0])[:, None]  # deg -> m, generously
+    for degree in _SURROGATE_DEGREES:
+        k = degree + 3
+        g = half_width_m * np.cos(np.pi * (np.arange(k) + 0.5) / k)
+        ge, gn = (a.ravel() for a in np.meshgrid(g, g))
+        y = _plane_truth(ge[None, :], gn[None, :], lat_nodes[:, None])  # (3, nodes, grid)
+        a = _monomials(ge / half_width_m, gn / half_width_m, degree).T
+        coef = np.linalg.lstsq(a, y.transpose(2, 0, 1).reshape(len(ge), -1), rcond=None)[0]
+        powers = np.array([d for d in range(degree + 1) for _ in range(d + 1)])
+        coef = coef.reshape(-1, 3, n_lat) / half_width_m ** powers[:, None, None]  # metres, not box units
+        interp = np.linalg.solve(chebvander(x_nodes, n_lat - 1), coef.reshape(-1, n_lat).T)
+
+        def coefficients(lat0, interp=interp, shape=coef.shape[:2]):
+            x = (np.asarray(lat0, "float64") - mid) / half if half >= 1e-9 else np.zeros(np.shape(lat0))
+            return (chebvander(x, n_lat - 1) @ interp).reshape(len(x), *shape)
+
+        c = coefficients(mid + half * cx)
+        got = np.einsum("ptk,tp->kp", c, _monomials(ce, cn, degree))
+        if np.max(np.abs(got - check) * scale) <= tol_m:
+            return degree, coefficients
+    return None
+
+
+def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lon_deg, frame_deg=None, *,
+                           tol_m: float = 1e-4):
+    """`enu_m_to_geodetic` for points that come in runs sharing one plane: points
+    run_start[j]:run_start[j + 1] (the last run to the end) are in the plane of origin j.
+    east_m, north_m: shape (n,) or (n, k) (k sets of points in the same planes). Returns lat_deg,
+    lon_deg and, with frame_deg = (lat, lon), east_m, north_m of the result in that frame's plane
+    (as `geodetic_to_enu_m` would give). Agrees with pymap3d to `tol_m` (metres; checked).
+
+    Per run: a polynomial in (e, n) over the box of the largest run (one `_plane_surrogate` for
+    every latitude of the origins), lat/lon to it, and the frame's east/north by the rigid
+    rotation between the two planes (exact; the run's plane point is lowered to the surface by
+    the surrogate's `up`). Runs wider than 64 km go to pymap3d."""
+    e, n = np.asarray(east_m, "float64"), np.asarray(north_m, "float64")
+    lat0, lon0 = np.asarray(origin_lat_deg, "float64"), np.asarray(origin_lon_deg, "float64")
+    starts = np.asarray(run_start, np.int64)
+    nrec, nrun = len(e), len(starts)
+    out = np.full((4,) + e.shape, np.nan)
+    if nrec == 0 or nrun == 0:
+        return tuple(out[:2]) + (tuple(out[2:]) if frame_deg is not None else ())
+    lens = np.diff(starts, append=nrec)
+    run = np.repeat(np.arange(nrun), lens)
+    finite = np.isfinite(e) & np.isfinite(n)
+    mag = np.where(finite, np.maximum(np.abs(e), np.abs(n)), 0.0)
+    width = np.maximum.reduceat(mag.reshape(nrec, -1).max(axis=1), starts) if nrec else np.zeros(0)
+    width[lens == 0] = 0.0
+    wide = width > _SURROGATE_MAX_HALF_WIDTH_M
+    half_width = max(float(width[~wide].max(initial=0.0)), 1.0)
+    ok_lat = np.isfinite(lat0) & ~wide
+    sur = _plane_surrogate(float(lat0[ok_lat].min()), float(lat0[ok_lat].max()), half_width, tol_m) \
+        if ok_lat.any() else None
+    if sur is None:
+        wide[:] = True
+    else:
+        degree, coefficients = sur
+        c = coefficients(np.where(ok_lat, lat0, lat0[ok_lat][0]))  # (runs, terms, 3)
+        cc = np.zeros((nrun, c.shape[1], 4))
+        cc[:, :, :2] = c[:, :, :2]
+        cc[:, 0, 0] += lat0
+        cc[:, 0, 1] += lon0
+        if frame_deg is not None:
+            # the frame's east/north of a point (e, n, up) of plane j: t_j + R (e, n, up), with t_j
+            # the frame's east/north of origin j and R the rotation between the two planes
+            t_e, t_n, _ = pm.geodetic2enu(lat0, lon0, 0.0, frame_deg[0], frame_deg[1], 0.0)
+            unit = [pm.uvw2enu(*pm.enu2uvw(*v, lat0, lon0), frame_deg[0], frame_deg[1])
+                    for v in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))]
+            for col, t in ((2, t_e), (3, t_n)):
+                r = [np.asarray(u[col - 2], "float64") for u in unit]
+                cc[:, :, col] = r[2][:, None] * c[:, :, 2]
+                cc[:, 0, col] += t
+                cc[:, 1, col] += r[0]
+                cc[:, 2, col] += r[1]
+        big = np.flatnonzero((lens >= _SMALL_RUN) & ~wide)
+        for j in big:
+            a, b = starts[j], starts[j] + lens[j]
+            m = _monomials(e[a:b], n[a:b], degree)
+            out[:, a:b] = (cc[j].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
+        small = np.flatnonzero(((lens < _SMALL_RUN) & ~wide)[run])
+        if len(small):
+            m = _monomials(e[small], n[small], degree)
+            out[:, small] = np.einsum("rtj,tr...->jr...", cc[run[small]], m)
+    far = np.flatnonzero(wide[run])
+    if len(far):
+        la, lo = (np.broadcast_to(x[run[far]].reshape((-1,) + (1,) * (e.ndim - 1)), e[far].shape) for x in (lat0, lon0))
+        out[0, far], out[1, far] = enu_m_to_geodetic(e[far], n[far], la, lo)
+        if frame_deg is not None:
+            out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
+    out[:, ~finite] = np.nan
+    return tuple(out[:2]) + (tuple(out[2:]) if frame_deg is not None else ())
 
 
 def magnetic_to_true(x_mps, y_mps, mag_var_rad):

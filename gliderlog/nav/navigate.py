@@ -30,7 +30,6 @@ from gliderlog.nav.deadreckon import (
 )
 from gliderlog.nav.dives import Phases, detect_phases, fix_nav_record, fix_surfacing
 from gliderlog.nav.fixes import extract_fixes
-from gliderlog.nav.geodesy import geodetic_to_enu_m
 from gliderlog.nav.records import FlightRecords
 
 __all__ = ["NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
@@ -194,16 +193,16 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
                                           min_fit_fixes=params.min_fit_fixes)
     dives = phases.dives
     # the tail (after the last anchor) is dead-reckoned with the last dive's rate (the glider's practice)
-    df_e, df_n, dur, _ = correct.span_discrepancies(t, cum_e, cum_n, anchors)
+    disc = correct.span_discrepancies(t, cum_e, cum_n, anchors)
+    df_e, df_n, dur, _ = disc
     k0 = np.searchsorted(anchors.index, dives.i_start.to_numpy(), side="right") - 1
     k0 = k0[(k0 >= 0) & (k0 < len(df_e))]
     tail = (float(df_e[k0[-1]] / dur[k0[-1]]), float(df_n[k0[-1]] / dur[k0[-1]])) if len(k0) else (0.0, 0.0)
-    sp = correct.spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=tail)
-
-    # deployment frame
+    # positions in the deployment frame come with them
+    sp = correct.spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=tail, frame_deg=origin,
+                        discrepancies=disc)
     if origin is not None:
-        east, north = geodetic_to_enu_m(sp.lat, sp.lon, *origin)
-        dr_e, dr_n = geodetic_to_enu_m(sp.dr_lat, sp.dr_lon, *origin)
+        east, north, dr_e, dr_n = sp.east_m, sp.north_m, sp.dr_east_m, sp.dr_north_m
     else:
         east = north = dr_e = dr_n = np.full(n, np.nan)
     step = np.hypot(np.diff(east, prepend=east[:1]), np.diff(north, prepend=north[:1])) if n else np.zeros(0)
