@@ -26,10 +26,13 @@ CURRENT_COLUMNS = ["dive", "t_start", "t_end", "time_uv", "lat_uv", "lon_uv", "u
 
 
 def to_datetime(time_s) -> pd.DatetimeIndex:
+    """Seconds since 1970 -> datetime64[ns, UTC] (NaN -> NaT), through int64 nanoseconds (pandas
+    would take the slow object path for floats or ints)."""
     t = np.asarray(time_s, "float64")
-    ns = np.where(np.isfinite(t), np.round(np.nan_to_num(t) * 1e9), 0).astype("int64")
-    out = pd.to_datetime(ns, utc=True)
-    return out.where(np.isfinite(t), pd.NaT) if not np.isfinite(t).all() else out
+    ok = np.isfinite(t)
+    ns = np.round(np.where(ok, t, 0.0) * 1e9).astype("int64")
+    ns[~ok] = np.iinfo(np.int64).min  # NaT
+    return pd.DatetimeIndex(ns.view("datetime64[ns]"), tz="UTC")
 
 
 def glider_currents(dives: pd.DataFrame, surfacings: pd.DataFrame, water_vx, water_vy, mag_var_rad,

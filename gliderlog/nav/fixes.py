@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill
+from gliderlog.nav.currents import to_datetime
 from gliderlog.nav.geodesy import geodetic_to_enu_m, nmea_to_deg, position_reject_reason
 
 __all__ = ["FIX_COLUMNS", "extract_fixes", "speed_outliers"]
@@ -140,7 +141,7 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
     elif origin is not None:
         project(origin)
     accuracy = np.where(np.isfinite(acc_in), acc_in, hd * uere_m)
-    time = pd.to_datetime(np.round(time_s[rec] * 1e9).astype("int64"), utc=True)
+    time = to_datetime(time_s[rec])
     df = pd.DataFrame({
         "time": time, "lat": lat, "lon": lon, "north_m": north, "east_m": east,
         "status": st, "hdop": hd, "accuracy_m": accuracy, "surfacing": surf,

@@ -148,6 +148,15 @@ def _plane_surrogate(lat_lo, lat_hi, half_width_m, tol_m):
     return None
 
 
+def _rigid_to_frame(lat_deg, lon_deg, frame_deg):
+    """Per plane (origin lat/lon): the frame's (east, north) of its origin, shape (2, n), and of its
+    east, north and up unit vectors, shape (2, 3, n): the rotation between the two planes."""
+    t = np.asarray(pm.geodetic2enu(lat_deg, lon_deg, 0.0, frame_deg[0], frame_deg[1], 0.0)[:2], "float64")
+    unit = [pm.uvw2enu(*pm.enu2uvw(*v, lat_deg, lon_deg), frame_deg[0], frame_deg[1])[:2]
+            for v in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))]
+    return t, np.asarray(unit, "float64").transpose(1, 0, 2)
+
+
 def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lon_deg, frame_deg=None, *,
                            tol_m: float = 1e-4):
     """`enu_m_to_geodetic` for points that come in runs sharing one plane: points
@@ -159,7 +168,8 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     Per run: a polynomial in (e, n) over the box of the largest run (one `_plane_surrogate` for
     every latitude of the origins), lat/lon to it, and the frame's east/north by the rigid
     rotation between the two planes (exact; the run's plane point is lowered to the surface by
-    the surrogate's `up`). Runs wider than 64 km go to pymap3d."""
+    the surrogate's `up`). Runs wider than 64 km go to pymap3d; runs whose points all sit at their
+    origin (anchors) copy it."""
     e, n = np.asarray(east_m, "float64"), np.asarray(north_m, "float64")
     lat0, lon0 = np.asarray(origin_lat_deg, "float64"), np.asarray(origin_lon_deg, "float64")
     starts = np.asarray(run_start, np.int64)
@@ -170,47 +180,52 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     lens = np.diff(starts, append=nrec)
     run = np.repeat(np.arange(nrun), lens)
     finite = np.isfinite(e) & np.isfinite(n)
-    mag = np.where(finite, np.maximum(np.abs(e), np.abs(n)), 0.0)
-    width = np.maximum.reduceat(mag.reshape(nrec, -1).max(axis=1), starts) if nrec else np.zeros(0)
+    mag = np.where(finite, np.maximum(np.abs(e), np.abs(n)), 0.0).reshape(nrec, -1).max(axis=1)
+    width = np.maximum.reduceat(mag, np.minimum(starts, nrec - 1))
     width[lens == 0] = 0.0
+    at_origin = width == 0.0
     wide = width > _SURROGATE_MAX_HALF_WIDTH_M
-    half_width = max(float(width[~wide].max(initial=0.0)), 1.0)
-    ok_lat = np.isfinite(lat0) & ~wide
-    sur = _plane_surrogate(float(lat0[ok_lat].min()), float(lat0[ok_lat].max()), half_width, tol_m) \
-        if ok_lat.any() else None
+    poly = np.flatnonzero(~at_origin & ~wide & np.isfinite(lat0))
+    sur = _plane_surrogate(float(lat0[poly].min()), float(lat0[poly].max()), float(width[poly].max()), tol_m) \
+        if len(poly) else None
     if sur is None:
-        wide[:] = True
+        wide[poly] = True
+        poly = poly[:0]
     else:
         degree, coefficients = sur
-        c = coefficients(np.where(ok_lat, lat0, lat0[ok_lat][0]))  # (runs, terms, 3)
-        cc = np.zeros((nrun, c.shape[1], 4))
+        c = coefficients(lat0[poly])  # (runs, terms, lat/lon/up)
+        cc = np.zeros(c.shape[:2] + (4,))
         cc[:, :, :2] = c[:, :, :2]
-        cc[:, 0, 0] += lat0
-        cc[:, 0, 1] += lon0
+        cc[:, 0, 0] += lat0[poly]
+        cc[:, 0, 1] += lon0[poly]
         if frame_deg is not None:
-            # the frame's east/north of a point (e, n, up) of plane j: t_j + R (e, n, up), with t_j
-            # the frame's east/north of origin j and R the rotation between the two planes
-            t_e, t_n, _ = pm.geodetic2enu(lat0, lon0, 0.0, frame_deg[0], frame_deg[1], 0.0)
-            unit = [pm.uvw2enu(*pm.enu2uvw(*v, lat0, lon0), frame_deg[0], frame_deg[1])
-                    for v in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))]
-            for col, t in ((2, t_e), (3, t_n)):
-                r = [np.asarray(u[col - 2], "float64") for u in unit]
-                cc[:, :, col] = r[2][:, None] * c[:, :, 2]
-                cc[:, 0, col] += t
-                cc[:, 1, col] += r[0]
-                cc[:, 2, col] += r[1]
-        big = np.flatnonzero((lens >= _SMALL_RUN) & ~wide)
-        for j in big:
+            # the frame's east/north of the point (e, n, up) of plane j: t_j + R_j (e, n, up)
+            t, r = _rigid_to_frame(lat0[poly], lon0[poly], frame_deg)
+            cc[:, :, 2:] = c[:, :, 2:3] * r[:, 2].T[:, None, :]
+            cc[:, 0, 2:] += t.T
+            cc[:, 1, 2:] += r[:, 0].T
+            cc[:, 2, 2:] += r[:, 1].T
+        row = np.full(nrun, -1)
+        row[poly] = np.arange(len(poly))
+        for j in poly[lens[poly] >= _SMALL_RUN]:  # long runs one by one, as a matrix product
             a, b = starts[j], starts[j] + lens[j]
             m = _monomials(e[a:b], n[a:b], degree)
-            out[:, a:b] = (cc[j].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
-        small = np.flatnonzero(((lens < _SMALL_RUN) & ~wide)[run])
-        if len(small):
-            m = _monomials(e[small], n[small], degree)
-            out[:, small] = np.einsum("rtj,tr...->jr...", cc[run[small]], m)
+            out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
+        short = np.flatnonzero((row >= 0)[run] & (lens < _SMALL_RUN)[run])
+        if len(short):
+            out[:, short] = np.einsum("rtj,tr...->jr...", cc[row[run[short]]], _monomials(e[short], n[short], degree))
+    rec_shape = (-1,) + (1,) * (e.ndim - 1)
+    still = np.flatnonzero(at_origin)
+    if len(still):
+        i = np.flatnonzero(at_origin[run])
+        out[0, i], out[1, i] = (x[run[i]].reshape(rec_shape) for x in (lat0, lon0))
+        if frame_deg is not None:
+            fe, fn = geodetic_to_enu_m(lat0[still], lon0[still], *frame_deg)
+            k = np.searchsorted(still, run[i])
+            out[2, i], out[3, i] = fe[k].reshape(rec_shape), fn[k].reshape(rec_shape)
     far = np.flatnonzero(wide[run])
     if len(far):
-        la, lo = (np.broadcast_to(x[run[far]].reshape((-1,) + (1,) * (e.ndim - 1)), e[far].shape) for x in (lat0, lon0))
+        la, lo = (np.broadcast_to(x[run[far]].reshape(rec_shape), e[far].shape) for x in (lat0, lon0))
         out[0, far], out[1, far] = enu_m_to_geodetic(e[far], n[far], la, lo)
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)

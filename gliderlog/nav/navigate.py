@@ -15,6 +15,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from gliderlog.nav import correct
 from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill
@@ -111,6 +113,16 @@ def _num(x) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
+def _surfacing_bounds(dives, surfacings, which):
+    """Per dive: (has, i_start, i_end) of its surfacing `which` ("surfacing_before"/"_after")."""
+    sid = dives[which].to_numpy()
+    has = sid >= 0
+    if len(surfacings) == 0:
+        return has, np.zeros(len(sid), np.int64), np.zeros(len(sid), np.int64)
+    j = np.maximum(sid, 0)
+    return has, surfacings.i_start.to_numpy()[j], surfacings.i_end.to_numpy()[j]
+
+
 def _last_in_surfacing(dives, surfacings, col):
     """Per dive: the last finite, non-zero value of `col` in the surfacing after it (else NaN)."""
     out = np.full(len(dives), np.nan)
@@ -120,13 +132,24 @@ def _last_in_surfacing(dives, surfacings, col):
     upd = np.isfinite(c) & (c != 0)
     last = np.where(upd, np.arange(len(c)), -1)
     np.maximum.accumulate(last, out=last)
-    for d, s in enumerate(dives.surfacing_after.to_numpy()):
-        if s >= 0:
-            a, b = surfacings.i_start.iat[s], surfacings.i_end.iat[s]
-            j = last[b]
-            if j >= a:
-                out[d] = c[j]
+    has, a, b = _surfacing_bounds(dives, surfacings, "surfacing_after")
+    j = np.where(has, last[b], -1)
+    ok = has & (j >= a)
+    out[ok] = c[j[ok]]
     return out
+
+
+_STR = pd.Series(["-"]).dtype  # what this pandas makes of a column of str
+
+
+def _labels(labels, codes):
+    """The column labels[codes], of the dtype pandas gives str columns. With Arrow-backed strings
+    it is taken in Arrow: pandas would convert one Python object per record."""
+    labels = [str(x) for x in labels]
+    codes = np.asarray(codes).astype(np.int32)
+    if isinstance(_STR, pd.StringDtype) and _STR.storage == "pyarrow":
+        return pd.array(pc.take(pa.array(labels, pa.large_string()), pa.array(codes)), dtype=_STR)
+    return np.asarray(labels, dtype=object)[codes]
 
 
 def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResult:
@@ -230,13 +253,14 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
             blind_rec = np.isin(phases.dive, np.flatnonzero(blind)) & (sp.source == correct.CORRECTED)
             sp.source[blind_rec] = correct.INTERPOLATED
 
-    seg_names = np.asarray(records.segment_names, dtype=object)
     trajectory = pd.DataFrame({
         "time": to_datetime(t),
-        "segment": seg_names[records.segment] if len(seg_names) else np.full(n, None, object),
-        "dive": phases.dive, "phase": phases.phase, "lat": sp.lat, "lon": sp.lon, "north_m": north, "east_m": east,
+        "segment": _labels(records.segment_names, records.segment) if records.segment_names
+        else np.full(n, None, object),
+        "dive": phases.dive, "phase": _labels(["surface", "underwater"], phases.underwater),
+        "lat": sp.lat, "lon": sp.lon, "north_m": north, "east_m": east,
         "depth_m": ffill(g("m_depth")), "dr_north_m": dr_n, "dr_east_m": dr_e,
-        "source": correct.SOURCE_NAMES[sp.source],
+        "source": _labels(correct.SOURCE_NAMES, sp.source),
     })
 
     report = _report(params, source, t, phases, fixes, anchors, sp, currents, cum_u, through_water, along, total,
@@ -254,12 +278,11 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
     k0 = sp.span[dives.i_start.to_numpy()] if nd else np.zeros(0, np.int64)
     A = anchors.index
     mission_start = np.zeros(nd, bool)
-    if xs is not None:
+    if xs is not None and nd:
         st = ffill(np.where(np.isin(xs, NOT_UPDATED_INTS), np.nan, xs))
-        for d, s in enumerate(dives.surfacing_before.to_numpy()):
-            if s >= 0:
-                a, b = phases.surfacings.i_start.iat[s], phases.surfacings.i_end.iat[s]
-                mission_start[d] = bool((st[a:b + 1] == 0).any())
+        zeros = np.concatenate([[0], np.cumsum(st == 0)])  # state-0 records before each index
+        has, a, b = _surfacing_bounds(dives, phases.surfacings, "surfacing_before")
+        mission_start = has & (zeros[b + 1] > zeros[a])
     # previous dive's estimate; for the first dive and after a mission start (the glider resets),
     # the current the glider itself carried into the dive, else 0
     pu = np.r_[np.nan, u[:-1]] if nd else np.zeros(0)
@@ -284,16 +307,16 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
         cnt = Counter(k0[ok].tolist())
         shared[ok] = [cnt[k] > 1 for k in k0[ok]]
     rejected = Counter(str(r) for r in fixes.reject_reason if r)
-    per_dive = []
-    for d in range(nd):
-        per_dive.append({
-            "dive": int(d), "t_start": str(currents.t_start.iat[d]), "t_end": str(currents.t_end.iat[d]),
-            "underwater_s": float(t[dives.i_end.iat[d]] - t[max(dives.i_start.iat[d] - 1, 0)]),
-            "closing_error_m": _num(currents.closing_error_m.iat[d]),
-            "prediction_error_m": _num(pred[d]),
-            "glider_ini_err_m": _num(glider_ini[d]),
-            "shares_span": bool(shared[d]),
-        })
+    # columns as numpy/lists first: per-dive pandas access costs more than the rest of the report
+    i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
+    underwater = (t[i1] - t[np.maximum(i0 - 1, 0)]).tolist() if nd else []
+    closing = currents.closing_error_m.to_numpy()
+    t_start, t_end = [str(x) for x in currents.t_start], [str(x) for x in currents.t_end]
+    per_dive = [{
+        "dive": d, "t_start": t_start[d], "t_end": t_end[d], "underwater_s": underwater[d],
+        "closing_error_m": _num(closing[d]), "prediction_error_m": _num(pred[d]),
+        "glider_ini_err_m": _num(glider_ini[d]), "shares_span": bool(shared[d]),
+    } for d in range(nd)]
     info = anchors.info or {}
     return {
         "method": params.method,
