@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gliderlog.nav.geodesy import enu_m_to_geodetic, enu_m_to_geodetic_runs, geodetic_to_enu_m
+from gliderlog.nav.geodesy import enu_m_to_geodetic_runs, geodetic_to_enu_m
 
-__all__ = ["Anchors", "LineFit", "Spread", "robust_line_fit", "linear_anchors", "surface_anchors", "spread",
+__all__ = ["Anchors", "LineFit", "Spread", "robust_line_fit", "robust_line_fits", "linear_anchors", "surface_anchors", "spread",
            "span_discrepancies",
            "SOURCE_NAMES"]
 
@@ -74,19 +74,95 @@ class LineFit:
         return np.sqrt(2.0) * self.sigma_m * np.sqrt(1.0 / n + lever)
 
 
-def _theil_sen(t, y):
-    i, j = np.triu_indices(len(t), 1)
-    dt = t[j] - t[i]
-    ok = dt > 0
-    slope = float(np.median((y[j] - y[i])[ok] / dt[ok])) if ok.any() else 0.0
-    return float(np.median(y - slope * t)), slope
+def _masked_ols(t, y, w):
+    """Per row of (rows, points) arrays: least-squares (intercept, slope) over the points where w."""
+    cnt = np.maximum(w.sum(-1), 1)
+    tm = np.where(w, t, 0.0).sum(-1) / cnt
+    ym = np.where(w, y, 0.0).sum(-1) / cnt
+    dt = np.where(w, t - tm[..., None], 0.0)
+    sxx = (dt * dt).sum(-1)
+    sxy = (dt * np.where(w, y - ym[..., None], 0.0)).sum(-1)
+    slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), 0.0)
+    return ym - slope * tm, slope
 
 
-def _ols(t, y):
-    tm = t.mean()
-    sxx = float(np.sum((t - tm) ** 2))
-    slope = float(np.sum((t - tm) * (y - y.mean())) / sxx) if sxx > 0 else 0.0
-    return float(y.mean() - slope * tm), slope
+def _nanmedian_rows(x):
+    """Median of each row's finite values (NaN for a row without any), without the warning."""
+    if x.shape[-1] == 0:
+        return np.full(x.shape[:-1], np.nan)
+    x = np.sort(x, axis=-1)  # NaN sorts last
+    k = np.isfinite(x).sum(-1)
+    lo = np.take_along_axis(x, np.maximum((k - 1) // 2, 0)[..., None], -1)[..., 0]
+    hi = np.take_along_axis(x, np.maximum(k // 2, 0)[..., None], -1)[..., 0]
+    return np.where(k > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _fit_padded(tt, y, valid, sig_floor, reject_min_m, reject_k, max_iter):
+    """robust_line_fit on rows of padded (rows, points) arrays: tt times from each row's first,
+    y (2, rows, points) east/north, valid the real points. Returns (coef (2, 2, rows): intercept
+    and slope per axis, inliers, n_used, sigma_m, mean of tt over inliers, sxx)."""
+    m = valid.sum(-1)
+    i, j = np.triu_indices(tt.shape[-1], 1)
+    dt = tt[:, j] - tt[:, i]
+    ok = valid[:, i] & valid[:, j] & (dt > 0)
+    # Theil-Sen start: median pairwise slope, then the median intercept
+    slope = _nanmedian_rows(np.where(ok, (y[:, :, j] - y[:, :, i]) / np.where(ok, dt, 1.0), np.nan))
+    slope = np.where(ok.any(-1), slope, 0.0)
+    icpt = _nanmedian_rows(np.where(valid, y - slope[..., None] * tt, np.nan))
+    two = m == 2  # two fixes: the line through both
+    o_i, o_s = _masked_ols(tt, y, valid)
+    icpt, slope = np.where(two, o_i, icpt), np.where(two, o_s, slope)
+    inl = valid.copy()
+    active = m >= 3
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        r = np.hypot(*(y - (icpt[..., None] + slope[..., None] * tt)))
+        thr = np.maximum(reject_min_m, reject_k * 1.4826 * _nanmedian_rows(np.where(valid, r, np.nan)))
+        new = valid & (r <= thr[:, None])
+        go = active & (new.sum(-1) >= 2)
+        o_i, o_s = _masked_ols(tt, y, new)
+        icpt, slope = np.where(go, o_i, icpt), np.where(go, o_s, slope)
+        same = (new == inl).all(-1)
+        inl[go] = new[go]
+        active = go & ~same
+    k = inl.sum(-1)
+    res = np.where(inl, y - (icpt[..., None] + slope[..., None] * tt), 0.0)
+    sig = np.where(k > 2, np.sqrt((res**2).sum((0, -1)) / np.maximum(2 * k - 4, 1)), sig_floor)
+    tm = np.where(inl, tt, 0.0).sum(-1) / np.maximum(k, 1)
+    sxx = (np.where(inl, tt - tm[:, None], 0.0) ** 2).sum(-1)
+    return np.stack([icpt, slope]), inl, k, np.maximum(sig, sig_floor), tm, sxx
+
+
+def robust_line_fits(time_s, east_m, north_m, group_start, *, accuracy_m=None, reject_min_m: float = 15.0,
+                     reject_k: float = 4.0, max_iter: int = 10) -> list[LineFit]:
+    """`robust_line_fit` of many groups at once: group g is points group_start[g]:group_start[g + 1]
+    (the last to the end), each in time order. Groups are padded to a common length, by powers of
+    two (a Python loop per group costs more than the fits; one padding for all would cost memory).
+    One-fix groups get a zero drift."""
+    t, e, n = (np.asarray(x, "float64") for x in (time_s, east_m, north_m))
+    acc = np.full(len(t), np.nan) if accuracy_m is None else np.asarray(accuracy_m, "float64")
+    start = np.asarray(group_start, np.int64)
+    size = np.diff(start, append=len(t))
+    fits: list[LineFit | None] = [None] * len(start)
+    bucket = np.ceil(np.log2(np.maximum(size, 1))).astype(int)
+    for bk in np.unique(bucket[size > 0]):
+        g = np.flatnonzero((bucket == bk) & (size > 0))
+        width = int(size[g].max())
+        idx = start[g, None] + np.arange(width)
+        valid = np.arange(width) < size[g, None]
+        idx = np.where(valid, idx, start[g, None])
+        t_ref = t[start[g]]
+        tt = t[idx] - t_ref[:, None]
+        a = _nanmedian_rows(np.where(valid, acc[idx], np.nan))
+        sig_floor = np.where(np.isfinite(a), a, 2.5) / np.sqrt(2.0)
+        coef, inl, k, sig, tm, sxx = _fit_padded(tt, np.stack([e[idx], n[idx]]), valid, sig_floor, reject_min_m,
+                                                 reject_k, max_iter)
+        for r, gi in enumerate(g):
+            fits[gi] = LineFit(float(t_ref[r]), float(coef[0, 0, r]), float(coef[0, 1, r]), float(coef[1, 0, r]),
+                               float(coef[1, 1, r]), inl[r, :size[gi]].copy(), float(sig[r]), int(k[r]),
+                               float(t_ref[r] + tm[r]), float(sxx[r]))
+    return fits
 
 
 def robust_line_fit(time_s, east_m, north_m, *, accuracy_m=None, reject_min_m: float = 15.0, reject_k: float = 4.0,
@@ -94,38 +170,11 @@ def robust_line_fit(time_s, east_m, north_m, *, accuracy_m=None, reject_min_m: f
     """Straight line in time through one surfacing's fixes, robust to a minority of bad ones (see
     module doc). One fix: the line through it with `drift_prior_mps` as slope. Two: the line
     through both."""
-    t = np.asarray(time_s, "float64")
-    e = np.asarray(east_m, "float64")
-    n = np.asarray(north_m, "float64")
-    m = len(t)
-    t_ref = float(t[0])
-    tt = t - t_ref
-    acc = 2.5 if accuracy_m is None or not np.isfinite(accuracy_m).any() else float(np.nanmedian(accuracy_m))
-    sig_floor = acc / np.sqrt(2.0)
-    if m == 1:
-        return LineFit(t_ref, float(e[0]), float(n[0]), float(drift_prior_mps[0]), float(drift_prior_mps[1]),
-                       np.ones(1, bool), sig_floor, 1, t_ref, 0.0)
-    if m == 2:
-        inl = np.ones(2, bool)
-        (e0, ve), (n0, vn) = _ols(tt, e), _ols(tt, n)
-    else:
-        (e0, ve), (n0, vn) = _theil_sen(tt, e), _theil_sen(tt, n)
-        inl = np.ones(m, bool)
-        for _ in range(max_iter):
-            r = np.hypot(e - (e0 + ve * tt), n - (n0 + vn * tt))
-            thr = max(reject_min_m, reject_k * 1.4826 * float(np.median(r)))
-            new = r <= thr
-            if new.sum() < 2:
-                break
-            (e0, ve), (n0, vn) = _ols(tt[new], e[new]), _ols(tt[new], n[new])
-            if np.array_equal(new, inl):
-                break
-            inl = new
-    k = int(inl.sum())
-    res = np.concatenate([e[inl] - (e0 + ve * tt[inl]), n[inl] - (n0 + vn * tt[inl])])
-    sig = float(np.sqrt(np.sum(res**2) / max(2 * k - 4, 1))) if k > 2 else sig_floor
-    tm = float(t[inl].mean())
-    return LineFit(t_ref, e0, n0, ve, vn, inl, max(sig, sig_floor), k, tm, float(np.sum((t[inl] - tm) ** 2)))
+    fit = robust_line_fits(time_s, east_m, north_m, [0], accuracy_m=accuracy_m, reject_min_m=reject_min_m,
+                           reject_k=reject_k, max_iter=max_iter)[0]
+    if fit.n_used == 1:
+        fit.ve_mps, fit.vn_mps = float(drift_prior_mps[0]), float(drift_prior_mps[1])
+    return fit
 
 
 def linear_anchors(fix_record, fix_lat, fix_lon, fix_sigma_m, valid) -> Anchors:
@@ -156,71 +205,76 @@ def surface_anchors(time_s, moving, surf_table, fix_record, fix_surfacing, fix_l
     flat, flon = np.asarray(fix_lat, "float64")[v], np.asarray(fix_lon, "float64")[v]
     fsig = np.nan_to_num(np.asarray(fix_sigma_m, "float64")[v], nan=5.0)
     fsurf = np.asarray(fix_surfacing, np.int64)[v]
-    ids = np.unique(fsurf[fsurf >= 0])
-    # each surfacing's fixes in the plane of its first valid fix
-    first_of = {s: int(np.flatnonzero(fsurf == s)[0]) for s in ids}
-    o = np.array([first_of.get(s, i) for i, s in enumerate(fsurf)], np.int64)
+    # each surfacing's fixes (in time order, by a stable sort) in the plane of its first valid fix
+    by_surf = np.argsort(fsurf, kind="stable")
+    by_surf = by_surf[fsurf[by_surf] >= 0]
+    ids, first = np.unique(fsurf[by_surf], return_index=True)
+    bounds = np.append(first, len(by_surf))
+    o = np.arange(len(frec))
+    o[by_surf] = by_surf[np.repeat(first, np.diff(bounds))]
     fe, fn = geodetic_to_enu_m(flat, flon, flat[o], flon[o]) if len(frec) else (np.zeros(0), np.zeros(0))
 
-    # pass 1: fits; pass 2 fills single-fix surfacings' drift from the nearest good fit
-    pieces = []  # (surfacing, fit, rec_lo, rec_hi, origin fix index)
-    loose = []  # valid fixes anchoring themselves (middle of long surfacings, or no surfacing)
-    outliers = []
-    for s in ids:
-        sel = np.flatnonzero(fsurf == s)
+    # the fit groups: a surfacing's fixes, or the first and the last fit_window_s of a long one
+    groups = []  # (surfacing, fix indices, rec_lo, rec_hi)
+    loose = [np.flatnonzero(fsurf < 0)]  # valid fixes anchoring themselves (also: middle of long surfacings)
+    s_start, s_end = surf_table.i_start.to_numpy(), surf_table.i_end.to_numpy()
+    for s, sel in zip(ids.tolist(), np.split(by_surf, bounds[1:-1]) if len(ids) else []):
         ts = t[frec[sel]]
-        a, b = int(surf_table.i_start.iat[s]), int(surf_table.i_end.iat[s])
+        lo, hi = int(s_start[s]), int(s_end[s])
         if ts[-1] - ts[0] > 2 * fit_window_s:
             head = sel[ts <= ts[0] + fit_window_s]
             tail = sel[ts >= ts[-1] - fit_window_s]
-            groups = [(head, a, int(frec[head[-1]])), (tail, int(frec[tail[0]]), b)]
-            loose.extend(sel[(ts > ts[0] + fit_window_s) & (ts < ts[-1] - fit_window_s)].tolist())
+            groups += [(s, head, lo, int(frec[head[-1]])), (s, tail, int(frec[tail[0]]), hi)]
+            loose.append(sel[(ts > ts[0] + fit_window_s) & (ts < ts[-1] - fit_window_s)])
         else:
-            groups = [(sel, a, b)]
-        for g, lo, hi in groups:
-            fit = robust_line_fit(t[frec[g]], fe[g], fn[g], accuracy_m=fsig[g], reject_min_m=reject_min_m,
-                                  reject_k=reject_k)
-            outliers.extend(frec[g][~fit.inliers].tolist())
-            pieces.append([int(s), fit, lo, hi, int(o[g[0]]), len(g)])
-    loose.extend(np.flatnonzero(fsurf < 0).tolist())
-    good = [p for p in pieces if p[1].n_used >= min_fit_fixes]
+            groups.append((s, sel, lo, hi))
+    members = np.concatenate([g[1] for g in groups]) if groups else np.zeros(0, np.int64)
+    sizes = np.array([len(g[1]) for g in groups], np.int64)
+    fits = robust_line_fits(t[frec[members]], fe[members], fn[members], np.cumsum(sizes) - sizes,
+                            accuracy_m=fsig[members], reject_min_m=reject_min_m, reject_k=reject_k)
+    outliers = frec[members[~np.concatenate([f.inliers for f in fits])]].tolist() if fits else []
+    # a surfacing with one valid fix takes the drift of the nearest good fit
+    good = [f for f in fits if f.n_used >= min_fit_fixes]
     if good:
-        gt = np.array([p[1].t_mean for p in good])
-        for p in pieces:
-            if p[5] == 1:
-                j = int(np.argmin(np.abs(gt - p[1].t_ref)))
-                p[1].ve_mps, p[1].vn_mps = good[j][1].ve_mps, good[j][1].vn_mps
+        gt = np.array([f.t_mean for f in good])
+        for f, nf in zip(fits, sizes):
+            if nf == 1:
+                j = int(np.argmin(np.abs(gt - f.t_ref)))
+                f.ve_mps, f.vn_mps = good[j].ve_mps, good[j].vn_mps
+    fits_info = [dict(surfacing=g[0], n_fixes=int(nf), n_used=f.n_used, drift_e_mps=f.ve_mps, drift_n_mps=f.vn_mps,
+                      sigma_m=f.sigma_m) for g, f, nf in zip(groups, fits, sizes)]
 
-    idx_parts, e_parts, n_parts, o_parts, s_parts = [], [], [], [], []
-    fits_info = []
-    for s, fit, lo, hi, oi, nf in pieces:
-        recs = np.arange(lo, hi + 1)
-        # the record where through-water motion ended, just before the surfacing, sits on the line
-        # too (the step into the surfacing's first record is pure drift)
-        if lo == int(surf_table.i_start.iat[s]) and lo > 0 and moving[lo - 1] and not moving[lo]:
-            recs = np.concatenate([[lo - 1], recs])
-        pe, pn = fit.at(t[recs])
-        idx_parts.append(recs)
-        e_parts.append(pe)
-        n_parts.append(pn)
-        o_parts.append(np.full(len(recs), oi))
-        s_parts.append(fit.sigma_at(t[recs]))
-        fits_info.append(dict(surfacing=s, n_fixes=nf, n_used=fit.n_used, drift_e_mps=fit.ve_mps,
-                              drift_n_mps=fit.vn_mps, sigma_m=fit.sigma_m))
-    if loose:
-        lz = np.array(sorted(loose), np.int64)
-        idx_parts.append(frec[lz])
-        e_parts.append(fe[lz])
-        n_parts.append(fn[lz])
-        o_parts.append(o[lz])
-        s_parts.append(fsig[lz])
-    if not idx_parts:
+    # every record of a group's interval sits on its line, and so does the record where
+    # through-water motion ended just before the surfacing (the step into its first record is
+    # pure drift)
+    lo = np.array([g[2] for g in groups], np.int64)
+    hi = np.array([g[3] for g in groups], np.int64)
+    opening = (lo == s_start[[g[0] for g in groups]]) & (lo > 0) if groups else np.zeros(0, bool)
+    lo1 = np.maximum(lo - 1, 0)
+    opening &= np.asarray(moving, bool)[lo1] & ~np.asarray(moving, bool)[lo]
+    lo = lo - opening
+    count = hi - lo + 1
+    piece = np.repeat(np.arange(len(groups)), count)
+    recs = lo[piece] + np.arange(len(piece)) - np.repeat(np.cumsum(count) - count, count)
+    col = lambda name: np.array([getattr(f, name) for f in fits], "float64")  # noqa: E731
+    dt = t[recs] - col("t_ref")[piece]
+    pe = col("e0")[piece] + col("ve_mps")[piece] * dt
+    pn = col("n0")[piece] + col("vn_mps")[piece] * dt
+    sxx = col("sxx")[piece]
+    lever = np.where(sxx > 0, (t[recs] - col("t_mean")[piece]) ** 2 / np.where(sxx > 0, sxx, 1.0), 0.0)
+    psig = np.sqrt(2.0) * col("sigma_m")[piece] * np.sqrt(1.0 / np.maximum(col("n_used")[piece], 1) + lever)
+
+    lz = np.sort(np.concatenate(loose))
+    idx = np.concatenate([recs, frec[lz]])
+    if len(idx) == 0:
         z = np.zeros(0)
         return Anchors(np.zeros(0, np.int64), z, z, z, dict(fits=[], fit_outlier_records=[]))
-    idx = np.concatenate(idx_parts)
-    oe = np.concatenate(o_parts)
-    lat, lon = enu_m_to_geodetic(np.concatenate(e_parts), np.concatenate(n_parts), flat[oe], flon[oe])
-    sig = np.concatenate(s_parts)
+    # one plane per group (its first fix's), and one per loose fix
+    run_origin = np.concatenate([o[members[np.cumsum(sizes) - sizes]], o[lz]])
+    run_start = np.concatenate([np.cumsum(count) - count, len(recs) + np.arange(len(lz))])
+    lat, lon = enu_m_to_geodetic_runs(np.concatenate([pe, fe[lz]]), np.concatenate([pn, fn[lz]]), run_start,
+                                      flat[run_origin], flon[run_origin])
+    sig = np.concatenate([psig, fsig[lz]])
     order = np.argsort(idx, kind="stable")
     idx, lat, lon, sig = idx[order], lat[order], lon[order], sig[order]
     idx, first = np.unique(idx, return_index=True)
