@@ -62,6 +62,19 @@ def _simulate(args) -> int:
     return 0
 
 
+def _view(args) -> int:
+    from gliderlog.replay.view import ViewError, mcap_to_recording
+
+    try:
+        result = mcap_to_recording(args.path, save=args.save, spawn=args.save is None)
+    except ViewError as exc:
+        print(f"gliderlog view: {exc}", file=sys.stderr)
+        return 1
+    if args.save is not None:
+        print(f"{result.rrd}: recording and layout of {result.mcap} (open with: rerun {result.rrd})")
+    return 0
+
+
 def _log_inputs(p: argparse.ArgumentParser) -> None:
     """The arguments every command that reads Slocum logs takes."""
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
@@ -98,6 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pad flight logs with N rarely updated sensors, to the width of a real full-resolution .dbd (~1700)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
+
+    p = sub.add_parser("view", help="open a deployment's replay MCAP in the Rerun viewer, laid out")
+    p.add_argument("path", type=Path, metavar="PATH", help="a deployment folder (OUT/<deployment>) or its replay .mcap")
+    p.add_argument("--save", type=Path, default=None, metavar="FILE.rrd",
+                   help="write the recording and layout to FILE.rrd instead of opening a viewer")
+    p.set_defaults(func=_view)
     return parser
 
 

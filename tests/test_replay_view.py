@@ -1,0 +1,296 @@
+"""`gliderlog view`: a replay MCAP becomes a Rerun recording with its layout, read back from the .rrd.
+
+The test MCAPs are written here with the standard mcap-protobuf writer: the project's messages
+(gliderlog.proto, or the same fields built here when the generated module is absent) and the
+foxglove schemas, on the topics gliderlog.replay writes.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun")
+pytest.importorskip("mcap_protobuf")
+
+from rerun.chunk import RrdReader  # noqa: E402
+
+from gliderlog.cli import main  # noqa: E402
+
+T0_NS = 1_700_000_000 * 10**9
+LAT0, LON0 = 27.5, -83.0
+SENSORS = {"m_depth": "m", "m_pitch": "rad", "m_roll": "rad", "m_heading": "rad", "m_speed": "m/s"}
+
+
+def _project_messages():
+    """(ScalarSample, DepthAveragedCurrent) classes: the generated module when it is there, else
+    the same messages added to the default descriptor pool (which then has no generated module
+    to clash with)."""
+    try:
+        from gliderlog.replay import gliderlog_pb2
+
+        return gliderlog_pb2.ScalarSample, gliderlog_pb2.DepthAveragedCurrent
+    except ImportError:
+        pass
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2  # noqa: F401
+
+    pool = descriptor_pool.Default()
+    try:
+        pool.FindFileByName("gliderlog.proto")
+    except KeyError:
+        pool.Add(_fallback_proto(descriptor_pb2))
+    return tuple(message_factory.GetMessageClass(pool.FindMessageTypeByName(f"gliderlog.{n}"))
+                 for n in ("ScalarSample", "DepthAveragedCurrent"))
+
+
+def _fallback_proto(descriptor_pb2):
+    fdp = descriptor_pb2.FileDescriptorProto(name="gliderlog.proto", package="gliderlog", syntax="proto3",
+                                             dependency=["google/protobuf/timestamp.proto"])
+    F = descriptor_pb2.FieldDescriptorProto
+    for name, fields in (
+        ("ScalarSample", [("timestamp", None), ("value", F.TYPE_DOUBLE), ("units", F.TYPE_STRING)]),
+        ("DepthAveragedCurrent", [("timestamp", None), ("dive", F.TYPE_INT64), ("u_mps", F.TYPE_DOUBLE),
+                                  ("v_mps", F.TYPE_DOUBLE), ("err_mps", F.TYPE_DOUBLE), ("t_start", None),
+                                  ("t_end", None), ("lat_uv", F.TYPE_DOUBLE), ("lon_uv", F.TYPE_DOUBLE),
+                                  ("glider_u_mps", F.TYPE_DOUBLE), ("glider_v_mps", F.TYPE_DOUBLE),
+                                  ("closing_error_m", F.TYPE_DOUBLE)]),
+    ):
+        m = fdp.message_type.add(name=name)
+        for number, (field, kind) in enumerate(fields, 1):
+            f = m.field.add(name=field, number=number, label=F.LABEL_OPTIONAL)
+            if kind is None:
+                f.type, f.type_name = F.TYPE_MESSAGE, ".google.protobuf.Timestamp"
+            else:
+                f.type = kind
+    return fdp
+
+
+def _east(i):
+    return 9.0 * i
+
+
+def _north(i):  # a meander, so that the track spans both axes
+    return 2.0 * i + 300.0 * np.sin(i / 40.0)
+
+
+def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: bool = True) -> Path:
+    """A small deployment: records every 30 s on a meandering eastward track with yo depth, a fix
+    before and after each of three dives (one rejected), one current per dive."""
+    from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+    from foxglove_schemas_protobuf.Log_pb2 import Log
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+    from google.protobuf.timestamp_pb2 import Timestamp
+    from mcap_protobuf.writer import Writer
+
+    ScalarSample, DepthAveragedCurrent = _project_messages()
+    m_per_deg = math.pi * 6371000.0 / 180.0
+
+    def ts(ns):
+        t = Timestamp()
+        t.FromNanoseconds(int(ns))
+        return t
+
+    def geo(east, north):
+        return LAT0 + north / m_per_deg, LON0 + east / (m_per_deg * math.cos(math.radians(LAT0)))
+
+    def at(i):  # geo position of (fractional) record i
+        return geo(_east(i), _north(i))
+
+    xyz = [PackedElementField(name=n, offset=4 * k, type=PackedElementField.FLOAT32) for k, n in enumerate("xyz")]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        for i in range(records):
+            ns = T0_NS + i * 30 * 10**9
+            east, north = _east(i), _north(i)
+            depth = 100.0 * abs(math.sin(math.pi * 3 * i / records))
+            lat, lon = geo(east, north)
+            for topic, (la, lo) in (("/track/reconstructed", (lat, lon)), ("/track/dead_reckoning", geo(east * 1.05, north))):
+                w.write_message(topic, LocationFix(timestamp=ts(ns), frame_id="wgs84", latitude=la, longitude=lo,
+                                                   altitude=-depth), log_time=ns, publish_time=ns)
+            data = np.array([east, north, -depth], dtype="<f4").tobytes()
+            w.write_message("/track/local", PointCloud(timestamp=ts(ns), frame_id="local", point_stride=12, fields=xyz,
+                                                       data=data), log_time=ns, publish_time=ns)
+            values = {"m_depth": depth, "m_pitch": -0.4 if i % 80 < 40 else 0.4, "m_roll": 0.01,
+                      "m_heading": 1.35, "m_speed": 0.3}
+            for name, units in SENSORS.items():
+                w.write_message(f"/sensors/{name}", ScalarSample(timestamp=ts(ns), value=values[name], units=units),
+                                log_time=ns, publish_time=ns)
+        dive_s = records * 30 / 3
+        for d in range(3):
+            start, end = T0_NS + int(d * dive_s * 1e9), T0_NS + int((d + 1) * dive_s * 1e9) - 1
+            mid = (start + end) // 2
+            if fixes:
+                for k, t in enumerate((start, end)):
+                    lat, lon = at((t - T0_NS) / 30e9)
+                    topic = "/gps/rejected" if (d, k) == (1, 1) else "/gps/fix"
+                    w.write_message(topic, LocationFix(timestamp=ts(t), latitude=lat, longitude=lon), log_time=t, publish_time=t)
+            if currents:
+                lat, lon = at((mid - T0_NS) / 30e9)
+                w.write_message("/currents/dac", DepthAveragedCurrent(
+                    timestamp=ts(mid), dive=d, u_mps=0.1, v_mps=-0.05 * d, err_mps=0.01, t_start=ts(start), t_end=ts(end),
+                    lat_uv=lat, lon_uv=lon, glider_u_mps=0.09, glider_v_mps=0.0, closing_error_m=40.0),
+                    log_time=mid, publish_time=mid)
+                w.write_message("/currents/location", LocationFix(timestamp=ts(mid), latitude=lat, longitude=lon),
+                                log_time=mid, publish_time=mid)
+        w.write_message("/events", Log(timestamp=ts(T0_NS), level=Log.INFO, message="deployment start", name="gliderlog"),
+                        log_time=T0_NS, publish_time=T0_NS)
+        w._writer.add_metadata("deployment", {"name": path.stem, "glider": "test-glider"})
+        w.finish()
+    return path
+
+
+def _read_rrd(rrd: Path) -> dict[str, dict]:
+    """entity -> {"components": set, "timelines": set, "rows": temporal rows, "chunks": [...]} of the recording."""
+    out: dict[str, dict] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        e = out.setdefault(chunk.entity_path, {"components": set(), "timelines": set(), "rows": 0, "chunks": []})
+        rb = chunk.to_record_batch()
+        e["components"].update(n for n in rb.schema.names if ":" in n)
+        e["timelines"].update(chunk.timeline_names)
+        e["chunks"].append(rb)
+        if not chunk.is_static:
+            e["rows"] += chunk.num_rows
+    return out
+
+
+@pytest.fixture(scope="module")
+def deployment(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("out") / "sim_0001"
+    write_mcap(folder / "replay" / "sim_0001.mcap")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def saved(deployment, tmp_path_factory):
+    rrd = tmp_path_factory.mktemp("rrd") / "mission.rrd"
+    assert main(["view", str(deployment), "--save", str(rrd)]) == 0
+    return rrd, _read_rrd(rrd)
+
+
+def test_save_writes_the_archetypes_and_a_blueprint(saved):
+    rrd, e = saved
+    reader = RrdReader(rrd)
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1
+    for name in ("m_depth", "m_pitch", "m_heading", "m_speed", "m_roll"):
+        assert "Scalars:scalars" in e[f"/sensors/{name}"]["components"], name
+        assert e[f"/sensors/{name}"]["rows"] == 240
+    assert "SeriesLines:names" in e["/sensors/m_depth"]["components"]
+    for entity in ("/currents/dac/u", "/currents/dac/v"):
+        assert "Scalars:scalars" in e[entity]["components"] and e[entity]["rows"] == 3
+    assert "Arrows3D:vectors" in e["/currents/arrows"]["components"] and e["/currents/arrows"]["rows"] == 3
+    assert "GeoLineStrings:line_strings" in e["/currents/arrows_geo"]["components"]
+    for entity in ("/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/location"):
+        assert "GeoPoints:positions" in e[entity]["components"], entity
+    assert e["/gps/fix"]["rows"] == 5 and e["/gps/rejected"]["rows"] == 1
+    assert "Points3D:positions" in e["/track/local"]["components"] and e["/track/local"]["rows"] == 240
+    assert "TextLog:text" in e["/events"]["components"]
+    assert "TextDocument:text" in e["/deployment"]["components"]
+
+
+def test_blueprint_lays_out_map_3d_and_time_series(saved):
+    rrd, _ = saved
+    reader = RrdReader(rrd)
+    views, queries, timeline = {}, [], None
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in rb.schema.names:
+            views[rb.column("ViewBlueprint:display_name").to_pylist()[0][0]] = rb.column(
+                "ViewBlueprint:class_identifier").to_pylist()[0][0]
+        if "ViewContents:query" in rb.schema.names:
+            queries.append(set(rb.column("ViewContents:query").to_pylist()[0]))
+        if "TimePanelBlueprint:timeline" in rb.schema.names:
+            timeline = rb.column("TimePanelBlueprint:timeline").to_pylist()[0][0]
+    assert timeline == "timestamp"
+    assert views["map"] == "Map" and views["events"] == "TextLog"
+    assert [k for k, v in views.items() if v == "3D"][0].startswith("track: east, north, depth")
+    assert {"depth", "pitch / roll", "heading", "speed", "current (u east, v north)"} <= {
+        k for k, v in views.items() if v == "TimeSeries"}
+    assert {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"} in [
+        q & {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"}
+        for q in queries]
+    assert {"/track/local", "/currents/arrows"} in queries
+    assert {"/currents/dac/u", "/currents/dac/v"} in queries
+
+
+def test_one_utc_timeline_from_the_message_times(saved):
+    _, e = saved
+    timelines = set().union(*(v["timelines"] for v in e.values()))
+    assert timelines == {"timestamp"}
+    depth = [rb for rb in e["/sensors/m_depth"]["chunks"] if "Scalars:scalars" in rb.schema.names]
+    t = np.concatenate([rb.column("timestamp").cast("int64").to_numpy() for rb in depth])
+    assert t.min() == T0_NS and t.max() == T0_NS + 239 * 30 * 10**9
+    assert str(depth[0].schema.field("timestamp").type) == "timestamp[ns]"
+
+
+def test_current_arrows_sit_on_the_track_in_both_frames(saved):
+    _, e = saved
+    rb = next(rb for rb in e["/currents/arrows"]["chunks"] if "Arrows3D:vectors" in rb.schema.names)
+    origins = np.array([row[0] for row in rb.column("Arrows3D:origins").to_pylist()])
+    vectors = np.array([row[0] for row in rb.column("Arrows3D:vectors").to_pylist()])
+    t = (rb.column("timestamp").cast("int64").to_numpy() - T0_NS) / 30e9  # record number at mid-dive
+    np.testing.assert_allclose(origins[:, 0], _east(t), atol=1.0)  # local east/north of lat_uv/lon_uv
+    np.testing.assert_allclose(origins[:, 1], _north(t), atol=1.0)
+    np.testing.assert_allclose(vectors[:, 0], 0.1 * 3600, rtol=1e-5)  # an hour of drift
+    np.testing.assert_allclose(vectors[:, 1], [0.0, -180.0, -360.0], atol=1e-3)
+    geo = next(rb for rb in e["/currents/arrows_geo"]["chunks"] if "GeoLineStrings:line_strings" in rb.schema.names)
+    line = np.array(geo.column("GeoLineStrings:line_strings").to_pylist()[0][0])
+    assert line.shape == (5, 2)  # shaft start, tip, barb, tip, barb
+    east_m = (line[1, 1] - line[0, 1]) * math.pi * 6371000 / 180 * math.cos(math.radians(line[0, 0]))
+    assert east_m == pytest.approx(360.0, rel=1e-3)
+
+
+def test_saved_recording_verifies(saved):
+    rrd, _ = saved
+    done = subprocess.run([_rerun(), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_deployment_without_currents_or_fixes_still_views(tmp_path):
+    mcap = write_mcap(tmp_path / "bare.mcap", records=60, currents=False, fixes=False)
+    rrd = tmp_path / "bare.rrd"
+    assert main(["view", str(mcap), "--save", str(rrd)]) == 0
+    e = _read_rrd(rrd)
+    assert "Points3D:positions" in e["/track/local"]["components"]
+    assert "Scalars:scalars" in e["/sensors/m_depth"]["components"]
+    assert not any(k.startswith("/currents") or k.startswith("/gps") for k in e)
+    assert len(RrdReader(rrd).blueprints()) == 1
+
+
+def test_missing_or_unreadable_input_is_exit_1_naming_the_path(tmp_path, capsys):
+    missing = tmp_path / "nowhere" / "x.mcap"
+    assert main(["view", str(missing), "--save", str(tmp_path / "a.rrd")]) == 1
+    assert str(missing) in capsys.readouterr().err
+    empty_deployment = tmp_path / "dep"
+    (empty_deployment / "replay").mkdir(parents=True)
+    assert main(["view", str(empty_deployment), "--save", str(tmp_path / "b.rrd")]) == 1
+    assert str(empty_deployment) in capsys.readouterr().err
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"not an mcap at all")
+    assert main(["view", str(garbage), "--save", str(tmp_path / "c.rrd")]) == 1
+    assert str(garbage) in capsys.readouterr().err
+    assert not (tmp_path / "c.rrd").exists()
+
+
+def _rerun() -> str:
+    exe = shutil.which("rerun")
+    if exe is None:
+        pytest.skip("the rerun CLI (shipped with rerun-sdk) is not on PATH")
+    return exe
+
+
+def test_rerun_cli_converts_the_mcap(deployment, tmp_path):
+    mcap = deployment / "replay" / "sim_0001.mcap"
+    out = tmp_path / "converted.rrd"
+    done = subprocess.run([_rerun(), "mcap", "convert", str(mcap), "-o", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert out.stat().st_size > 0
+    assert len(RrdReader(out).recordings()) == 1
