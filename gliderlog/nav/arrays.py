@@ -13,13 +13,13 @@ NOT_UPDATED_INTS = (-127.0, -32768.0)
 def ffill(x: np.ndarray) -> np.ndarray:
     """Carry the last finite value forward (NaN before the first one)."""
     x = np.asarray(x, dtype="float64")
-    if x.size == 0:
-        return x.copy()
     ok = np.isfinite(x)
-    idx = np.where(ok, np.arange(len(x)), -1)
-    np.maximum.accumulate(idx, out=idx)
-    out = np.where(idx >= 0, x[np.maximum(idx, 0)], np.nan)
-    return out
+    if ok.all():
+        return x.copy()
+    # each finite value repeated up to the next one (a NaN for the records before the first):
+    # one repeat instead of an index accumulation and a gather over every record
+    at = np.flatnonzero(ok)
+    return np.repeat(np.concatenate([[np.nan], x[at]]), np.diff(np.concatenate([[0], at, [len(x)]])))
 
 
 def ffill_bfill(x: np.ndarray) -> np.ndarray:

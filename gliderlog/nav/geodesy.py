@@ -95,12 +95,15 @@ _SMALL_RUN = 32  # runs shorter than this are evaluated together (a loop per run
 
 
 def _monomials(e, n, degree):
-    """e^i n^j for i + j <= degree, ordered by total degree; leading axis the term."""
-    pe, pn = [np.ones_like(e), e], [np.ones_like(n), n]
-    for _ in range(degree - 1):
-        pe.append(pe[-1] * e)
-        pn.append(pn[-1] * n)
-    return np.stack([pe[d - j] * pn[j] for d in range(degree + 1) for j in range(d + 1)])
+    """e^(d-j) n^j for j <= d <= degree, ordered by (d, j); leading axis the term. Each term of
+    degree d is one of degree d - 1 times e (or, the last, times n), written in place."""
+    out = np.empty(((degree + 1) * (degree + 2) // 2,) + np.shape(e))
+    out[0] = 1.0
+    for d in range(1, degree + 1):
+        prev, cur = d * (d - 1) // 2, d * (d + 1) // 2
+        np.multiply(out[prev:cur], e, out=out[cur:cur + d])
+        np.multiply(out[cur - 1], n, out=out[cur + d])
+    return out
 
 
 def _plane_truth(e, n, lat0):
@@ -171,17 +174,20 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     the surrogate's `up`). Runs wider than 64 km go to pymap3d; runs whose points all sit at their
     origin (anchors) copy it."""
     e, n = np.asarray(east_m, "float64"), np.asarray(north_m, "float64")
+    shape = e.shape
+    e, n = e.reshape(len(e), -1), n.reshape(len(n), -1)  # (records, sets) inside
     lat0, lon0 = np.asarray(origin_lat_deg, "float64"), np.asarray(origin_lon_deg, "float64")
     starts = np.asarray(run_start, np.int64)
     nrec, nrun = len(e), len(starts)
     out = np.full((4,) + e.shape, np.nan)
     if nrec == 0 or nrun == 0:
-        return tuple(out[:2]) + (tuple(out[2:]) if frame_deg is not None else ())
+        return _split(out.reshape((4,) + shape), frame_deg)
     lens = np.diff(starts, append=nrec)
     run = np.repeat(np.arange(nrun), lens)
     finite = np.isfinite(e) & np.isfinite(n)
-    mag = np.where(finite, np.maximum(np.abs(e), np.abs(n)), 0.0).reshape(nrec, -1).max(axis=1)
-    width = np.maximum.reduceat(mag, np.minimum(starts, nrec - 1))
+    mag = np.fmax(np.abs(e), np.abs(n))  # fmax: NaN only where both are
+    mag = np.fmax.reduce(mag.T) if mag.shape[1] > 1 else mag[:, 0]  # (a reduction along rows is slow)
+    width = np.nan_to_num(np.fmax.reduceat(mag, np.minimum(starts, nrec - 1)))
     width[lens == 0] = 0.0
     at_origin = width == 0.0
     wide = width > _SURROGATE_MAX_HALF_WIDTH_M
@@ -212,9 +218,10 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
             m = _monomials(e[a:b], n[a:b], degree)
             out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
         short = np.flatnonzero((row >= 0)[run] & (lens < _SMALL_RUN)[run])
-        if len(short):
-            out[:, short] = np.einsum("rtj,tr...->jr...", cc[row[run[short]]], _monomials(e[short], n[short], degree))
-    rec_shape = (-1,) + (1,) * (e.ndim - 1)
+        if len(short):  # one batched matrix product, each point with its run's coefficients
+            m = _monomials(e[short], n[short], degree).transpose(1, 0, 2)
+            out[:, short] = np.matmul(cc[row[run[short]]].transpose(0, 2, 1), m).transpose(1, 0, 2)
+    rec_shape = (-1, 1)
     still = np.flatnonzero(at_origin)
     if len(still):
         i = np.flatnonzero(at_origin[run])
@@ -230,7 +237,11 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
-    return tuple(out[:2]) + (tuple(out[2:]) if frame_deg is not None else ())
+    return _split(out.reshape((4,) + shape), frame_deg)
+
+
+def _split(out, frame_deg):
+    return (out[0], out[1]) + ((out[2], out[3]) if frame_deg is not None else ())
 
 
 def magnetic_to_true(x_mps, y_mps, mag_var_rad):
