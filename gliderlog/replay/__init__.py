@@ -1,0 +1,1 @@
+"""Replay: the deployment's results as MCAP (for Rerun and Foxglove)."""
