@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from gliderlog.ingest.base import parse_long_name
-from gliderlog.ingest.parquet import read_footer
+from gliderlog.ingest.base import SCIENCE_EXTS, parse_long_name
 from gliderlog.nav.records import FlightRecords, concat_segments
 
 NAV_SENSORS = (
@@ -42,12 +41,15 @@ def _deg_to_nmea(deg: np.ndarray) -> np.ndarray:
     return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
 
 
-def _read_source(path: Path, meta: dict[str, str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """(time_s, sensors) of one raw file's flight records, in Slocum names and units."""
-    names = set(pq.read_schema(path).names)
+def _read_source(source: pq.ParquetFile, meta: dict[str, str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(time_s, sensors) of one raw file's flight records, in Slocum names and units.
+
+    Values stay in their stored dtype here; `concat_segments` makes each column float64 once.
+    """
+    names = set(source.schema_arrow.names)
     mapping = json.loads(meta.get("gliderlog.sensor_of_column", "{}"))
     if mapping:  # a mapped CSV export: its own column names stand for Slocum sensors
-        table = pq.read_table(path, columns=[c for c in mapping if c in names])
+        table = source.read(columns=[c for c in mapping if c in names], use_threads=False)
         sensors = {}
         for column, sensor in mapping.items():
             if column not in names:
@@ -58,36 +60,42 @@ def _read_source(path: Path, meta: dict[str, str]) -> tuple[np.ndarray, dict[str
             sensors[sensor] = values
         return sensors["m_present_time"], sensors
     wanted = [c for c in (*NAV_SENSORS, "sci_m_present_time") if c in names]
-    table = pq.read_table(path, columns=wanted)
-    sensors = {c: table.column(c).to_numpy(zero_copy_only=False).astype("float64") for c in wanted}
+    table = source.read(columns=wanted, use_threads=False)
+    sensors = {c: table.column(c).to_numpy(zero_copy_only=False) for c in wanted}
     time_s = sensors.get("m_present_time", np.full(table.num_rows, np.nan))
     flight = np.isfinite(time_s)
     sci = sensors.pop("sci_m_present_time", None)
     if sci is not None and meta.get("gliderlog.kind") == "merged":  # flight rows have no science clock
         flight &= np.isnan(sci)
+    if flight.all():
+        return time_s, sensors
     return time_s[flight], {k: v[flight] for k, v in sensors.items()}
 
 
 def flight_records(raw_dir: Path) -> tuple[FlightRecords, dict[str, str]]:
     """The deployment's flight records, and for each segment the raw file they came from."""
-    best: dict[str, tuple[int, Path, dict[str, str]]] = {}
+    best: dict[str, tuple[int, Path, pq.ParquetFile, dict[str, str]]] = {}
     for path in sorted(raw_dir.glob("*.parquet")):
-        meta = read_footer(path)
+        if path.name[: -len(".parquet")].rsplit(".", 1)[-1] in SCIENCE_EXTS:
+            continue  # science logs carry no navigation: don't even open them
+        source = pq.ParquetFile(path)  # opened once: footer, schema and columns
+        kv = source.schema_arrow.metadata or {}
+        meta = {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}
         if meta.get("gliderlog.kind") not in ("flight", "merged"):
             continue
         segment = meta["gliderlog.segment"]
         rank = _rank(path, meta)
         if segment not in best or rank < best[segment][0]:
-            best[segment] = (rank, path, meta)
+            best[segment] = (rank, path, source, meta)
 
     def order(item):
-        segment, (_, path, _) = item
+        segment = item[0]
         parsed = parse_long_name(segment)
         return (parsed[1] if parsed else (np.inf,), segment)
 
     parts, used = [], {}
-    for segment, (_, path, meta) in sorted(best.items(), key=order):
-        time_s, sensors = _read_source(path, meta)
+    for segment, (_, path, source, meta) in sorted(best.items(), key=order):
+        time_s, sensors = _read_source(source, meta)
         parts.append((segment, time_s, sensors))
         used[segment] = path.name
     return concat_segments(parts), used

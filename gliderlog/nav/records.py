@@ -56,10 +56,9 @@ def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) 
     time_s = np.concatenate(times) if times else np.zeros(0)
     segment = np.concatenate([np.full(len(t), i, dtype=np.int32) for i, t in enumerate(times)]) if times else np.zeros(0, np.int32)
     sensors = {}
-    for k in all_sensors:
-        sensors[k] = np.concatenate(
-            [np.asarray(p[2][k], dtype="float64") if k in p[2] else np.full(len(t), np.nan) for p, t in zip(parts, times)]
-        )
+    for k in all_sensors:  # one float64 conversion per column, after joining the parts
+        pieces = [p[2][k] if k in p[2] else np.full(len(t), np.nan, dtype="float32") for p, t in zip(parts, times)]
+        sensors[k] = np.concatenate(pieces).astype("float64", copy=False)
     finite = np.isfinite(time_s)
     running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if len(time_s) else time_s
     keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if len(time_s) else finite
