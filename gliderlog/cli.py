@@ -33,7 +33,7 @@ def _process(args) -> int:
         return 2
     if not args.quiet:
         for d in ingest.deployments:
-            state = "navigation FAILED (see report.json)" if d.name in failed else "navigation/ written"
+            state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
             print(f"{d.folder}: {len(d.files)} files, {len(d.rejects)} rejected; {state}")
     return 0 if ingest.ok and not failed else 1
 

@@ -1,4 +1,4 @@
-"""`gliderlog process`: ingest, then navigation, for every deployment found.
+"""`gliderlog process`: ingest, navigation, then replay, for every deployment found.
 
 Each stage is a function of files to files; this module only chains them and reads the
 pipeline file (`pipelines/default.toml`, or another with the same shape).
@@ -17,6 +17,7 @@ from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.run import IngestResult, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.replay.build import deployment_to_mcap
 from gliderlog.tables import write_frame
 
 DEFAULT_PIPELINE = Path(__file__).resolve().parents[1] / "pipelines" / "default.toml"
@@ -81,7 +82,7 @@ def process(
 ) -> tuple[IngestResult, list[str]]:
     """Ingest every log under `inputs`, then derive each deployment's navigation.
 
-    Returns the ingest result and the deployments whose navigation failed (named on stderr
+    Returns the ingest result and the deployments whose navigation or replay failed (named on stderr
     and in their report); the other deployments are still processed.
     """
     config = load_pipeline(pipeline)
@@ -93,11 +94,16 @@ def process(
     for dep in ingest.deployments:
         report_path = dep.folder / "report.json"
         report = json.loads(report_path.read_text())
+        stage = "navigation"
         try:
             report["navigation"] = raw_to_navigation(dep.folder, params)
+            write_json(report_path, report)  # the replay's event log reads it
+            stage = "replay"
+            mcap = deployment_to_mcap(dep.folder, sensors=list(config["replay"]["sensors"]), pipeline=config)
+            report["replay"] = {"mcap": str(mcap.relative_to(dep.folder))}
         except Exception as exc:  # one deployment's failure must not stop the others
-            reason = f"navigation failed: {type(exc).__name__}: {exc}"
-            report["navigation"] = {"error": reason}
+            reason = f"{stage} failed: {type(exc).__name__}: {exc}"
+            report[stage] = {"error": reason}
             failed.append(dep.name)
             print(f"gliderlog: {dep.name}: {reason}", file=sys.stderr)
         write_json(report_path, report)

@@ -85,7 +85,7 @@ def test_every_real_deployment_processes_without_an_error(real_logs, tmp_path, c
     status = main(["process", str(real_logs), "--out", str(out), "--quiet"])
     assert status == 1  # the two damaged files are rejected
     err = capsys.readouterr().err
-    assert "navigation failed" not in err
+    assert "failed" not in err
     deployments = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
     assert len(deployments) >= 9
     for d in deployments:

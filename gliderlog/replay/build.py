@@ -1,0 +1,185 @@
+"""The replay stage: a deployment's tables -> `replay/<deployment>.mcap`, every topic in bulk.
+
+Topics (DESIGN.md, MCAP): `/gps/fix`, `/gps/rejected`, `/track/reconstructed`,
+`/track/dead_reckoning`, `/currents/location` (foxglove.LocationFix); `/track/local`
+(foxglove.PointCloud, one point per record: x east, y north, z = -depth, frame "local");
+`/currents/dac` (gliderlog.DepthAveragedCurrent); `/sensors/<name>` (gliderlog.ScalarSample);
+`/events` (foxglove.Log); and a metadata record "deployment".
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+
+from gliderlog import __version__
+from gliderlog.ingest.parquet import read_footer
+from gliderlog.nav.geodesy import enu_m_to_geodetic_runs
+from gliderlog.replay import protobuf_columns as pb
+from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
+from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
+
+# A file's rank as a source of a segment's samples: full resolution first, text last.
+SOURCE_RANK = {e: 0 for e in ("dbd", "dcd", "ebd", "ecd")} | {e: 1 for e in ("mbd", "mcd", "nbd", "ncd")} | {
+    e: 2 for e in ("sbd", "scd", "tbd", "tcd")} | {"dba": 3, "csv": 4}
+UERE_M = 2.0  # metres of horizontal accuracy per unit HDOP, where a fix has no accuracy of its own
+
+
+def _ns(col: pd.Series) -> np.ndarray:
+    return col.astype("int64").to_numpy()
+
+
+def _schema(descriptor) -> tuple[str, bytes]:
+    return descriptor.full_name, file_descriptor_set(descriptor)
+
+
+def _foxglove(name: str):
+    module = __import__(f"foxglove_schemas_protobuf.{name}_pb2", fromlist=[name])
+    return getattr(module, name).DESCRIPTOR
+
+
+def _topic(topic: str, descriptor, time_ns: np.ndarray, encoded: tuple[np.ndarray, np.ndarray]) -> TopicMessages:
+    name, data = _schema(descriptor)
+    payload, offsets = encoded
+    return TopicMessages(topic=topic, schema_name=name, schema_data=data, log_time_ns=np.asarray(time_ns, "int64"),
+                         payload=payload, offsets=offsets)
+
+
+def _fix_covariance(fixes: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal ENU covariance (m^2) from each fix's accuracy, else from its HDOP."""
+    acc = fixes["accuracy_m"].to_numpy(float)
+    acc = np.where(np.isfinite(acc), acc, fixes["hdop"].to_numpy(float) * UERE_M)
+    known = np.isfinite(acc)
+    var = np.where(known, acc, 0.0) ** 2
+    cov = np.column_stack([var, var, 4.0 * var])  # vertical about twice as poor as horizontal
+    kind = np.where(known, pb.COVARIANCE_DIAGONAL_KNOWN, pb.COVARIANCE_UNKNOWN)
+    return cov, kind
+
+
+def _fix_topic(topic: str, fixes: pd.DataFrame) -> TopicMessages:
+    cov, kind = _fix_covariance(fixes)
+    t = _ns(fixes["time"])
+    return _topic(topic, _foxglove("LocationFix"), t,
+                  pb.location_fixes(t, fixes["lat"].to_numpy(float), fixes["lon"].to_numpy(float), 0.0, cov, kind, frame_id="fix"))
+
+
+def _sensor_sources(raw: Path) -> dict[str, list[tuple[Path, dict]]]:
+    """Each segment's raw files, best source first."""
+    by_segment: dict[str, list[tuple[int, Path, dict]]] = {}
+    for path in sorted(raw.glob("*.parquet")):
+        meta = read_footer(path)
+        ext = path.name[: -len(".parquet")].rsplit(".", 1)[-1]
+        by_segment.setdefault(meta["gliderlog.segment"], []).append((SOURCE_RANK.get(ext, 5), path, meta))
+    return {s: [(p, m) for _, p, m in sorted(files, key=lambda f: f[0])] for s, files in by_segment.items()}
+
+
+def sensor_samples(raw: Path, names: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
+    """Per sensor: (time_ns, value, units) of every update, each segment from its best file holding it."""
+    pieces: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in names}
+    units: dict[str, str] = {}
+    for files in _sensor_sources(raw).values():
+        todo = set(names)
+        for path, meta in files:
+            have = [n for n in todo if n in set(pq.read_schema(path).names)]
+            if not have:
+                continue
+            table = pq.read_table(path, columns=["time", *have])
+            t = table.column("time").cast("int64").to_numpy(zero_copy_only=False)
+            listed = {s[0]: s[1] for s in json.loads(meta.get("gliderlog.sensors", "[]"))}
+            for name in have:
+                v = table.column(name).to_numpy(zero_copy_only=False).astype("float64")
+                ok = np.isfinite(v)
+                pieces[name].append((t[ok], v[ok]))
+                units.setdefault(name, listed.get(name, ""))
+            todo -= set(have)
+            if not todo:
+                break
+    out = {}
+    for name, parts in pieces.items():
+        if parts:
+            t = np.concatenate([p[0] for p in parts])
+            v = np.concatenate([p[1] for p in parts])
+            order = np.argsort(t, kind="stable")
+            out[name] = (t[order], v[order], units.get(name, ""))
+    return out
+
+
+def _events(report: dict, t0_ns: int) -> TopicMessages | None:
+    """foxglove.Log for what the run reported: rejected files, flags, navigation warnings."""
+    from foxglove_schemas_protobuf.Log_pb2 import Log
+
+    events = [(Log.ERROR, f"rejected {r['source']}: {r['reason']}") for r in report.get("rejects", [])]
+    events += [(Log.WARNING, f"{f['output']}: {flag}") for f in report.get("files", []) for flag in f.get("flags", [])]
+    events += [(Log.WARNING, str(w)) for w in report.get("navigation", {}).get("warnings", [])]
+    if not events:
+        return None
+    # A handful of events per deployment: the official classes are fine here.
+    msgs = []
+    for level, text in events:
+        m = Log(level=level, message=text, name="gliderlog")
+        m.timestamp.FromNanoseconds(t0_ns)
+        msgs.append(m.SerializeToString())
+    offsets = np.concatenate([[0], np.cumsum([len(m) for m in msgs])]).astype("int64")
+    return _topic("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), (np.frombuffer(b"".join(msgs), np.uint8), offsets))
+
+
+def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict | None = None) -> Path:
+    """Write `deployment/replay/<deployment>.mcap` from its navigation tables, raw sensors and report."""
+    nav = deployment / "navigation"
+    fixes = pd.read_parquet(nav / "fixes.parquet")
+    traj = pd.read_parquet(nav / "trajectory.parquet")
+    cur = pd.read_parquet(nav / "currents.parquet")
+    report = json.loads((deployment / "report.json").read_text())
+
+    topics = []
+    valid = fixes["valid"].to_numpy(bool)
+    placed = np.isfinite(fixes["lat"].to_numpy(float)) & np.isfinite(fixes["lon"].to_numpy(float))
+    topics.append(_fix_topic("/gps/fix", fixes[valid]))
+    topics.append(_fix_topic("/gps/rejected", fixes[~valid & placed]))  # a sentinel has nowhere to be drawn
+
+    t = _ns(traj["time"])
+    topics.append(_topic("/track/reconstructed", _foxglove("LocationFix"), t,
+                         pb.location_fixes(t, traj["lat"].to_numpy(float), traj["lon"].to_numpy(float), -traj["depth_m"].to_numpy(float), frame_id="track")))
+    origin = fixes.loc[valid].iloc[0] if valid.any() else None
+    dr_e, dr_n = traj["dr_east_m"].to_numpy(float), traj["dr_north_m"].to_numpy(float)
+    has_dr = np.isfinite(dr_e) & np.isfinite(dr_n)
+    if origin is not None and has_dr.any():
+        lat, lon = enu_m_to_geodetic_runs(dr_e[has_dr], dr_n[has_dr], np.array([0]), np.array([origin["lat"]]), np.array([origin["lon"]]))[:2]
+        topics.append(_topic("/track/dead_reckoning", _foxglove("LocationFix"), t[has_dr],
+                             pb.location_fixes(t[has_dr], lat, lon, -traj["depth_m"].to_numpy(float)[has_dr], frame_id="track")))
+    topics.append(_topic("/track/local", _foxglove("PointCloud"), t,
+                         pb.point_clouds_single(t, traj["east_m"].to_numpy(float), traj["north_m"].to_numpy(float), -traj["depth_m"].to_numpy(float), "local")))
+
+    if len(cur):
+        tuv = _ns(cur["time_uv"])
+        f = {c: cur[c].to_numpy(float) for c in ("u_mps", "v_mps", "err_mps", "lat_uv", "lon_uv", "glider_u_mps", "glider_v_mps", "closing_error_m")}
+        topics.append(_topic("/currents/dac", DepthAveragedCurrent.DESCRIPTOR, tuv, pb.depth_averaged_currents(
+            tuv, cur["dive"].to_numpy("int64"), f["u_mps"], f["v_mps"], f["err_mps"], _ns(cur["t_start"]), _ns(cur["t_end"]),
+            f["lat_uv"], f["lon_uv"], f["glider_u_mps"], f["glider_v_mps"], f["closing_error_m"])))
+        topics.append(_topic("/currents/location", _foxglove("LocationFix"), tuv,
+                             pb.location_fixes(tuv, f["lat_uv"], f["lon_uv"], 0.0, frame_id="current")))
+
+    for name, (ts, values, units) in sensor_samples(deployment / "raw", sensors).items():
+        topics.append(_topic(f"/sensors/{name}", ScalarSample.DESCRIPTOR, ts, pb.scalar_samples(ts, values, units)))
+
+    t0 = int(t[0]) if len(t) else 0
+    events = _events(report, t0)
+    if events is not None:
+        topics.append(events)
+
+    meta = {
+        "deployment": deployment.name,
+        "glider": str(report.get("glider", "")),
+        "first_record_utc": str(report.get("first_record_utc", "")),
+        "last_record_utc": str(report.get("last_record_utc", "")),
+        "gliderlog_version": __version__,
+        "pipeline": json.dumps(pipeline or {}),
+    }
+    out = deployment / "replay" / f"{deployment.name}.mcap"
+    out.parent.mkdir(exist_ok=True)
+    write_mcap(out, topics, {"deployment": meta})
+    return out

@@ -1,0 +1,122 @@
+"""process writes replay/<deployment>.mcap; Rerun's own reader loads it with the right entities and rows."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+
+rc = pytest.importorskip("rerun.chunk")
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load(mcap: Path):
+    """Per entity path: the archetypes of its data chunks, its row count, and its `timestamp` values (ns)."""
+    archetypes, rows, times = defaultdict(set), defaultdict(int), defaultdict(list)
+    for chunk in rc.McapReader(mcap).stream():
+        if chunk.is_static or chunk.entity_path.startswith("/__"):
+            continue  # channel/schema descriptions and file properties, not messages
+        batch = chunk.to_record_batch()
+        kinds = {n.split(":")[0] for n in batch.schema.names if ":" in n} - {"CoordinateFrame"}
+        archetypes[chunk.entity_path] |= kinds
+        rows[chunk.entity_path] += chunk.num_rows
+        # foxglove messages get their own `timestamp` timeline; ours keep the log time, which is theirs
+        clock = "timestamp" if "timestamp" in batch.schema.names else "message_log_time"
+        times[chunk.entity_path].append(batch.column(clock).cast("int64").to_numpy())
+    return archetypes, rows, {k: np.sort(np.concatenate(v)) for k, v in times.items()}
+
+
+@pytest.fixture(scope="module")
+def sample_replay(tmp_path_factory):
+    out = tmp_path_factory.mktemp("replay")
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    return deployment
+
+
+def test_mcap_is_chunked_zstd_with_an_embedded_summary(sample_replay):
+    mcap = sample_replay / "replay" / f"{sample_replay.name}.mcap"
+    info = rc.McapReader(mcap).info()
+    assert info.summary_source == "embedded" and info.statistics_present
+    assert [c.codec for c in info.compression] == ["zstd"]
+    assert info.compression[0].chunk_count > 1
+    topics = {c.topic: c for c in info.channels}
+    for topic in ("/gps/fix", "/gps/rejected", "/track/reconstructed", "/track/dead_reckoning", "/track/local",
+                  "/currents/dac", "/currents/location", "/sensors/m_depth", "/sensors/m_pitch", "/sensors/m_roll",
+                  "/sensors/m_heading", "/sensors/m_speed"):
+        assert topic in topics, topic
+    assert topics["/gps/fix"].schema.name == "foxglove.LocationFix"
+    assert topics["/track/local"].schema.name == "foxglove.PointCloud"
+    assert topics["/currents/dac"].schema.name == "gliderlog.DepthAveragedCurrent"
+    assert topics["/sensors/m_depth"].schema.name == "gliderlog.ScalarSample"
+
+
+def test_rerun_loads_every_topic_with_parquet_row_counts_and_times(sample_replay):
+    nav = sample_replay / "navigation"
+    fixes = pd.read_parquet(nav / "fixes.parquet")
+    traj = pd.read_parquet(nav / "trajectory.parquet")
+    cur = pd.read_parquet(nav / "currents.parquet")
+    archetypes, rows, times = load(sample_replay / "replay" / f"{sample_replay.name}.mcap")
+
+    for topic in ("/gps/fix", "/gps/rejected", "/track/reconstructed", "/track/dead_reckoning", "/currents/location"):
+        assert "GeoPoints" in archetypes[topic], (topic, archetypes[topic])
+    assert "Points3D" in archetypes["/track/local"]
+
+    assert rows["/gps/fix"] == int(fixes["valid"].sum())
+    assert rows["/gps/rejected"] == int((~fixes["valid"] & fixes["lat"].notna()).sum())
+    traj_ns = traj["time"].astype("int64").to_numpy()
+    for topic in ("/track/reconstructed", "/track/local"):
+        assert rows[topic] == len(traj)
+        np.testing.assert_array_equal(times[topic], traj_ns)
+    assert rows["/track/dead_reckoning"] == int(traj["dr_north_m"].notna().sum())
+    assert rows["/currents/dac"] == rows["/currents/location"] == len(cur)
+    np.testing.assert_array_equal(times["/currents/location"], np.sort(cur["time_uv"].astype("int64").to_numpy()))
+    np.testing.assert_array_equal(times["/gps/fix"], np.sort(fixes.loc[fixes["valid"], "time"].astype("int64").to_numpy()))
+
+    depth = pd.concat([pd.read_parquet(p, columns=["time", "m_depth"]) for p in sorted((sample_replay / "raw").glob("*.dbd.parquet"))])
+    depth = depth[depth["m_depth"].notna()]
+    assert rows["/sensors/m_depth"] == len(depth)
+    np.testing.assert_array_equal(times["/sensors/m_depth"], np.sort(depth["time"].astype("int64").to_numpy()))
+
+
+def test_mcap_messages_are_in_time_order_with_log_time_equal_publish_time(sample_replay):
+    from mcap.reader import make_reader
+
+    with open(sample_replay / "replay" / f"{sample_replay.name}.mcap", "rb") as f:
+        reader = make_reader(f)
+        last = -1
+        n = 0
+        for _, _, message in reader.iter_messages(log_time_order=False):
+            assert message.log_time == message.publish_time
+            assert message.log_time >= last
+            last = message.log_time
+            n += 1
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert n > 10_000
+    assert meta["deployment"]["deployment"] == sample_replay.name
+    assert "navigation" in meta["deployment"]["pipeline"]
+
+
+def test_a_real_deployment_writes_and_reloads_its_mcap(real_logs, tmp_path):
+    out = tmp_path / "out"
+    main(["process", str(real_logs / "mousebrains__dbd2netcdf-python"), "--out", str(out), "--quiet"])
+    [deployment] = [d for d in out.iterdir() if d.name.startswith("osu684")]
+    archetypes, rows, _ = load(deployment / "replay" / f"{deployment.name}.mcap")
+    traj = pd.read_parquet(deployment / "navigation" / "trajectory.parquet")
+    assert rows["/track/reconstructed"] == len(traj) > 1000
+    assert "GeoPoints" in archetypes["/gps/fix"] and rows["/gps/fix"] > 10
+    assert rows["/currents/dac"] >= 1
+
+
+def test_processing_events_are_logged(real_logs, tmp_path):
+    out = tmp_path / "out"
+    main(["process", str(real_logs / "mousebrains__dbd2netcdf"), "--out", str(out), "--quiet"])
+    [deployment] = [d for d in out.iterdir() if d.name.startswith("bob")]
+    archetypes, rows, _ = load(deployment / "replay" / f"{deployment.name}.mcap")
+    assert "TextLog" in archetypes["/events"] and rows["/events"] >= 1  # test.tbd's corrupt tail
