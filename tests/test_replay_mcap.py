@@ -120,3 +120,22 @@ def test_processing_events_are_logged(real_logs, tmp_path):
     [deployment] = [d for d in out.iterdir() if d.name.startswith("bob")]
     archetypes, rows, _ = load(deployment / "replay" / f"{deployment.name}.mcap")
     assert "TextLog" in archetypes["/events"] and rows["/events"] >= 1  # test.tbd's corrupt tail
+
+
+def test_view_save_turns_a_processed_deployment_into_a_laid_out_recording(sample_replay, tmp_path):
+    rrd = tmp_path / "mission.rrd"
+    assert main(["view", str(sample_replay), "--save", str(rrd)]) == 0
+    reader = rc.RrdReader(rrd)
+    assert len(reader.blueprints()) == 1
+    kinds, rows = defaultdict(set), defaultdict(int)
+    for chunk in reader.stream():
+        names = {n.split(":")[0] for n in chunk.to_record_batch().schema.names if ":" in n}
+        kinds[chunk.entity_path] |= names
+        if "Scalars" in names:
+            rows[chunk.entity_path] += chunk.num_rows
+    for sensor in ("m_depth", "m_pitch", "m_heading", "m_speed"):
+        assert "Scalars" in kinds[f"/sensors/{sensor}"], sensor
+    cur = pd.read_parquet(sample_replay / "navigation" / "currents.parquet")
+    assert rows["/currents/dac/u"] == rows["/currents/dac/v"] == len(cur)
+    assert any("Arrows3D" in k for k in kinds.values()) and any("GeoLineStrings" in k for k in kinds.values())
+    assert "GeoPoints" in kinds["/track/reconstructed"] and "Points3D" in kinds["/track/local"]
