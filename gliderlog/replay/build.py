@@ -17,7 +17,6 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from gliderlog import __version__
-from gliderlog.ingest.parquet import read_footer
 from gliderlog.nav.geodesy import enu_m_to_geodetic_runs
 from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
@@ -67,14 +66,16 @@ def _fix_topic(topic: str, fixes: pd.DataFrame) -> TopicMessages:
                   pb.location_fixes(t, fixes["lat"].to_numpy(float), fixes["lon"].to_numpy(float), 0.0, cov, kind, frame_id="fix"))
 
 
-def _sensor_sources(raw: Path) -> dict[str, list[tuple[Path, dict]]]:
-    """Each segment's raw files, best source first."""
-    by_segment: dict[str, list[tuple[int, Path, dict]]] = {}
+def _sensor_sources(raw: Path) -> dict[str, list[tuple[pq.ParquetFile, dict]]]:
+    """Each segment's raw files (opened once: footer, schema, columns), best source first."""
+    by_segment: dict[str, list[tuple[int, pq.ParquetFile, dict]]] = {}
     for path in sorted(raw.glob("*.parquet")):
-        meta = read_footer(path)
+        source = pq.ParquetFile(path)
+        kv = source.schema_arrow.metadata or {}
+        meta = {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}
         ext = path.name[: -len(".parquet")].rsplit(".", 1)[-1]
-        by_segment.setdefault(meta["gliderlog.segment"], []).append((SOURCE_RANK.get(ext, 5), path, meta))
-    return {s: [(p, m) for _, p, m in sorted(files, key=lambda f: f[0])] for s, files in by_segment.items()}
+        by_segment.setdefault(meta["gliderlog.segment"], []).append((SOURCE_RANK.get(ext, 5), source, meta))
+    return {s: [(f, m) for _, f, m in sorted(files, key=lambda f: f[0])] for s, files in by_segment.items()}
 
 
 def sensor_samples(raw: Path, names: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
@@ -83,11 +84,12 @@ def sensor_samples(raw: Path, names: list[str]) -> dict[str, tuple[np.ndarray, n
     units: dict[str, str] = {}
     for files in _sensor_sources(raw).values():
         todo = set(names)
-        for path, meta in files:
-            have = [n for n in todo if n in set(pq.read_schema(path).names)]
+        for source, meta in files:
+            stored = set(source.schema_arrow.names)
+            have = [n for n in names if n in todo and n in stored]
             if not have:
                 continue
-            table = pq.read_table(path, columns=["time", *have])
+            table = source.read(columns=["time", *have], use_threads=False)
             t = table.column("time").cast("int64").to_numpy(zero_copy_only=False)
             listed = {s[0]: s[1] for s in json.loads(meta.get("gliderlog.sensors", "[]"))}
             for name in have:
