@@ -90,21 +90,29 @@ def process(
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     catalog = build_catalog(inputs, gap_s=gap_s)
     ingest = logs_to_raw_parquet(inputs, out, cache_dirs=cache_dirs, workers=workers, quiet=quiet, catalog=catalog)
-    failed = []
-    for dep in ingest.deployments:
-        report_path = dep.folder / "report.json"
-        report = json.loads(report_path.read_text())
-        stage = "navigation"
-        try:
-            report["navigation"] = raw_to_navigation(dep.folder, params)
-            write_json(report_path, report)  # the replay's event log reads it
-            stage = "replay"
-            mcap = deployment_to_mcap(dep.folder, sensors=list(config["replay"]["sensors"]), pipeline=config)
-            report["replay"] = {"mcap": str(mcap.relative_to(dep.folder))}
-        except Exception as exc:  # one deployment's failure must not stop the others
-            reason = f"{stage} failed: {type(exc).__name__}: {exc}"
-            report[stage] = {"error": reason}
-            failed.append(dep.name)
-            print(f"gliderlog: {dep.name}: {reason}", file=sys.stderr)
-        write_json(report_path, report)
+    failed = [dep.name for dep in ingest.deployments
+              if derive_deployment(dep.folder, json.loads((dep.folder / "report.json").read_text()), config, params)]
     return ingest, failed
+
+
+def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None) -> str | None:
+    """A deployment's ingest report (over all its files) -> navigation/, replay/ and the full report.json.
+
+    Every output is written under a temporary name and renamed into place. Returns None, or the reason
+    navigation or replay failed (named on stderr and in the report; the report is still written).
+    """
+    params = params or nav_params(config)
+    report = dict(report)
+    stage, reason = "navigation", None
+    try:
+        report["navigation"] = raw_to_navigation(folder, params)
+        write_json(folder / "report.json", report)  # the replay's event log reads it
+        stage = "replay"
+        mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), pipeline=config)
+        report["replay"] = {"mcap": str(mcap.relative_to(folder))}
+    except Exception as exc:  # one deployment's failure must not stop the others
+        reason = f"{stage} failed: {type(exc).__name__}: {exc}"
+        report[stage] = {"error": reason}
+        print(f"gliderlog: {folder.name}: {reason}", file=sys.stderr)
+    write_json(folder / "report.json", report)
+    return reason

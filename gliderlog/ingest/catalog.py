@@ -93,7 +93,14 @@ def build_catalog(inputs: list[Path], explicit: set[Path] | None = None, gap_s: 
                 skipped.append(path)
             continue
         by_glider[ident.glider or "unknown"].append(ident)
+    return Catalog(group_deployments([i for logs in by_glider.values() for i in logs], gap_s), rejects, skipped)
 
+
+def group_deployments(idents: list[LogIdentity], gap_s: float = DEPLOYMENT_GAP_S) -> list[Deployment]:
+    """Each glider's logs in segment order, split into deployments where files are more than `gap_s` apart."""
+    by_glider: dict[str, list[LogIdentity]] = defaultdict(list)
+    for ident in idents:
+        by_glider[ident.glider or "unknown"].append(ident)
     deployments = []
     for glider in sorted(by_glider):
         logs = sorted(by_glider[glider], key=_sort_key)
@@ -106,4 +113,4 @@ def build_catalog(inputs: list[Path], explicit: set[Path] | None = None, gap_s: 
                 deployments.append(current)
             current.logs.append(log)
             last_t = t if t is not None else last_t
-    return Catalog(deployments, rejects, skipped)
+    return deployments

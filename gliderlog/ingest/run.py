@@ -108,7 +108,7 @@ def deployment_name(dep: Deployment, results: dict[Path, FileResult]) -> str:
     return f"{dep.glider}-{stamp}"
 
 
-def _pairs(dep: Deployment) -> dict[Path, list[str]]:
+def pairs(dep: Deployment) -> dict[Path, list[str]]:
     out = {}
     for logs in dep.segments().values():
         for log in logs:
@@ -116,7 +116,8 @@ def _pairs(dep: Deployment) -> dict[Path, list[str]]:
     return out
 
 
-def _map(tasks, workers: int, progress: tqdm):
+def decode_all(tasks, workers: int, progress: tqdm):
+    """`ingest_one` over (ident, ctx, staging, pair) tasks, in a pool when there are workers and tasks to share."""
     if workers <= 1 or len(tasks) <= 1:
         for t in tasks:
             yield ingest_one(*t)
@@ -152,12 +153,12 @@ def logs_to_raw_parquet(
     try:
         tasks = []
         for dep in catalog.deployments:
-            pairs = _pairs(dep)
-            tasks.extend((log, ctx, staging, pairs[log.path]) for log in dep.logs)
+            paired = pairs(dep)
+            tasks.extend((log, ctx, staging, paired[log.path]) for log in dep.logs)
         tasks.sort(key=lambda t: -_size(t[0].path))
         progress = tqdm(total=len(tasks), unit="file", desc="ingest", disable=quiet, file=sys.stderr)
         results = {}
-        for r in _map(tasks, workers, progress):
+        for r in decode_all(tasks, workers, progress):
             results[r.ident.path] = r
         progress.close()
         deployments = [_place(dep, results, out) for dep in catalog.deployments]
@@ -186,22 +187,33 @@ def _place(dep: Deployment, results: dict[Path, FileResult], out: Path) -> Deplo
     """Rename a deployment's staged files into place and write its report."""
     name = deployment_name(dep, results)
     folder = out / name
-    raw = folder / "raw"
+    files, rejects = place_files(dep, results, folder / "raw")
+    write_json(folder / "report.json", ingest_report(name, dep, files, rejects))
+    return DeploymentResult(name, folder, files, rejects)
+
+
+def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> tuple[list[FileResult], list[Reject]]:
+    """Rename each staged file of `dep` into `raw/`; a result without a staged file is already in place.
+
+    Returns the deployment's files and rejects in segment order, as its report lists them.
+    """
     raw.mkdir(parents=True, exist_ok=True)
     files, rejects, taken = [], [], {}
     for log in dep.logs:
         r = results[log.path]
         if r.reason is None and log.output_name in taken:
             r.reason = f"same segment and extension as {taken[log.output_name]}: {log.output_name} is written once"
-            r.staged.unlink(missing_ok=True)
+            if r.staged is not None:
+                r.staged.unlink(missing_ok=True)
         if r.reason is not None:
             rejects.append(Reject(log.path, r.reason))
             continue
-        os.replace(r.staged, raw / log.output_name)
+        if r.staged is not None:
+            os.replace(r.staged, raw / log.output_name)
+            r.staged = None
         taken[log.output_name] = log.path
         files.append(r)
-    write_json(folder / "report.json", ingest_report(name, dep, files, rejects))
-    return DeploymentResult(name, folder, files, rejects)
+    return files, rejects
 
 
 def _reject_json(r: Reject) -> dict:
