@@ -51,3 +51,26 @@ def run(cmd: list[str], **kw) -> tuple[float, int, subprocess.CompletedProcess]:
     wall = time.perf_counter() - start
     sampler.join()
     return wall, peak[0], subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def simulated_mission(work: Path, days: float) -> Path:
+    """The lean simulated deployment the navigation, replay and watch benchmarks share (made once)."""
+    from gliderlog.simulate.files import simulate_to_folder
+
+    sim = work / f"sim{days:g}d-0x"
+    if not (sim / "truth.parquet").exists():
+        print(f"simulating {days:g} days into {sim} ...", flush=True)
+        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5))
+    return sim
+
+
+def ingested(sim: Path, out: Path) -> tuple[Path, float]:
+    """`gliderlog ingest sim --out out` from scratch: (the deployment folder, wall seconds)."""
+    import shutil
+    import sys
+
+    shutil.rmtree(out, ignore_errors=True)
+    wall, _, res = run([sys.executable, "-m", "gliderlog", "ingest", str(sim), "--out", str(out), "--quiet"])
+    assert res.returncode == 0, res.stderr
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    return deployment, wall

@@ -10,13 +10,12 @@ and navigation time as a fraction of ingest time. Not a test.
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import run  # noqa: E402
+from _measure import ingested, simulated_mission  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -30,17 +29,9 @@ def main() -> None:
 
     from gliderlog.nav.inputs import flight_records
     from gliderlog.nav.navigate import NavParams, navigate
-    from gliderlog.simulate.files import simulate_to_folder
 
-    sim = args.work / f"sim{args.days:g}d-0x"
-    if not (sim / "truth.parquet").exists():
-        print(f"simulating {args.days:g} days into {sim} ...", flush=True)
-        simulate_to_folder(sim, days=args.days, seed=30, dive_hours=(1.5, 2.5))
-    out = args.work / "nav-bench-out"
-    shutil.rmtree(out, ignore_errors=True)
-    ingest_s, _, res = run([sys.executable, "-m", "gliderlog", "ingest", str(sim), "--out", str(out), "--quiet"])
-    assert res.returncode == 0, res.stderr
-    [raw] = list(out.glob("*/raw"))
+    deployment, ingest_s = ingested(simulated_mission(args.work, args.days), args.work / "nav-bench-out")
+    raw = deployment / "raw"
 
     t = time.perf_counter()
     records, _ = flight_records(raw)

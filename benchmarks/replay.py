@@ -10,13 +10,12 @@ Uses the simulated deployment of benchmarks/navigation.py (generated if absent):
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import run  # noqa: E402
+from _measure import ingested, run, simulated_mission  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -29,18 +28,9 @@ def main() -> None:
 
     from gliderlog.pipeline import load_pipeline, nav_params, raw_to_navigation
     from gliderlog.replay.build import deployment_to_mcap
-    from gliderlog.simulate.files import simulate_to_folder
     import rerun.chunk as rc
 
-    sim = args.work / f"sim{args.days:g}d-0x"
-    if not (sim / "truth.parquet").exists():
-        print(f"simulating {args.days:g} days into {sim} ...", flush=True)
-        simulate_to_folder(sim, days=args.days, seed=30, dive_hours=(1.5, 2.5))
-    out = args.work / "replay-bench-out"
-    shutil.rmtree(out, ignore_errors=True)
-    ingest_s, _, res = run([sys.executable, "-m", "gliderlog", "ingest", str(sim), "--out", str(out), "--quiet"])
-    assert res.returncode == 0, res.stderr
-    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    deployment, ingest_s = ingested(simulated_mission(args.work, args.days), args.work / "replay-bench-out")
     config = load_pipeline()
     t = time.perf_counter()
     raw_to_navigation(deployment, nav_params(config))
