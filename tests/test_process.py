@@ -12,6 +12,7 @@ import pytest
 
 from gliderlog.cli import main
 from gliderlog.schemas import table_problems
+from tests.mcap_check import assert_matches_tables
 
 REPO = Path(__file__).resolve().parents[1]
 TABLES = ("fixes", "trajectory", "currents")
@@ -28,6 +29,7 @@ def sample_processed(tmp_path_factory):
 def test_process_writes_every_navigation_table_in_its_schema(sample_processed):
     status, deployment = sample_processed
     assert status == 0
+    assert_matches_tables(deployment)
     for name in TABLES:
         path = deployment / "navigation" / f"{name}.parquet"
         assert table_problems(path, name) == [], name
@@ -96,6 +98,7 @@ def test_every_real_deployment_processes_without_an_error(real_logs, tmp_path, c
         trajectory = pd.read_parquet(d / "navigation" / "trajectory.parquet")
         assert trajectory["time"].is_monotonic_increasing
         assert np.isfinite(trajectory["depth_m"]).any()
+        assert_matches_tables(d)
 
 
 def test_default_pipeline_names_every_navigation_parameter_with_its_default():

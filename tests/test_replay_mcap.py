@@ -11,25 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from gliderlog.cli import main
+from tests.mcap_check import load
 
 rc = pytest.importorskip("rerun.chunk")
 REPO = Path(__file__).resolve().parents[1]
-
-
-def load(mcap: Path):
-    """Per entity path: the archetypes of its data chunks, its row count, and its `timestamp` values (ns)."""
-    archetypes, rows, times = defaultdict(set), defaultdict(int), defaultdict(list)
-    for chunk in rc.McapReader(mcap).stream():
-        if chunk.is_static or chunk.entity_path.startswith("/__"):
-            continue  # channel/schema descriptions and file properties, not messages
-        batch = chunk.to_record_batch()
-        kinds = {n.split(":")[0] for n in batch.schema.names if ":" in n} - {"CoordinateFrame"}
-        archetypes[chunk.entity_path] |= kinds
-        rows[chunk.entity_path] += chunk.num_rows
-        # foxglove messages get their own `timestamp` timeline; ours keep the log time, which is theirs
-        clock = "timestamp" if "timestamp" in batch.schema.names else "message_log_time"
-        times[chunk.entity_path].append(batch.column(clock).cast("int64").to_numpy())
-    return archetypes, rows, {k: np.sort(np.concatenate(v)) for k, v in times.items()}
 
 
 @pytest.fixture(scope="module")
