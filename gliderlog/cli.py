@@ -38,6 +38,28 @@ def _process(args) -> int:
     return 0 if ingest.ok and not failed else 1
 
 
+def _watch(args) -> int:
+    from gliderlog.pipeline import PipelineError
+    from gliderlog.watch.lock import LockBusy
+    from gliderlog.watch.loop import watch
+
+    if not args.inbox.is_dir():
+        print(f"gliderlog watch: {args.inbox} is not a folder", file=sys.stderr)
+        return 2
+    if args.interval <= 0 or args.settle < 0:
+        print("gliderlog watch: --interval must be positive and --settle not negative", file=sys.stderr)
+        return 2
+    try:
+        return watch(args.inbox, args.out, once=args.once, interval_s=args.interval, settle_s=args.settle,
+                     wait=args.wait, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir), quiet=args.quiet)
+    except PipelineError as exc:
+        print(f"gliderlog watch: {exc}", file=sys.stderr)
+        return 2
+    except LockBusy as exc:
+        print(f"gliderlog watch: {exc}", file=sys.stderr)
+        return 3
+
+
 def _simulate(args) -> int:
     from gliderlog.simulate.files import simulate_to_folder
 
@@ -97,6 +119,19 @@ def build_parser() -> argparse.ArgumentParser:
     _log_inputs(p)
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
     p.set_defaults(func=_process)
+
+    p = sub.add_parser("watch", help="the scheduled job: bring new logs arriving in INBOX into the outputs")
+    p.add_argument("inbox", type=Path, metavar="INBOX", help="folder the logs arrive in (searched recursively)")
+    p.add_argument("--out", required=True, type=Path, help="output folder, as for process; its state in DIR/.gliderlog/")
+    p.add_argument("--once", action="store_true", help="one pass, then exit (for cron or a systemd timer)")
+    p.add_argument("--interval", type=float, default=60.0, metavar="S", help="seconds between polls when not woken by file events (default 60)")
+    p.add_argument("--settle", type=float, default=30.0, metavar="S", help="a file modified less than S seconds ago is still arriving (default 30)")
+    p.add_argument("--wait", action="store_true", help="wait for another pass holding the lock instead of exiting 3")
+    p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
+    p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
+                   help="folder of sensor-list caches (.cac/.ccc); may repeat")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=_watch)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)

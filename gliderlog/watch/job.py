@@ -1,0 +1,353 @@
+"""One pass of the scheduled job: new or changed logs in INBOX -> the outputs of `gliderlog process`.
+
+Only files that are new or changed (size, mtime, then sha256) and settled are decoded; everything
+else a deployment needs (identity, first record, counts) comes from the ledger. Order of work,
+so that a pass killed at any moment leaves a consistent state that the next pass completes:
+
+1. stale temporary files and staging folders of a killed pass are removed;
+2. interrupted folder/file moves recorded in the ledger are finished;
+3. the inbox is listed; unsettled files are `deferred`, settled new ones decoded into staging;
+4. intent is recorded (one transaction): affected deployments dirty, files to move;
+5. moves are made (a whole folder is renamed when a deployment's name changes), staged raw files
+   renamed into place, and only then their files marked done;
+6. each dirty deployment is re-derived (report, navigation, replay, each write-then-rename), and
+   marked clean only after all its outputs are in place.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow.parquet as pq
+from tqdm import tqdm
+
+from gliderlog.atomic import temp_path_beside, write_json
+from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
+from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
+from gliderlog.ingest.parquet import write_raw
+from gliderlog.ingest.registry import identify
+from gliderlog.ingest.run import (STATE_DIR, FileResult, _reject_json, _sha256, decode_all, deployment_name,
+                                  ingest_report, pairs, place_files)
+from gliderlog.pipeline import derive_deployment, nav_params
+from gliderlog.watch.ledger import FileRow, Ledger, identity_json
+
+YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
+
+
+@dataclass
+class PassResult:
+    decoded: list[str] = field(default_factory=list)
+    deferred: dict[str, str] = field(default_factory=dict)  # path -> why
+    rejected: dict[str, str] = field(default_factory=dict)  # rejected in this pass: path -> reason
+    derived: list[str] = field(default_factory=list)  # deployments re-derived
+    failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
+    removed: list[str] = field(default_factory=list)  # deployment folders removed (all their files moved)
+
+    @property
+    def nothing_new(self) -> bool:
+        return not (self.decoded or self.rejected or self.derived or self.removed)
+
+    @property
+    def ok(self) -> bool:
+        return not self.rejected and not self.failed
+
+
+def ends_mid_block(reason: str) -> bool:
+    """The reason `lz4_blocks` gives for a compressed stream that stops inside a block."""
+    return "LZ4 stream" in reason and ("claims" in reason or "stray byte" in reason)
+
+
+def clean_stale(out: Path) -> None:
+    """Remove what a killed pass may have left: staging and scratch folders, `.*.tmp` files."""
+    state = out / STATE_DIR
+    for d in list(state.glob("staging-*")) + list(state.glob("scratch-*")):
+        shutil.rmtree(d, ignore_errors=True)
+    for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):
+        for tmp in out.glob(pattern):
+            if not tmp.relative_to(out).parts[0].startswith("."):
+                tmp.unlink(missing_ok=True)
+
+
+def _raw_name(output: str) -> str:
+    return output.rsplit("/", 1)[-1]
+
+
+def apply_moves(ledger: Ledger, out: Path) -> set[str]:
+    """Finish the moves recorded in the ledger; returns the deployments touched. Safe to repeat."""
+    rows = ledger.files()
+    moving = [r for r in rows.values() if r.moving_to]
+    if not moving:
+        return set()
+    # A deployment renamed as a whole (its name got earlier): one atomic folder rename.
+    sources = {r.deployment for r in moving}
+    for src in sources:
+        members = [r for r in rows.values() if r.deployment == src and r.status == "done"]
+        targets = {r.moving_to for r in members}
+        dst = next(iter(targets))
+        if len(targets) == 1 and dst and (out / src).is_dir() and not (out / dst).exists():
+            os.rename(out / src, out / dst)
+            stale = out / dst / "replay" / f"{src}.mcap"
+            stale.unlink(missing_ok=True)
+    # Anything else file by file (deployments merged by a file that closes a gap).
+    updated = []
+    for r in moving:
+        name = _raw_name(r.outputs[0]) if r.outputs else None
+        if name:
+            s, d = out / r.deployment / "raw" / name, out / r.moving_to / "raw" / name
+            if s.exists():
+                d.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(s, d)
+            r.outputs = [f"{r.moving_to}/raw/{name}"]
+        r.deployment, r.moving_to = r.moving_to, None
+        updated.append(r)
+    ledger.put(updated)
+    return sources | {r.deployment for r in updated}
+
+
+def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
+    """(candidates to identify, rows to write without decoding, deferred reasons, listing order)."""
+    files, _ = walk([inbox])
+    candidates, quiet_rows, deferred, order = [], [], {}, []
+    for path in files:
+        key = str(path)
+        try:
+            st = path.stat()
+        except OSError:
+            continue  # gone since the listing
+        order.append(key)
+        row = rows.get(key)
+        seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
+        if row is not None and row.status != "deferred":
+            if seen:
+                continue
+            if row.sha256 and row.size == st.st_size and _sha256(path) == row.sha256:
+                row.mtime_ns = st.st_mtime_ns  # touched, same content
+                quiet_rows.append(row)
+                continue
+        age = now - st.st_mtime_ns / 1e9
+        why = None
+        if age < settle_s:
+            why = f"still being written: modified {max(age, 0):.0f} s ago (settle time {settle_s:g} s)"
+        elif row is not None and row.status == "deferred" and not seen:
+            why = "still being written: size or mtime changed since the last pass"
+        if why is None:
+            candidates.append((path, st))
+            continue
+        deferred[key] = why
+        if not (row is not None and row.status == "deferred" and seen and row.reason == why):
+            quiet_rows.append(FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why))
+    return candidates, quiet_rows, deferred, order
+
+
+def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[Path, ...] = (),
+                     settle_s: float = 30.0, quiet: bool = False, workers: int | None = None,
+                     now: float | None = None) -> PassResult:
+    """One pass: bring every new or changed settled log under `inbox` into `out`, as `process` would.
+
+    The caller holds the lock (`lock.pass_lock`). Never raises for bad input: rejects are in the result.
+    """
+    state = out / STATE_DIR
+    state.mkdir(parents=True, exist_ok=True)
+    clean_stale(out)
+    ledger = Ledger(state / "ledger.sqlite")
+    try:
+        return _pass(inbox, out, ledger, config, tuple(Path(c) for c in cache_dirs), settle_s, quiet, workers,
+                     time.time() if now is None else now)
+    finally:
+        ledger.close()
+
+
+def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now) -> PassResult:
+    result = PassResult()
+    gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
+    touched = apply_moves(ledger, out)  # a killed pass's moves; their deployments are already dirty
+    rows = ledger.files()
+    candidates, quiet_rows, result.deferred, order = _scan(inbox, rows, settle_s, now)
+    ledger.put(quiet_rows)
+
+    # Identify the candidates (headers only).
+    new: dict[str, LogIdentity] = {}
+    stats = {str(p): st for p, st in candidates}
+    settled_rows = []
+    for path, st in candidates:
+        key, age = str(path), now - st.st_mtime_ns / 1e9
+        base = FileRow(key, st.st_size, st.st_mtime_ns, "done")
+        try:
+            ident = identify(path)
+        except (RejectedFile, OSError) as exc:
+            reason = str(exc) if isinstance(exc, RejectedFile) else f"cannot read: {exc.strerror or exc}"
+            if ends_mid_block(reason) and age < YOUNG_S:
+                result.deferred[key] = f"compressed stream ends mid-block (still arriving?): {reason}"
+                base.status, base.reason = "deferred", result.deferred[key]
+            else:
+                base.status, base.reason, base.sha256 = "rejected", reason, _sha_or_none(path)
+                result.rejected[key] = reason
+            settled_rows.append(base)
+            continue
+        if ident is None:  # a note, a table...: skipped, as ingest skips it (cheap to look at again)
+            continue
+        new[key] = ident
+    ledger.put(settled_rows)
+    rows = ledger.files()
+
+    dirty = set(ledger.dirty())
+    if not new and not dirty and not touched:
+        _write_unassigned(out, rows, order)
+        return result
+
+    # Every known log, old ones from the ledger; pairing and grouping come from all of them.
+    def known() -> dict[str, LogIdentity]:
+        idents = {k: r.ident() for k, r in rows.items() if r.identity is not None and r.status != "deferred" and k not in new}
+        return idents | new
+
+    staged_results: dict[str, FileResult] = {}
+    if new:
+        deps = group_deployments(list(known().values()), gap_s)
+        paired = {str(p): v for d in deps for p, v in pairs(d).items()}
+        staging = Path(tempfile.mkdtemp(prefix="staging-", dir=out / STATE_DIR))
+        scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=out / STATE_DIR))
+        ctx = ReadContext(cache_dirs=cache_dirs, scratch_cache=scratch)
+        tasks = [(ident, ctx, staging, paired[k]) for k, ident in new.items()]
+        tasks.sort(key=lambda t: -stats[str(t[0].path)].st_size)  # largest first keeps the workers busy
+        n_workers = min(workers or os.cpu_count() or 1, len(tasks))
+        progress = tqdm(total=len(tasks), unit="file", desc="watch", disable=quiet, file=sys.stderr)
+        try:
+            for r in decode_all(tasks, n_workers, progress):
+                staged_results[str(r.ident.path)] = r
+        finally:
+            progress.close()
+            shutil.rmtree(scratch, ignore_errors=True)
+        for key, r in list(staged_results.items()):
+            st = stats[key]
+            if r.reason and ends_mid_block(r.reason) and now - st.st_mtime_ns / 1e9 < YOUNG_S:
+                why = f"compressed stream ends mid-block (still arriving?): {r.reason}"
+                result.deferred[key] = why
+                if r.staged is not None:
+                    r.staged.unlink(missing_ok=True)
+                ledger.put([FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why)])
+                del staged_results[key], new[key]
+        rows = ledger.files()
+
+    # The deployments as process would find them, named by their first record.
+    idents = known()
+    results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
+    deps = group_deployments(list(idents.values()), gap_s)
+    named = {deployment_name(d, results): d for d in deps}
+    target = {str(log.path): name for name, d in named.items() for log in d.logs}
+
+    # Intent: dirty deployments and moves, in one transaction, before any file moves.
+    moves = {k: target[k] for k, r in rows.items()
+             if r.status != "deferred" and r.deployment and k in target and k not in new and r.deployment != target[k]}
+    dirty |= {target[k] for k in new} | set(moves.values()) | {rows[k].deployment for k in moves}
+    dirty |= {rows[k].deployment for k in new if k in rows and rows[k].deployment}
+    ledger.mark_dirty(dirty, moves)
+    apply_moves(ledger, out)
+    rows = ledger.files()
+
+    # New raw files into place, then their rows.
+    lists: dict[str, tuple[list[FileResult], list[Reject]]] = {}
+    for name in sorted(dirty):
+        if name in named:
+            lists[name] = place_files(named[name], results, out / name / "raw")
+    placed = []
+    for key, r in staged_results.items():
+        old = rows.get(key)
+        name = target[key]
+        st = stats[key]
+        row = FileRow(key, st.st_size, st.st_mtime_ns, status="done" if r.reason is None else "rejected",
+                      sha256=r.sha256 or _sha_or_none(r.ident.path), reason=r.reason, deployment=name,
+                      outputs=[] if r.reason else [f"{name}/raw/{r.ident.output_name}"], identity=identity_json(r.ident),
+                      records=r.records, columns=r.columns, t_first=r.t_first, t_last=r.t_last, flags=list(r.flags),
+                      pair=paired[key])
+        if old and old.status == "done" and old.outputs and old.outputs != row.outputs:
+            (out / old.outputs[0]).unlink(missing_ok=True)  # a changed file whose output name changed
+        if r.reason is None:
+            result.decoded.append(key)
+        else:
+            result.rejected[key] = r.reason
+        placed.append(row)
+    ledger.put(placed)
+    _repair_pairs(ledger, out, named)
+
+    # Re-derive every dirty deployment; clean only once all its outputs are in place.
+    params = nav_params(config)
+    for name in sorted(dirty):
+        folder = out / name
+        if name not in named:
+            shutil.rmtree(folder, ignore_errors=True)  # all its files now belong to another deployment
+            result.removed.append(name)
+        else:
+            files, rejects = lists[name]
+            if derive_deployment(folder, ingest_report(name, named[name], files, rejects), config, params):
+                result.failed.append(name)
+            for mcap in (folder / "replay").glob("*.mcap"):
+                if mcap.name != f"{name}.mcap":
+                    mcap.unlink()
+            result.derived.append(name)
+        ledger.clear_dirty(name)
+    _write_unassigned(out, ledger.files(), order)
+    return result
+
+
+def _repair_pairs(ledger: Ledger, out: Path, named: dict[str, Deployment]) -> None:
+    """A late partner changes a placed file's `gliderlog.pair`: rewrite that footer (write-then-rename), not the records."""
+    rows = ledger.files()
+    fixed = []
+    for dep in named.values():
+        for path, pair in pairs(dep).items():
+            r = rows.get(str(path))
+            if r is None or r.status != "done" or r.pair == pair or not r.outputs:
+                continue
+            rewrite_pair(out / r.outputs[0], pair)
+            r.pair = pair
+            fixed.append(r)
+    ledger.put(fixed)
+
+
+def rewrite_pair(path: Path, pair: list[str]) -> None:
+    table = pq.read_table(path)
+    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+    meta["gliderlog.pair"] = json.dumps(pair)
+    tmp = temp_path_beside(path)
+    try:
+        write_raw(table.replace_schema_metadata(None), meta, tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _sha_or_none(path: Path) -> str | None:
+    try:
+        return _sha256(path)
+    except OSError:
+        return None
+
+
+def _write_unassigned(out: Path, rows: dict[str, FileRow], order: list[str]) -> None:
+    """`out/report.json`: rejects that belong to no deployment, only when there are some, only if changed."""
+    rank = {k: i for i, k in enumerate(order)}
+    lost = sorted((r for r in rows.values() if r.status == "rejected" and r.identity is None),
+                  key=lambda r: (rank.get(r.path, len(rank)), r.path))
+    path = out / "report.json"
+    if not lost:
+        if path.exists() and _ours(path):  # the rejects it listed have since been read
+            path.unlink()
+        return
+    report = {"rejects": [_reject_json(Reject(Path(r.path), r.reason)) for r in lost]}
+    text = json.dumps(report, indent=2, default=str) + "\n"
+    if not path.exists() or path.read_text() != text:
+        write_json(path, report)
+
+
+def _ours(path: Path) -> bool:
+    try:
+        return set(json.loads(path.read_text())) == {"rejects"}
+    except (OSError, ValueError):
+        return False

@@ -1,0 +1,83 @@
+"""`gliderlog watch`: a pass under the lock, once or forever (woken by file-system events, else polling)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from gliderlog.ingest.run import STATE_DIR
+from gliderlog.pipeline import load_pipeline
+from gliderlog.watch.job import PassResult, inbox_to_outputs
+from gliderlog.watch.lock import pass_lock
+
+
+def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: float = 30.0, wait: bool = False,
+             quiet: bool = False) -> PassResult:
+    """Take the lock (waiting for it with `wait`, else `LockBusy`), run one pass, say what it did."""
+    with pass_lock(out / STATE_DIR / "lock", wait=wait):
+        result = inbox_to_outputs(inbox, out, config=config, cache_dirs=cache_dirs, settle_s=settle_s, quiet=quiet)
+    for path, reason in result.rejected.items():
+        print(f"gliderlog: rejected {path}: {reason}", file=sys.stderr)
+    if not quiet:
+        if result.nothing_new:
+            extra = f" ({len(result.deferred)} file(s) deferred: still arriving)" if result.deferred else ""
+            print(f"nothing new{extra}")
+        else:
+            print(f"{len(result.decoded)} file(s) decoded, {len(result.rejected)} rejected, "
+                  f"{len(result.deferred)} deferred; re-derived: {', '.join(result.derived) or 'none'}")
+    return result
+
+
+def _wake_on_events(inbox: Path, wake: threading.Event):
+    """A watchdog observer setting `wake` on any change under `inbox`; None without watchdog."""
+    try:
+        from watchdog.events import FileSystemEventHandler
+        from watchdog.observers import Observer
+    except ImportError:
+        return None
+
+    class Handler(FileSystemEventHandler):
+        def on_any_event(self, event):
+            if event.event_type != "opened" and event.event_type != "closed_no_write":
+                wake.set()
+
+    observer = Observer()
+    observer.schedule(Handler(), str(inbox), recursive=True)
+    observer.daemon = True
+    observer.start()
+    return observer
+
+
+def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.0, settle_s: float = 30.0,
+          wait: bool = False, pipeline: Path | None = None, cache_dirs=(), quiet: bool = False) -> int:
+    """Exit status: 0 nothing rejected, 1 a file rejected, in the (last) pass.
+
+    A deployment whose navigation or replay fails is named on stderr and in its report, as in process.
+
+    Raises `PipelineError` for a bad pipeline file and `LockBusy` when another pass holds the lock.
+    """
+    config = load_pipeline(pipeline)
+    kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet)
+    if once:
+        return 1 if one_pass(inbox, out, wait=wait, **kw).rejected else 0
+    wake = threading.Event()
+    observer = _wake_on_events(inbox, wake)
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # systemd stop: exit like Ctrl-C
+    status = 0
+    try:
+        while True:
+            wake.clear()
+            result = one_pass(inbox, out, wait=wait, **kw)
+            status = 1 if result.rejected else 0
+            # A deferred file is looked at again once it may have settled.
+            timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
+            if wake.wait(timeout):
+                wake.wait(min(1.0, settle_s))  # let a burst of events go by
+    except KeyboardInterrupt:
+        return status
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if observer is not None:
+            observer.stop()

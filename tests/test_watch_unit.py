@@ -1,0 +1,161 @@
+"""Focused unit tests of the watch job's parts: lock, ledger, one pass, recovery from a killed pass."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.pipeline import load_pipeline
+from gliderlog.watch.job import ends_mid_block, inbox_to_outputs
+from gliderlog.watch.ledger import Ledger
+from gliderlog.watch.lock import LockBusy, pass_lock
+
+PAST = time.time() - 7200
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wsim")
+    assert main(["simulate", "--out", str(out), "--days", "1", "--seed", "3", "--compress", "--quiet"]) == 0
+    return sorted((out / "dbd").iterdir()), out / "cache"
+
+
+def _drop(src: Path, inbox: Path, data: bytes | None = None, mtime: float = PAST) -> Path:
+    dest = inbox / src.name
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_bytes(src.read_bytes() if data is None else data)
+    os.utime(dest, (mtime, mtime))
+    return dest
+
+
+def _pass(inbox: Path, out: Path, cache: Path, settle: float = 0.0):
+    return inbox_to_outputs(inbox, out, config=load_pipeline(), cache_dirs=(cache,), settle_s=settle, quiet=True)
+
+
+def _tree(out: Path) -> dict[str, str]:
+    return {str(p.relative_to(out)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(out.rglob("*")) if p.is_file() and ".gliderlog" not in p.parts}
+
+
+def test_lock_names_its_file_and_holder(tmp_path):
+    lock = tmp_path / ".gliderlog" / "lock"
+    with pass_lock(lock):
+        with pytest.raises(LockBusy) as err:
+            with pass_lock(lock):
+                pass
+        assert str(lock) in str(err.value) and str(os.getpid()) in str(err.value)
+    with pass_lock(lock):  # released
+        pass
+
+
+def test_mid_block_reason_is_recognised():
+    assert ends_mid_block("corrupt LZ4 stream: block 3 at byte 9 claims 4590 bytes but 1022 remain (truncated or damaged)")
+    assert not ends_mid_block("corrupt LZ4 stream: block 0 at byte 0 does not decompress")
+
+
+def test_drip_feed_in_reverse_equals_one_process_and_a_quiet_pass_writes_nothing(sim, tmp_path):
+    files, cache = sim
+    inbox, out, ref = tmp_path / "in", tmp_path / "out", tmp_path / "ref"
+    names = []
+    for f in reversed(files):  # latest segment first: the deployment's name moves earlier, folder renamed
+        _drop(f, inbox)
+        r = _pass(inbox, out, cache)
+        assert r.decoded == [str(inbox / f.name)] and not r.rejected
+        names.append([d.name for d in out.iterdir() if not d.name.startswith(".")])
+    assert all(len(n) == 1 for n in names) and len(set(map(tuple, names))) > 1
+    assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
+    [dep] = [d for d in ref.iterdir() if not d.name.startswith(".")]
+    for p in sorted(dep.rglob("*.parquet")):
+        a, b = pq.read_table(out / dep.name / p.relative_to(dep)), pq.read_table(p)
+        pd.testing.assert_frame_equal(a.to_pandas(), b.to_pandas(), obj=p.name)
+        if "raw" in p.parts:
+            assert a.schema.metadata == b.schema.metadata, p.name  # the late partner's pair is in the footer
+    got, want = (json.loads((d / "report.json").read_text()) for d in (out / dep.name, dep))
+    for r in (got, want):
+        r.pop("generated_utc")
+    assert got == want
+    assert sorted(_tree(out)) == sorted(_tree(ref))
+
+    before = _tree(out)
+    r = _pass(inbox, out, cache)
+    assert r.nothing_new and not r.decoded
+    assert _tree(out) == before
+
+
+def test_unsettled_and_mid_block_files_are_deferred_then_done_or_rejected(sim, tmp_path):
+    files, cache = sim
+    inbox, out = tmp_path / "in", tmp_path / "out"
+    flight = files[0]
+    data = flight.read_bytes()
+    _drop(flight, inbox, data[: len(data) // 2 + 7])  # ends mid-block (almost surely)
+    r = _pass(inbox, out, cache)
+    assert str(inbox / flight.name) in r.deferred and not r.rejected
+    _drop(flight, inbox, mtime=time.time())
+    r = _pass(inbox, out, cache, settle=600)
+    assert "settle" in r.deferred[str(inbox / flight.name)]
+    os.utime(inbox / flight.name, (PAST, PAST))
+    assert _pass(inbox, out, cache).deferred  # it changed since the last pass saw it: one more pass
+    assert _pass(inbox, out, cache).decoded == [str(inbox / flight.name)]
+
+    old = time.time() - 2 * 86400
+    _drop(files[1], inbox, files[1].read_bytes()[:-5], mtime=old)
+    r = _pass(inbox, out, cache)
+    assert str(inbox / files[1].name) in r.rejected
+    assert _pass(inbox, out, cache).nothing_new  # not retried until it changes
+
+
+def test_a_pass_killed_between_intent_and_work_is_completed_by_the_next(sim, tmp_path):
+    files, cache = sim
+    inbox, out = tmp_path / "in", tmp_path / "out"
+    for f in files[2:]:
+        _drop(f, inbox)
+    _pass(inbox, out, cache)
+    [late_name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    # What a pass killed after recording its intent leaves: a dirty deployment, a half-made temp file.
+    ledger = Ledger(out / ".gliderlog" / "ledger.sqlite")
+    ledger.mark_dirty([late_name])
+    ledger.close()
+    (out / late_name / "navigation" / ".trajectory.parquet.x.tmp").write_bytes(b"half")
+    (out / late_name / "report.json").write_text("{}")
+    r = _pass(inbox, out, cache)
+    assert r.derived == [late_name]
+    assert not list(out.rglob(".*.tmp"))
+    assert json.loads((out / late_name / "report.json").read_text())["counts"]["files"] == len(files) - 2
+    # Files that make the name earlier: the folder moves, recorded first, and nothing is left behind.
+    for f in files[:2]:
+        _drop(f, inbox)
+    r = _pass(inbox, out, cache)
+    deps = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    assert len(deps) == 1 and deps[0] != late_name and not r.rejected
+    assert list((out / deps[0] / "replay").glob("*.mcap")) == [out / deps[0] / "replay" / f"{deps[0]}.mcap"]
+    ledger = Ledger(out / ".gliderlog" / "ledger.sqlite")
+    rows = ledger.files()
+    assert ledger.dirty() == [] and {r.deployment for r in rows.values()} == {deps[0]}
+    assert all((out / r.outputs[0]).exists() and r.moving_to is None for r in rows.values())
+    ledger.close()
+
+
+def test_cli_exit_codes(sim, tmp_path, capsys):
+    files, cache = sim
+    inbox, out = tmp_path / "in", tmp_path / "out"
+    assert main(["watch", str(tmp_path / "nowhere"), "--out", str(out), "--once"]) == 2
+    _drop(files[0], inbox)
+    assert main(["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--cache-dir", str(cache)]) == 0
+    assert main(["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--cache-dir", str(cache)]) == 0
+    assert "nothing new" in capsys.readouterr().out
+    (inbox / "00000042.dcd").write_bytes(b"\x00\x10" + b"\xff" * 16)
+    os.utime(inbox / "00000042.dcd", (PAST, PAST))
+    assert main(["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--quiet"]) == 1
+    assert "00000042.dcd" in capsys.readouterr().err
+    assert json.loads((out / "report.json").read_text())["rejects"][0]["source"].endswith("00000042.dcd")
+    with pass_lock(out / ".gliderlog" / "lock"):
+        assert main(["watch", str(inbox), "--out", str(out), "--once", "--quiet"]) == 3
+    assert "lock" in capsys.readouterr().err
