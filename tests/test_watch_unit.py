@@ -159,3 +159,26 @@ def test_cli_exit_codes(sim, tmp_path, capsys):
     with pass_lock(out / ".gliderlog" / "lock"):
         assert main(["watch", str(inbox), "--out", str(out), "--once", "--quiet"]) == 3
     assert "lock" in capsys.readouterr().err
+
+
+def test_a_forked_child_does_not_inherit_the_lock(tmp_path):
+    """A decoding worker forked during a pass must not keep the lock once the pass is gone."""
+    import subprocess
+    import sys
+
+    code = f"""
+import os, time
+from pathlib import Path
+from gliderlog.watch.lock import pass_lock
+p = Path({str(tmp_path / 'lock')!r})
+with pass_lock(p):
+    pid = os.fork()
+    if pid == 0:
+        time.sleep(3)
+        os._exit(0)
+    time.sleep(0.5)  # the child has run its fork hook by now
+with pass_lock(p):
+    print("free")
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert res.stdout.strip() == "free", res.stderr

@@ -125,10 +125,10 @@ def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
         row = rows.get(key)
         seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
         if row is not None and row.status != "deferred":
-            if seen:
+            if seen and row.ctime_ns in (None, st.st_ctime_ns):
                 continue
             if row.sha256 and row.size == st.st_size and _sha256(path) == row.sha256:
-                row.mtime_ns = st.st_mtime_ns  # touched, same content
+                row.mtime_ns, row.ctime_ns = st.st_mtime_ns, st.st_ctime_ns  # touched, same content
                 quiet_rows.append(row)
                 continue
         age = now - st.st_mtime_ns / 1e9
@@ -142,7 +142,7 @@ def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
             continue
         deferred[key] = why
         if not (row is not None and row.status == "deferred" and seen and row.reason == why):
-            quiet_rows.append(FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why))
+            quiet_rows.append(FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why, ctime_ns=st.st_ctime_ns))
     return candidates, quiet_rows, deferred, order
 
 
@@ -178,7 +178,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
     settled_rows = []
     for path, st in candidates:
         key, age = str(path), now - st.st_mtime_ns / 1e9
-        base = FileRow(key, st.st_size, st.st_mtime_ns, "done")
+        base = FileRow(key, st.st_size, st.st_mtime_ns, "done", ctime_ns=st.st_ctime_ns)
         try:
             ident = identify(path)
         except (RejectedFile, OSError) as exc:
@@ -231,7 +231,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
                 result.deferred[key] = why
                 if r.staged is not None:
                     r.staged.unlink(missing_ok=True)
-                ledger.put([FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why)])
+                ledger.put([FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why, ctime_ns=st.st_ctime_ns)])
                 del staged_results[key], new[key]
         rows = ledger.files()
 
@@ -265,7 +265,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
                       sha256=r.sha256 or _sha_or_none(r.ident.path), reason=r.reason, deployment=name,
                       outputs=[] if r.reason else [f"{name}/raw/{r.ident.output_name}"], identity=identity_json(r.ident),
                       records=r.records, columns=r.columns, t_first=r.t_first, t_last=r.t_last, flags=list(r.flags),
-                      pair=paired[key])
+                      pair=paired[key], ctime_ns=st.st_ctime_ns)
         if old and old.status == "done" and old.outputs and old.outputs != row.outputs:
             (out / old.outputs[0]).unlink(missing_ok=True)  # a changed file whose output name changed
         if r.reason is None:

@@ -36,7 +36,8 @@ CREATE TABLE IF NOT EXISTS files(
     t_last REAL,
     flags TEXT,              -- JSON list of damage survived
     moving_to TEXT,          -- intent: the deployment this file's raw Parquet is being moved to
-    pair TEXT                -- JSON list of partner outputs written in its raw Parquet footer
+    pair TEXT,               -- JSON list of partner outputs written in its raw Parquet footer
+    ctime_ns INTEGER         -- inode change time: content rewritten in place with size and mtime kept is still noticed
 );
 CREATE TABLE IF NOT EXISTS deployments(
     name TEXT PRIMARY KEY,
@@ -46,7 +47,7 @@ CREATE TABLE IF NOT EXISTS deployments(
 """
 
 COLUMNS = ("path", "size", "mtime_ns", "sha256", "status", "reason", "deployment", "outputs", "updated_utc",
-           "identity", "records", "columns", "t_first", "t_last", "flags", "moving_to", "pair")
+           "identity", "records", "columns", "t_first", "t_last", "flags", "moving_to", "pair", "ctime_ns")
 
 
 def _now_iso() -> str:
@@ -72,6 +73,7 @@ class FileRow:
     moving_to: str | None = None
     updated_utc: str | None = None
     pair: list[str] = field(default_factory=list)
+    ctime_ns: int | None = None
 
     def ident(self) -> LogIdentity | None:
         if self.identity is None:
@@ -111,7 +113,7 @@ class Ledger:
                 r["path"], r["size"], r["mtime_ns"], r["status"], r["sha256"], r["reason"], r["deployment"],
                 json.loads(r["outputs"] or "[]"), json.loads(r["identity"]) if r["identity"] else None,
                 r["records"] or 0, r["columns"] or 0, r["t_first"], r["t_last"], json.loads(r["flags"] or "[]"),
-                r["moving_to"], r["updated_utc"], json.loads(r["pair"] or "[]"))
+                r["moving_to"], r["updated_utc"], json.loads(r["pair"] or "[]"), r["ctime_ns"])
         return out
 
     def put(self, rows: list[FileRow]) -> None:
@@ -121,7 +123,7 @@ class Ledger:
         now = _now_iso()
         values = [(r.path, r.size, r.mtime_ns, r.sha256, r.status, r.reason, r.deployment, json.dumps(r.outputs), now,
                    json.dumps(r.identity) if r.identity is not None else None, r.records, r.columns, r.t_first,
-                   r.t_last, json.dumps(r.flags), r.moving_to, json.dumps(r.pair)) for r in rows]
+                   r.t_last, json.dumps(r.flags), r.moving_to, json.dumps(r.pair), r.ctime_ns) for r in rows]
         with self._tx():
             self.db.executemany(f"INSERT OR REPLACE INTO files({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})", values)
 

@@ -9,6 +9,21 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+_HELD: set[int] = set()  # lock fds of this process: a forked decoder must not keep the lock alive
+
+
+def _close_in_child() -> None:
+    for fd in _HELD:
+        try:
+            os.close(fd)  # the parent's flock lives on in the parent's descriptor only
+        except OSError:
+            pass
+    _HELD.clear()
+
+
+os.register_at_fork(after_in_child=_close_in_child)
+
+
 class LockBusy(Exception):
     """Another pass holds the lock; the message names the lock file and the holder's pid."""
 
@@ -24,8 +39,10 @@ def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
         except BlockingIOError:
             pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
             raise LockBusy(f"another pass holds the lock {path} (pid {pid}); give --wait to wait for it") from None
+        _HELD.add(fd)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
+        _HELD.discard(fd)
         os.close(fd)  # releases the flock; the file (with the last pid) stays for the next pass
