@@ -424,6 +424,25 @@ def test_a_stream_ending_mid_block_older_than_a_day_is_rejected_not_deferred(mis
     assert r["reason"]
 
 
+def test_the_same_inbox_named_by_a_relative_path_has_nothing_new(mission, tmp_path, monkeypatch, capfd):
+    """The ledger's files are the inbox's files however INBOX and DIR are spelled on the command line."""
+    segments, cache = mission
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    for n in sorted(segments)[:2]:
+        for p in segments[n]:
+            drop(p, inbox)
+    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    capfd.readouterr()
+    hashes = tree_hash(out)
+    monkeypatch.chdir(tmp_path)
+    status = cli("watch", "inbox", "--out", "out", "--once", "--settle", "0", "--cache-dir", cache)
+    text = "".join(capfd.readouterr())
+    assert status == 0, text[-2000:]
+    assert "nothing new" in text.lower(), text[-2000:]
+    assert tree_hash(out) == hashes
+    assert {r["status"] for r in ledger(out).values()} == {"done"}
+
+
 def test_usage_errors_exit_2(tmp_path, capfd):
     inbox = tmp_path / "inbox"
     inbox.mkdir()
