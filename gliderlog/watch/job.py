@@ -153,6 +153,9 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
 
     The caller holds the lock (`lock.pass_lock`). Never raises for bad input: rejects are in the result.
     """
+    # The ledger keys files by absolute path: a cron line and a unit file that spell the inbox
+    # differently must see the same files.
+    inbox, out = Path(inbox).resolve(), Path(out).resolve()
     state = out / STATE_DIR
     state.mkdir(parents=True, exist_ok=True)
     clean_stale(out)
