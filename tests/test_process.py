@@ -110,3 +110,19 @@ def test_default_pipeline_names_every_navigation_parameter_with_its_default():
     section = load_pipeline()["navigation"]
     defaults = {f.name: f.default for f in dataclasses.fields(NavParams)}
     assert section == defaults
+
+
+def test_a_deployment_whose_every_file_is_rejected_still_gets_its_outputs(real_logs, tmp_path, capsys):
+    import shutil
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(real_logs / "smerckel__dbdreader" / "amadeus-2014-204-05-002.sbd", logs)  # its cache is elsewhere
+    out = tmp_path / "out"
+    assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "093bd5ed.cac" in err and "failed" not in err
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    report = json.loads((deployment / "report.json").read_text())
+    assert report["counts"]["rejected"] == 1 and "error" not in report["navigation"]
+    assert (deployment / "replay" / f"{deployment.name}.mcap").is_file()

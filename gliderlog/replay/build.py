@@ -41,7 +41,11 @@ def _foxglove(name: str):
     return getattr(module, name).DESCRIPTOR
 
 
-def _topic(topic: str, descriptor, time_ns: np.ndarray, encoded: tuple[np.ndarray, np.ndarray]) -> TopicMessages:
+def _topic(topic: str, descriptor, time_ns: np.ndarray, encode, *columns, **options) -> TopicMessages | None:
+    """A topic of `encode(time_ns, *columns, **options)` messages; None when there are none to write."""
+    if len(time_ns) == 0:
+        return None
+    encoded = encode(time_ns, *columns, **options)
     name, data = _schema(descriptor)
     payload, offsets = encoded
     return TopicMessages(topic=topic, schema_name=name, schema_data=data, log_time_ns=np.asarray(time_ns, "int64"),
@@ -62,8 +66,8 @@ def _fix_covariance(fixes: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
 def _fix_topic(topic: str, fixes: pd.DataFrame) -> TopicMessages:
     cov, kind = _fix_covariance(fixes)
     t = _ns(fixes["time"])
-    return _topic(topic, _foxglove("LocationFix"), t,
-                  pb.location_fixes(t, fixes["lat"].to_numpy(float), fixes["lon"].to_numpy(float), 0.0, cov, kind, frame_id="fix"))
+    return _topic(topic, _foxglove("LocationFix"), t, pb.location_fixes,
+                  fixes["lat"].to_numpy(float), fixes["lon"].to_numpy(float), 0.0, cov, kind, frame_id="fix")
 
 
 def _sensor_sources(raw: Path) -> dict[str, list[tuple[pq.ParquetFile, dict]]]:
@@ -126,7 +130,7 @@ def _events(report: dict, t0_ns: int) -> TopicMessages | None:
         m.timestamp.FromNanoseconds(t0_ns)
         msgs.append(m.SerializeToString())
     offsets = np.concatenate([[0], np.cumsum([len(m) for m in msgs])]).astype("int64")
-    return _topic("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), (np.frombuffer(b"".join(msgs), np.uint8), offsets))
+    return _topic("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), lambda _t: (np.frombuffer(b"".join(msgs), np.uint8), offsets))
 
 
 def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict | None = None) -> Path:
@@ -144,34 +148,32 @@ def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict |
     topics.append(_fix_topic("/gps/rejected", fixes[~valid & placed]))  # a sentinel has nowhere to be drawn
 
     t = _ns(traj["time"])
-    topics.append(_topic("/track/reconstructed", _foxglove("LocationFix"), t,
-                         pb.location_fixes(t, traj["lat"].to_numpy(float), traj["lon"].to_numpy(float), -traj["depth_m"].to_numpy(float), frame_id="track")))
+    topics.append(_topic("/track/reconstructed", _foxglove("LocationFix"), t, pb.location_fixes,
+                         traj["lat"].to_numpy(float), traj["lon"].to_numpy(float), -traj["depth_m"].to_numpy(float), frame_id="track"))
     origin = fixes.loc[valid].iloc[0] if valid.any() else None
     dr_e, dr_n = traj["dr_east_m"].to_numpy(float), traj["dr_north_m"].to_numpy(float)
     has_dr = np.isfinite(dr_e) & np.isfinite(dr_n)
     if origin is not None and has_dr.any():
         lat, lon = enu_m_to_geodetic_runs(dr_e[has_dr], dr_n[has_dr], np.array([0]), np.array([origin["lat"]]), np.array([origin["lon"]]))[:2]
-        topics.append(_topic("/track/dead_reckoning", _foxglove("LocationFix"), t[has_dr],
-                             pb.location_fixes(t[has_dr], lat, lon, -traj["depth_m"].to_numpy(float)[has_dr], frame_id="track")))
-    topics.append(_topic("/track/local", _foxglove("PointCloud"), t,
-                         pb.point_clouds_single(t, traj["east_m"].to_numpy(float), traj["north_m"].to_numpy(float), -traj["depth_m"].to_numpy(float), "local")))
+        topics.append(_topic("/track/dead_reckoning", _foxglove("LocationFix"), t[has_dr], pb.location_fixes,
+                             lat, lon, -traj["depth_m"].to_numpy(float)[has_dr], frame_id="track"))
+    topics.append(_topic("/track/local", _foxglove("PointCloud"), t, pb.point_clouds_single,
+                         traj["east_m"].to_numpy(float), traj["north_m"].to_numpy(float), -traj["depth_m"].to_numpy(float), "local"))
 
     if len(cur):
         tuv = _ns(cur["time_uv"])
         f = {c: cur[c].to_numpy(float) for c in ("u_mps", "v_mps", "err_mps", "lat_uv", "lon_uv", "glider_u_mps", "glider_v_mps", "closing_error_m")}
-        topics.append(_topic("/currents/dac", DepthAveragedCurrent.DESCRIPTOR, tuv, pb.depth_averaged_currents(
-            tuv, cur["dive"].to_numpy("int64"), f["u_mps"], f["v_mps"], f["err_mps"], _ns(cur["t_start"]), _ns(cur["t_end"]),
-            f["lat_uv"], f["lon_uv"], f["glider_u_mps"], f["glider_v_mps"], f["closing_error_m"])))
-        topics.append(_topic("/currents/location", _foxglove("LocationFix"), tuv,
-                             pb.location_fixes(tuv, f["lat_uv"], f["lon_uv"], 0.0, frame_id="current")))
+        topics.append(_topic("/currents/dac", DepthAveragedCurrent.DESCRIPTOR, tuv, pb.depth_averaged_currents,
+                             cur["dive"].to_numpy("int64"), f["u_mps"], f["v_mps"], f["err_mps"], _ns(cur["t_start"]), _ns(cur["t_end"]),
+                             f["lat_uv"], f["lon_uv"], f["glider_u_mps"], f["glider_v_mps"], f["closing_error_m"]))
+        topics.append(_topic("/currents/location", _foxglove("LocationFix"), tuv, pb.location_fixes,
+                             f["lat_uv"], f["lon_uv"], 0.0, frame_id="current"))
 
     for name, (ts, values, units) in sensor_samples(deployment / "raw", sensors).items():
-        topics.append(_topic(f"/sensors/{name}", ScalarSample.DESCRIPTOR, ts, pb.scalar_samples(ts, values, units)))
+        topics.append(_topic(f"/sensors/{name}", ScalarSample.DESCRIPTOR, ts, pb.scalar_samples, values, units))
 
     t0 = int(t[0]) if len(t) else 0
-    events = _events(report, t0)
-    if events is not None:
-        topics.append(events)
+    topics.append(_events(report, t0))
 
     meta = {
         "deployment": deployment.name,
@@ -183,5 +185,5 @@ def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict |
     }
     out = deployment / "replay" / f"{deployment.name}.mcap"
     out.parent.mkdir(exist_ok=True)
-    write_mcap(out, topics, {"deployment": meta})
+    write_mcap(out, [t for t in topics if t is not None], {"deployment": meta})
     return out
