@@ -52,7 +52,24 @@ def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
         f.write(sink.getvalue())
 
 
-def read_footer(path: Path) -> dict[str, str]:
-    """The gliderlog key-value metadata of a raw file, decoded from bytes."""
-    kv = pq.read_schema(path).metadata or {}
+def footer_of(schema: pa.Schema) -> dict[str, str]:
+    """The gliderlog key-value metadata of a raw file's schema, decoded from bytes."""
+    kv = schema.metadata or {}
     return {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}
+
+
+def read_footer(path: Path) -> dict[str, str]:
+    """The gliderlog key-value metadata of a raw file."""
+    return footer_of(pq.read_schema(path))
+
+
+# A raw file's rank as the source of its segment's data: full resolution, then the decimated
+# subsets, then text renderings of the same records.
+_BINARY_RANK = {p + s: r for r, prefixes in enumerate(("de", "mn", "st")) for p in prefixes for s in ("bd", "cd")}
+_TEXT_RANK = {"dba": 3, "csv": 4}
+
+
+def source_rank(path: Path, meta: dict[str, str]) -> int:
+    """Lower is richer: .dbd/.ebd (and LZ4 forms) 0, .mbd/.nbd 1, .sbd/.tbd 2, DBA 3, CSV 4."""
+    ext = path.name[: -len(".parquet")].rsplit(".", 1)[-1]
+    return _BINARY_RANK.get(ext, _TEXT_RANK.get(meta.get("gliderlog.adapter", ""), 5))

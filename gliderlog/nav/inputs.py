@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from gliderlog.ingest.base import SCIENCE_EXTS, parse_long_name
+from gliderlog.ingest.parquet import footer_of, source_rank
 from gliderlog.nav.records import FlightRecords, concat_segments
 
 NAV_SENSORS = (
@@ -25,16 +26,6 @@ NAV_SENSORS = (
     "m_dr_x_postfix_drift", "m_dr_y_postfix_drift", "m_dr_x_ta_postfix_drift", "m_dr_y_ta_postfix_drift",
     "m_dr_x_actual_err", "m_dr_y_actual_err", "m_altitude", "m_water_depth", "c_heading",
 )
-# Richest first: full resolution, then the decimated subsets, then text renderings.
-SOURCE_RANK = {"dbd": 0, "dcd": 0, "mbd": 1, "mcd": 1, "sbd": 2, "scd": 2}
-TEXT_RANK = {"dba": 3, "csv": 4}
-
-
-def _rank(path: Path, meta: dict[str, str]) -> int:
-    ext = path.name[: -len(".parquet")].rsplit(".", 1)[-1]
-    return SOURCE_RANK.get(ext, TEXT_RANK.get(meta.get("gliderlog.adapter", ""), 5))
-
-
 def _deg_to_nmea(deg: np.ndarray) -> np.ndarray:
     a = np.abs(deg)
     d = np.floor(a)
@@ -79,12 +70,11 @@ def flight_records(raw_dir: Path) -> tuple[FlightRecords, dict[str, str]]:
         if path.name[: -len(".parquet")].rsplit(".", 1)[-1] in SCIENCE_EXTS:
             continue  # science logs carry no navigation: don't even open them
         source = pq.ParquetFile(path)  # opened once: footer, schema and columns
-        kv = source.schema_arrow.metadata or {}
-        meta = {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}
+        meta = footer_of(source.schema_arrow)
         if meta.get("gliderlog.kind") not in ("flight", "merged"):
             continue
         segment = meta["gliderlog.segment"]
-        rank = _rank(path, meta)
+        rank = source_rank(path, meta)
         if segment not in best or rank < best[segment][0]:
             best[segment] = (rank, path, source, meta)
 

@@ -17,14 +17,12 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from gliderlog import __version__
+from gliderlog.ingest.parquet import footer_of, source_rank
 from gliderlog.nav.geodesy import enu_m_to_geodetic_runs
 from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
 from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
 
-# A file's rank as a source of a segment's samples: full resolution first, text last.
-SOURCE_RANK = {e: 0 for e in ("dbd", "dcd", "ebd", "ecd")} | {e: 1 for e in ("mbd", "mcd", "nbd", "ncd")} | {
-    e: 2 for e in ("sbd", "scd", "tbd", "tcd")} | {"dba": 3, "csv": 4}
 UERE_M = 2.0  # metres of horizontal accuracy per unit HDOP, where a fix has no accuracy of its own
 
 
@@ -75,10 +73,8 @@ def _sensor_sources(raw: Path) -> dict[str, list[tuple[pq.ParquetFile, dict]]]:
     by_segment: dict[str, list[tuple[int, pq.ParquetFile, dict]]] = {}
     for path in sorted(raw.glob("*.parquet")):
         source = pq.ParquetFile(path)
-        kv = source.schema_arrow.metadata or {}
-        meta = {k.decode(): v.decode() for k, v in kv.items() if k.startswith(b"gliderlog.")}
-        ext = path.name[: -len(".parquet")].rsplit(".", 1)[-1]
-        by_segment.setdefault(meta["gliderlog.segment"], []).append((SOURCE_RANK.get(ext, 5), source, meta))
+        meta = footer_of(source.schema_arrow)
+        by_segment.setdefault(meta["gliderlog.segment"], []).append((source_rank(path, meta), source, meta))
     return {s: [(f, m) for _, f, m in sorted(files, key=lambda f: f[0])] for s, files in by_segment.items()}
 
 
