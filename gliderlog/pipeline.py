@@ -18,9 +18,10 @@ from gliderlog.ingest.run import IngestResult, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
 from gliderlog.replay.build import deployment_to_mcap
+from gliderlog.resources import pipelines_dir
 from gliderlog.tables import write_frame
 
-DEFAULT_PIPELINE = Path(__file__).resolve().parents[1] / "pipelines" / "default.toml"
+DEFAULT_PIPELINE = pipelines_dir() / "default.toml"
 
 
 class PipelineError(ValueError):

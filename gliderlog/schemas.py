@@ -9,7 +9,9 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
+from gliderlog.resources import schemas_dir
+
+SCHEMAS = schemas_dir()
 
 
 def load(name: str) -> dict:

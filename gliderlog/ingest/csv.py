@@ -20,8 +20,9 @@ import pyarrow.csv as pacsv
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, parse_long_name
 from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.resources import pipelines_dir
 
-MAPPINGS_DIR = Path(__file__).resolve().parents[2] / "pipelines" / "mappings"
+MAPPINGS_DIR = pipelines_dir() / "mappings"
 LONG_NAME_IN = re.compile(r"(.+?-\d{4}-\d{1,3}-\d+-\d+)")
 
 

@@ -1,0 +1,1 @@
+"""Not code: makes pipelines/ installable with the package as `gliderlog._pipelines` (see gliderlog/resources.py)."""
