@@ -1,4 +1,9 @@
-"""Write-then-rename, so a killed run never leaves a half-written output in place."""
+"""Write-then-rename, so a killed run never leaves a half-written output in place.
+
+Temporary files are made with the mode an ordinary `open()` would give (0666 less the umask):
+mkstemp's private 0600 would otherwise be renamed into place and lock the group's other readers
+(a web server, ERDDAP, a colleague) out of every output.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,34 @@ import tempfile
 from pathlib import Path
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where the kernel tells it (Linux >= 4.7): the
+    set-and-restore fallback briefly widens the mask for every other thread."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def temp_file(folder: Path, prefix: str) -> Path:
+    """A new empty file `folder/<prefix>.<random>.tmp`, readable as the umask allows."""
+    fd, name = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=folder)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+    finally:
+        os.close(fd)
+    return Path(name)
+
+
 def temp_path_beside(final: Path) -> Path:
     final.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
-    os.close(fd)
-    return Path(name)
+    return temp_file(final.parent, f".{final.name}.")
 
 
 def write_json(final: Path, obj) -> None:

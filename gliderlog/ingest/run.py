@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gliderlog import __version__
-from gliderlog.atomic import write_json
+from gliderlog.atomic import temp_file, write_json
 from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
 from gliderlog.ingest.parquet import footer, write_raw
@@ -76,9 +76,7 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
         result.sha256 = _sha256(ident.path)
         meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
-        fd, name = tempfile.mkstemp(prefix=ident.output_name + ".", suffix=".tmp", dir=staging)
-        os.close(fd)
-        result.staged = Path(name)
+        result.staged = temp_file(staging, ident.output_name + ".")
         write_raw(decoded.table, meta, result.staged)
     except RejectedFile as exc:
         result.reason = str(exc)

@@ -165,6 +165,7 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
                      time.time() if now is None else now)
     finally:
         ledger.close()
+        clean_stale(out)  # the pass's empty staging folder; what a kill leaves is removed at the next start
 
 
 def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now) -> PassResult:

@@ -9,6 +9,7 @@ after (or, for intent, before) the file-system step it describes.
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import time
 from dataclasses import dataclass, field
@@ -96,6 +97,9 @@ def identity_json(ident: LogIdentity) -> dict:
 
 class Ledger:
     def __init__(self, path: Path):
+        # made by us so the umask decides its mode (SQLite creates 0644 whatever the umask); its
+        # -wal and -shm files take the mode of the database
+        os.close(os.open(path, os.O_RDWR | os.O_CREAT, 0o666))
         self.db = sqlite3.connect(path, isolation_level=None, timeout=60)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")

@@ -32,7 +32,7 @@ class LockBusy(Exception):
 def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
     """Hold an exclusive flock on `path` (created if need be) for the block; the kernel drops it if we die."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides, as for every output: a group member may run a pass too
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
