@@ -13,6 +13,20 @@ import tempfile
 from pathlib import Path
 
 
+class UnsafePath(ValueError):
+    """An output path built from names in the input would leave the output folder."""
+
+
+def inside(root: Path, *parts: str) -> Path:
+    """`root/parts...`, checked to lie inside `root` before anything is created there. Names come
+    from file headers (checked against Slocum's alphabet when read); this is the last line."""
+    base = Path(root).resolve()
+    path = base.joinpath(*parts)
+    if any(p in ("", ".", "..") or "/" in p or "\0" in p for p in parts) or not path.resolve().is_relative_to(base):
+        raise UnsafePath(f"{'/'.join(parts)!r} would leave the output folder {root}")
+    return path
+
+
 def _umask() -> int:
     """The process umask, read without changing it where the kernel tells it (Linux >= 4.7): the
     set-and-restore fallback briefly widens the mask for every other thread."""

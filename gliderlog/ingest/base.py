@@ -18,6 +18,12 @@ import pyarrow as pa
 # A Slocum long name: glider-YYYY-DDD-M-S (the glider's own name may contain dashes).
 LONG_NAME = re.compile(r"^(?P<glider>.+)-(?P<year>\d{4})-(?P<doy>\d{1,3})-(?P<mission>\d+)-(?P<segment>\d+)$")
 
+# What a Slocum glider or segment name can be: letters, digits, `_`, `-` and `.`, not starting with
+# a dot. Names become output paths (OUT/<glider>-<time>/raw/<segment>.<ext>.parquet), so anything
+# else from a header (`../`, `/`, NUL, spaces) is refused rather than cleaned.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+MAX_NAME_CHARS = 128  # real ones are under 40 (`usf-bass-2016-252-1-8`); file names allow 255 bytes
+
 FLIGHT_EXTS = {"dbd", "sbd", "mbd", "dcd", "scd", "mcd"}
 SCIENCE_EXTS = {"ebd", "tbd", "nbd", "ecd", "tcd", "ncd"}
 
@@ -81,6 +87,33 @@ def parse_long_name(name: str) -> tuple[str, tuple] | None:
         return None
     key = tuple(int(m[g]) for g in ("year", "doy", "mission", "segment"))
     return m["glider"], key
+
+
+def name_problem(name: str) -> str | None:
+    """Why `name` cannot be a glider or segment name (and so a path part); None when it can."""
+    if len(name) > MAX_NAME_CHARS:
+        return f"{len(name)} characters (at most {MAX_NAME_CHARS})"
+    if not SAFE_NAME.fullmatch(name):
+        bad = sorted({c for c in name if not (c.isascii() and (c.isalnum() or c in "_-."))})
+        if bad:
+            return "characters a Slocum name never has: " + " ".join(repr(c) for c in bad)
+        return "empty" if not name else "starts with a dot"
+    return None
+
+
+def check_identity(ident: LogIdentity) -> LogIdentity:
+    """The identity, or RejectedFile when its glider or segment name could not be a safe path part."""
+    for what, name in (("glider", ident.glider), ("segment", ident.segment)):
+        if name is not None and (why := name_problem(name)):
+            raise RejectedFile(f"unsafe {what} name {name[:80]!r}: {why}")
+    return ident
+
+
+def name_from_stem(stem: str) -> str:
+    """A segment name from a file's own name (CSV exports, DBA without a header name): the operator's
+    file name, with what a Slocum name cannot hold replaced by `_` (a file name holds no `/`)."""
+    cleaned = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).lstrip(".")[:MAX_NAME_CHARS]
+    return cleaned or "unnamed"
 
 
 def kind_of_ext(ext: str) -> str:

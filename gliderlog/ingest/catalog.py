@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import math
 import os
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.registry import identify
@@ -100,17 +102,37 @@ def group_deployments(idents: list[LogIdentity], gap_s: float = DEPLOYMENT_GAP_S
     """Each glider's logs in segment order, split into deployments where files are more than `gap_s` apart."""
     by_glider: dict[str, list[LogIdentity]] = defaultdict(list)
     for ident in idents:
-        by_glider[ident.glider or "unknown"].append(ident)
+        # one glider whatever the letter case: deployment folders differing only in case would be
+        # one folder on a case-insensitive file system
+        by_glider[(ident.glider or "unknown").casefold()].append(ident)
     deployments = []
-    for glider in sorted(by_glider):
-        logs = sorted(by_glider[glider], key=_sort_key)
+    for key in sorted(by_glider):
+        logs = sorted(by_glider[key], key=_sort_key)
+        glider = Counter(log.glider or "unknown" for log in logs).most_common(1)[0][0]
+        opened = _without_lone_times([log.fileopen_s for log in logs], gap_s)
         current: Deployment | None = None
         last_t = None
-        for log in logs:
-            t = log.fileopen_s
+        for log, t in zip(logs, opened):
             if current is None or (t is not None and last_t is not None and t - last_t > gap_s):
                 current = Deployment(glider)
                 deployments.append(current)
             current.logs.append(log)
             last_t = t if t is not None else last_t
     return deployments
+
+
+def _without_lone_times(times: list[float | None], gap_s: float) -> list[float | None]:
+    """The files' open times in segment order, with a time that jumps more than `gap_s` away from
+    both its neighbours while they agree with each other set to None: one damaged header must
+    not split a mission in two (the files after it would join it in a deployment of its own)."""
+    t = np.array([np.nan if x is None else x for x in times], dtype="float64")
+    known = np.flatnonzero(np.isfinite(t))
+    if len(known) < 3:
+        return list(times)
+    k = t[known]
+    prev, here, nxt = k[:-2], k[1:-1], k[2:]
+    lone = (np.abs(here - prev) > gap_s) & (np.abs(nxt - here) > gap_s) & (np.abs(nxt - prev) <= gap_s)
+    out = list(times)
+    for i in known[1:-1][lone]:
+        out[i] = None
+    return out

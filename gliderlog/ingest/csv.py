@@ -18,7 +18,7 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from gliderlog.ingest.binary import BinaryAdapter
-from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, parse_long_name
+from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, name_from_stem, parse_long_name
 from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
 from gliderlog.resources import pipelines_dir
 
@@ -64,9 +64,10 @@ class CsvAdapter:
         columns = _header_row(head)
         mapping = _choose(columns)
         stem = path.name[: -len(path.suffix)]
-        glider, key, segment = None, (), stem
+        safe = name_from_stem(stem)  # the operator's file name, not a header: made safe rather than refused
+        glider, key, segment = None, (), safe
         fileopen = None
-        found = LONG_NAME_IN.search(stem)
+        found = LONG_NAME_IN.search(safe)
         sibling = path.with_name(stem)  # dbd2csv writes x.sbd.csv beside x.sbd
         if found and parse_long_name(found[1]):
             segment = found[1]

@@ -9,7 +9,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
-from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
+from gliderlog.ingest.base import (DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, name_from_stem,
+                                   parse_long_name)
 from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
 
@@ -44,7 +45,7 @@ class DbaAdapter:
 
     def identify(self, path: Path, head: bytes) -> LogIdentity:
         fields, end = parse_ascii_header(head)
-        long_name = fields.get("filename") or fields.get("segment_filename_0") or path.stem
+        long_name = fields.get("filename") or fields.get("segment_filename_0") or name_from_stem(path.stem)
         parsed = parse_long_name(long_name)
         glider, key = parsed if parsed else (None, ())
         try:

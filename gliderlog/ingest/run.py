@@ -21,14 +21,16 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 from tqdm import tqdm
 
 from gliderlog import __version__
-from gliderlog.atomic import temp_file, write_json
-from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
+from gliderlog.atomic import UnsafePath, inside, temp_file, write_json
+from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
 from gliderlog.ingest.parquet import footer, write_raw
 from gliderlog.ingest.registry import ADAPTERS
+from gliderlog.ingest.timecheck import implausible_times
 
 STATE_DIR = ".gliderlog"
 
@@ -69,11 +71,24 @@ def _sha256(path: Path) -> str:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 
+def _drop_implausible_times(decoded: DecodedLog, ident: LogIdentity) -> None:
+    """Records whose time cannot be the file's leave the table here, so no later stage (the
+    deployment's name, the split, navigation, the replay) ever sees them; the file is flagged."""
+    time_col = decoded.table.column("time")
+    ns = time_col.cast("int64").to_numpy(zero_copy_only=False)
+    seconds = np.where(time_col.is_null().to_numpy(zero_copy_only=False), np.nan, ns / 1e9)
+    drop, _, flags = implausible_times(seconds, ident.fileopen_s)
+    decoded.flags.extend(flags)
+    if drop.any():
+        decoded.table = decoded.table.filter(pa.array(~drop))
+
+
 def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[str]) -> FileResult:
     """Decode one log and write its raw Parquet under `staging`; never raises for bad input."""
     result = FileResult(ident)
     try:
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
+        _drop_implausible_times(decoded, ident)
         result.sha256 = _sha256(ident.path)
         meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
         result.staged = temp_file(staging, ident.output_name + ".")
@@ -184,7 +199,7 @@ def _size(path: Path) -> int:
 def _place(dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
     """Rename a deployment's staged files into place and write its report."""
     name = deployment_name(dep, results)
-    folder = out / name
+    folder = inside(out, name)
     files, rejects = place_files(dep, results, folder / "raw")
     write_json(folder / "report.json", ingest_report(name, dep, files, rejects))
     return DeploymentResult(name, folder, files, rejects)
@@ -199,17 +214,32 @@ def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> 
     files, rejects, taken = [], [], {}
     for log in dep.logs:
         r = results[log.path]
-        if r.reason is None and log.output_name in taken:
-            r.reason = f"same segment and extension as {taken[log.output_name]}: {log.output_name} is written once"
+        # keyed without case: two names differing only in case would be one file on a
+        # case-insensitive file system (macOS, Windows shares), the second silently replacing the first
+        key = log.output_name.casefold()
+        if r.reason is None and key in taken:
+            first, name = taken[key]
+            if name == log.output_name:
+                r.reason = f"same segment and extension as {first}: {name} is written once"
+            else:
+                r.reason = (f"{log.output_name} differs only in letter case from {name} of {first} "
+                            "(one file on a case-insensitive file system): written once")
             if r.staged is not None:
                 r.staged.unlink(missing_ok=True)
         if r.reason is not None:
             rejects.append(Reject(log.path, r.reason))
             continue
         if r.staged is not None:
-            os.replace(r.staged, raw / log.output_name)
+            try:
+                dest = inside(raw, log.output_name)
+            except UnsafePath as exc:
+                r.staged.unlink(missing_ok=True)
+                r.staged, r.reason = None, str(exc)
+                rejects.append(Reject(log.path, r.reason))
+                continue
+            os.replace(r.staged, dest)
             r.staged = None
-        taken[log.output_name] = log.path
+        taken[key] = (log.path, log.output_name)
         files.append(r)
     return files, rejects
 

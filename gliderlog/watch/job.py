@@ -28,7 +28,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from gliderlog.atomic import temp_path_beside, write_json
+from gliderlog.atomic import inside, temp_path_beside, write_json
 from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
 from gliderlog.ingest.parquet import write_raw
@@ -259,7 +259,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
     lists: dict[str, tuple[list[FileResult], list[Reject]]] = {}
     for name in sorted(dirty):
         if name in named:
-            lists[name] = place_files(named[name], results, out / name / "raw")
+            lists[name] = place_files(named[name], results, inside(out, name) / "raw")
     placed = []
     for key, r in staged_results.items():
         old = rows.get(key)
@@ -283,7 +283,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
     # Re-derive every dirty deployment; clean only once all its outputs are in place.
     params = nav_params(config)
     for name in sorted(dirty):
-        folder = out / name
+        folder = inside(out, name)
         if name not in named:
             shutil.rmtree(folder, ignore_errors=True)  # all its files now belong to another deployment
             result.removed.append(name)
