@@ -17,6 +17,7 @@ from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.run import IngestResult, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.nav.records import PHYSICAL_LIMITS
 from gliderlog.replay.build import deployment_to_mcap
 from gliderlog.resources import pipelines_dir
 from gliderlog.tables import write_frame
@@ -69,7 +70,8 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
     write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
     write_frame(result.currents, out / "currents.parquet", "currents", meta)
-    return {"sources": used, "parameters": dataclasses.asdict(params), **result.report}
+    impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
+    return {"sources": used, "parameters": dataclasses.asdict(params), "impossible_readings": impossible, **result.report}
 
 
 def process(

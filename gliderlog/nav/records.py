@@ -8,9 +8,24 @@ to, so navigation never sees where they came from.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+# Readings no Slocum glider can log, whatever its mission: damage (bit flips, garbled DBA numbers).
+# They are set to NaN (not updated) before navigation and counted in the report; GPS positions have
+# their own quality control with a reason per fix (nav/fixes.py).
+PHYSICAL_LIMITS = {  # sensor: (lowest, highest) in its logged units
+    "m_depth": (-10.0, 1500.0),  # m; rated to 1000 m, pressure noise reads a few metres above the surface
+    "m_speed": (-3.0, 3.0),  # m/s through water (~0.3); slightly negative values do occur
+    "m_avg_speed": (-3.0, 3.0),
+    "m_depth_rate": (-5.0, 5.0),  # m/s
+    "m_pitch": (-math.pi / 2, math.pi / 2),  # rad
+    "m_roll": (-math.pi, math.pi),
+    "m_heading": (-2 * math.pi, 2 * math.pi),  # rad, logged 0..2pi
+    "m_gps_mag_var": (-math.pi / 2, math.pi / 2),
+}
 
 
 @dataclass
@@ -27,6 +42,7 @@ class FlightRecords:
     segment: np.ndarray
     segment_names: list[str]
     sensors: dict[str, np.ndarray] = field(default_factory=dict)
+    impossible: dict[str, int] = field(default_factory=dict)  # sensor -> readings outside PHYSICAL_LIMITS, dropped
 
     def __post_init__(self) -> None:
         n = len(self.time_s)
@@ -62,4 +78,19 @@ def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) 
     finite = np.isfinite(time_s)
     running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if len(time_s) else time_s
     keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if len(time_s) else finite
-    return FlightRecords(time_s[keep], segment[keep], names, {k: v[keep] for k, v in sensors.items()})
+    sensors = {k: v[keep] for k, v in sensors.items()}
+    return FlightRecords(time_s[keep], segment[keep], names, sensors, drop_impossible(sensors))
+
+
+def drop_impossible(sensors: dict[str, np.ndarray]) -> dict[str, int]:
+    """Set readings outside PHYSICAL_LIMITS to NaN, in place; the count per sensor that had any."""
+    counts = {}
+    for name, (lo, hi) in PHYSICAL_LIMITS.items():
+        col = sensors.get(name)
+        if col is None:
+            continue
+        bad = (col < lo) | (col > hi)  # NaN compares false: not updated stays not updated
+        if bad.any():
+            col[bad] = np.nan
+            counts[name] = int(bad.sum())
+    return counts
