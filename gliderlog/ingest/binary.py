@@ -15,6 +15,33 @@ from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, pars
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
 KNOWN_BYTES_LEN = 16
+MAX_SENSORS = 65535  # a full-resolution log lists ~2000; a header claiming more is damage, not a glider
+
+
+def header_counts(fields: dict[str, str]) -> tuple[int, int, int]:
+    """(total_num_sensors, sensors_per_cycle, state_bytes_per_cycle), checked against each other:
+    the decoder sizes its buffers and loops from them, so an absurd count is refused here."""
+    counts = []
+    for key in ("total_num_sensors", "sensors_per_cycle", "state_bytes_per_cycle"):
+        text = fields.get(key)
+        if text is None:
+            raise RejectedFile(f"malformed header: no {key} line")
+        try:
+            value = int(text)
+        except ValueError:
+            raise RejectedFile(f"malformed header: {key} is {text[:40]!r}, not a count") from None
+        if not 0 < value <= MAX_SENSORS:
+            raise RejectedFile(f"implausible header: {key} is {value} (a Slocum log has 1 to {MAX_SENSORS})")
+        counts.append(value)
+    total, per_cycle, state_bytes = counts
+    if per_cycle > total:
+        raise RejectedFile(f"implausible header: sensors_per_cycle {per_cycle} exceeds total_num_sensors {total}")
+    if state_bytes != (per_cycle + 3) // 4:
+        raise RejectedFile(f"implausible header: state_bytes_per_cycle {state_bytes} does not fit "
+                           f"sensors_per_cycle {per_cycle} (2 bits each: {(per_cycle + 3) // 4})")
+    if fields.get("sensor_list_factored", "0").strip() not in ("0", "1"):
+        raise RejectedFile(f"malformed header: sensor_list_factored is {fields['sensor_list_factored'][:40]!r}")
+    return total, per_cycle, state_bytes
 
 
 class BinaryAdapter:
@@ -32,6 +59,7 @@ class BinaryAdapter:
         for key in ("full_filename", "sensor_list_crc"):
             if key not in fields:
                 raise RejectedFile(f"malformed header: no {key} line")
+        header_counts(fields)
         return fields, end, plain
 
     def identify(self, path: Path, head: bytes) -> LogIdentity:
@@ -56,6 +84,7 @@ class BinaryAdapter:
         raw = path.read_bytes()
         plain = plain_bytes(raw, ident.ext)  # walks every LZ4 block: damage gets a reason here
         fields, end = parse_ascii_header(plain)
+        total, _, state_bytes = header_counts(fields)
         factored = fields.get("sensor_list_factored", "0").strip() == "1"
         crc = fields["sensor_list_crc"]
         scratch = ctx.scratch_cache
@@ -72,11 +101,10 @@ class BinaryAdapter:
         n = int(result["n_records"])
         flags = []
 
-        data_start = self._data_offset(plain, end, fields)
+        data_start = self._data_offset(plain, end, 0 if factored else total)
         data_len = len(plain) - data_start
         known = plain[data_start - KNOWN_BYTES_LEN : data_start]
         byte_order = {b"\x12\x34": "big", b"\x34\x12": "little"}.get(known[2:4], "unknown")
-        state_bytes = int(fields.get("state_bytes_per_cycle", (len(names) + 3) // 4))
         columns = result["columns"]
         sensors, counts = decoded_to_arrow(names, columns)
         # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
@@ -88,13 +116,11 @@ class BinaryAdapter:
                 f"kept the {max(n - 1, 0)} good records before it"
             )
         as_dict = {name: col[1:] for name, col in zip(names, columns) if name in TIME_SENSORS}
-        n_out = max(n - 1, 0)
         if not any(k in as_dict for k in TIME_SENSORS):
             raise RejectedFile("no m_present_time or sci_m_present_time sensor in the file")
         seconds = merged_time(as_dict)
         time = time_from_seconds(seconds)
         table = sensors.add_column(0, pa.field("time", time.type, nullable=time.null_count > 0), time)
-        assert table.num_rows == n_out
         flags.extend(clock_flags(seconds))
         return DecodedLog(
             table=table,
@@ -105,13 +131,12 @@ class BinaryAdapter:
         )
 
     @staticmethod
-    def _data_offset(plain: bytes, end: int, fields: dict[str, str]) -> int:
-        """Offset of the first cycle: past the header, any inline sensor list, and the known bytes."""
+    def _data_offset(plain: bytes, end: int, inline_lines: int) -> int:
+        """Offset of the first cycle: past the header, the inline sensor list's lines, and the known bytes."""
         pos = end
-        if fields.get("sensor_list_factored", "0").strip() != "1":
-            for _ in range(int(fields.get("total_num_sensors", 0))):
-                nl = plain.find(b"\n", pos)
-                if nl < 0:
-                    break
-                pos = nl + 1
+        for _ in range(inline_lines):
+            nl = plain.find(b"\n", pos)
+            if nl < 0:
+                break
+            pos = nl + 1
         return pos + KNOWN_BYTES_LEN

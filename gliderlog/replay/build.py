@@ -40,13 +40,22 @@ def _foxglove(name: str):
 
 
 def _topic(topic: str, descriptor, time_ns: np.ndarray, encode, *columns, **options) -> TopicMessages | None:
-    """A topic of `encode(time_ns, *columns, **options)` messages; None when there are none to write."""
+    """A topic of `encode(time_ns, *columns, **options)` messages; None when there are none to write.
+
+    A message whose time MCAP cannot hold (before 1970: log times are unsigned) is left out with its
+    row of every column, so one bad value never costs the deployment its replay."""
+    time_ns = np.asarray(time_ns, "int64")
+    ok = time_ns >= 0
+    if not ok.all():
+        n = len(time_ns)
+        time_ns = time_ns[ok]
+        columns = tuple(c[ok] if isinstance(c, np.ndarray) and c.shape[:1] == (n,) else c for c in columns)
     if len(time_ns) == 0:
         return None
     encoded = encode(time_ns, *columns, **options)
     name, data = _schema(descriptor)
     payload, offsets = encoded
-    return TopicMessages(topic=topic, schema_name=name, schema_data=data, log_time_ns=np.asarray(time_ns, "int64"),
+    return TopicMessages(topic=topic, schema_name=name, schema_data=data, log_time_ns=time_ns,
                          payload=payload, offsets=offsets)
 
 
