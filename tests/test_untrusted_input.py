@@ -1,0 +1,250 @@
+"""Untrusted and damaged input (issue 9): names from headers never leave --out, records with
+impossible times or readings never name, split or reach navigation and the replay, absurd header
+counts are a clear error. Every case starts from the simulator's files and damages one thing."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from gliderlog.cli import main
+
+UNSAFE_NAMES = {
+    "traversal": "../../../../srv/elsewhere/x-2016-252-1-0",
+    "absolute": "/srv/elsewhere/x-2016-252-1-0",
+    "nul": "sim\0unit-2025-121-0-0",
+    "long": "a" * 300 + "-2025-121-0-0",
+    "dot first": ".sim_unit_01-2025-121-0-0",
+    "space": "sim unit-2025-121-0-0",
+}
+NAME_FIELD = {"dbd": "full_filename", "dba": "filename"}
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sim")
+    assert main(["simulate", "--out", str(out), "--days", "0.25", "--format", "dbd,dba,csv", "--quiet"]) == 0
+    return out
+
+
+def _header_end(data: bytes) -> int:
+    n_tags = int(data.split(b"num_ascii_tags:", 1)[1].split(b"\n", 1)[0])
+    pos = 0
+    for _ in range(n_tags):
+        pos = data.index(b"\n", pos) + 1
+    return pos
+
+
+def with_header(data: bytes, key: str, value: str) -> bytes:
+    """The file with header line `key:` given `value` (the rest of the file as it was)."""
+    end = _header_end(data)
+    lines = data[:end].split(b"\n")
+    i = next(i for i, line in enumerate(lines) if line.split(b":", 1)[0].strip() == key.encode())
+    lines[i] = key.encode() + b": " + value.encode("latin-1")
+    return b"\n".join(lines) + data[end:]
+
+
+def _tree(root: Path, out: Path) -> dict[str, bytes]:
+    """Every path under root but `out` itself, its contents and the folders leading to it."""
+    return {p.relative_to(root).as_posix(): (p.read_bytes() if p.is_file() else b"<dir>")
+            for p in root.rglob("*") if not (p.is_relative_to(out) or out.is_relative_to(p))}
+
+
+def _rejects(out: Path) -> dict[str, str]:
+    found = {}
+    for report in out.rglob("report.json"):
+        for r in json.loads(report.read_text()).get("rejects", []):
+            found[Path(r["source"]).name] = r["reason"]
+    return found
+
+
+def _inbox(sim: Path, root: Path, damaged: dict[str, bytes], fmt: str = "dbd") -> Path:
+    """An inbox with the simulated files of one format (and the caches), `damaged` name -> bytes added."""
+    inbox = root / "inbox"
+    shutil.copytree(sim / fmt, inbox / fmt)
+    if fmt == "dbd":
+        shutil.copytree(sim / "cache", inbox / "cache")
+    for name, data in damaged.items():
+        (inbox / "damaged").mkdir(parents=True, exist_ok=True)
+        (inbox / "damaged" / name).write_bytes(data)
+    return inbox
+
+
+@pytest.mark.parametrize("fmt", ["dbd", "dba"])
+@pytest.mark.parametrize("case", sorted(UNSAFE_NAMES))
+@pytest.mark.parametrize("command", ["process", "watch"])
+def test_an_unsafe_header_name_is_rejected_and_nothing_is_written_outside_out(sim, tmp_path, fmt, case, command):
+    source = sorted((sim / fmt).glob(f"*.{fmt}"))[0]
+    damaged = with_header(source.read_bytes(), NAME_FIELD[fmt], UNSAFE_NAMES[case])
+    inbox = _inbox(sim, tmp_path / "work", {source.name: damaged}, fmt)
+    out = tmp_path / "work" / "a" / "b" / "out"
+    before = _tree(tmp_path, out)
+    args = ["process", str(inbox)] if command == "process" else ["watch", str(inbox), "--once", "--settle", "0"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 1
+    assert _tree(tmp_path, out) == before  # inputs untouched, nothing created beside or above out
+    reason = _rejects(out)[source.name]
+    assert "unsafe" in reason and "name" in reason, reason
+    assert all(p.resolve().is_relative_to(out.resolve()) for p in out.rglob("*"))
+    (deployment,) = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    assert deployment.name.startswith("sim_unit_01-")  # the good files went on
+    assert (deployment / "navigation" / "trajectory.parquet").is_file()
+
+
+def test_csv_names_come_from_the_file_name_made_safe(sim, tmp_path):
+    inbox = tmp_path / "in"
+    inbox.mkdir()
+    csv = sorted((sim / "csv").glob("*.csv"))[0]
+    shutil.copy(csv, inbox / "my export (2).csv")  # an operator's file names: made safe segment names
+    shutil.copy(csv, inbox / "sea glider-2025-121-0-0.csv")
+    out = tmp_path / "out"
+    assert main(["ingest", str(inbox), "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.relative_to(out).parts[0::2] for p in out.glob("*/raw/*.parquet")) == [
+        ("sea_glider-20250501T0000", "sea_glider-2025-121-0-0.csv.parquet"),
+        ("unknown-20250501T0000", "my_export_2_.csv.parquet")]
+
+
+def test_names_differing_only_in_case_never_share_an_output(sim, tmp_path):
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    shouted = with_header(source.read_bytes(), "filename", source.stem.upper())
+    inbox = _inbox(sim, tmp_path, {source.name: shouted}, "dba")
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
+    (deployment,) = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    assert deployment.name.startswith("sim_unit_01-")  # the spelling most files use
+    raw = sorted(p.name.casefold() for p in (deployment / "raw").glob("*.parquet"))
+    assert len(raw) == len(set(raw)) == len(list((sim / "dba").glob("*.dba")))
+    (reason,) = _rejects(out).values()
+    assert "differs only in letter case" in reason
+
+
+# --- record times -----------------------------------------------------------------------------
+
+
+def _dba_rows(data: bytes) -> tuple[bytes, list[str], list[list[str]]]:
+    end = _header_end(data)
+    lines = data[end:].decode().split("\n")
+    names = lines[0].split()
+    return data[:end] + "\n".join(lines[:3]).encode() + b"\n", names, [l.split() for l in lines[3:] if l.strip()]
+
+
+def _dba_bytes(head: bytes, rows: list[list[str]]) -> bytes:
+    return head + "".join(" ".join(r) + " \n" for r in rows).encode()
+
+
+def _first_deployment(out: Path) -> Path:
+    return min((d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")), key=lambda d: d.name)
+
+
+def test_records_with_impossible_times_are_dropped_counted_and_never_name_the_deployment(sim, tmp_path):
+    clean_out = tmp_path / "clean"
+    assert main(["process", str(sim / "dba"), "--out", str(clean_out), "--quiet"]) == 0
+    clean = _first_deployment(clean_out)
+
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    head, names, rows = _dba_rows(source.read_bytes())
+    it = names.index("m_present_time")
+    t = np.array([float(r[it]) for r in rows])
+    bad = {5: "0", 17: "-1483228800", 40: "NaN", 77: "4102444800", 120: repr(float(t[120] + 2 * 86400))}
+    assert all(np.isfinite(t[list(bad)]))  # flight rows, with a clock of their own
+    for i, value in bad.items():
+        rows[i][it] = value
+    inbox = tmp_path / "in"
+    shutil.copytree(sim / "dba", inbox)
+    (inbox / source.name).write_bytes(_dba_bytes(head, rows))
+
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 0
+    deployments = [d.name for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    assert deployments == [clean.name]  # not <glider>-19700101T0000, not split
+    report = json.loads((out / clean.name / "report.json").read_text())
+    (entry,) = [f for f in report["files"] if Path(f["source"]).name == source.name]
+    assert f"dropped {len(bad)} of {len(rows)} records with implausible times" in " ".join(entry["flags"])
+    assert entry["records"] == len(rows) - len(bad)  # the file's other records kept
+    assert "error" not in report["navigation"] and "error" not in report["replay"]
+    raw = pq.read_table(out / clean.name / "raw" / f"{source.stem}.dba.parquet")
+    assert raw.num_rows == len(rows) - len(bad)
+    assert raw.column("time").cast("int64").to_numpy().min() >= pq.read_table(
+        clean / "raw" / f"{source.stem}.dba.parquet").column("time").cast("int64").to_numpy().min()
+
+
+@pytest.mark.parametrize("fileopen", ["Fri_Jan__1_00:00:00_1999", "Sun_May__1_00:00:00_2050", "garbage"])
+def test_a_damaged_header_time_neither_splits_nor_names_a_deployment(sim, tmp_path, fileopen):
+    clean_out = tmp_path / "clean"
+    assert main(["process", str(sim / "dbd"), "--out", str(clean_out), "--quiet"]) == 0
+    clean = _first_deployment(clean_out)
+    inbox = _inbox(sim, tmp_path, {})
+    middle = sorted((inbox / "dbd").glob("*.dbd"))[1]
+    middle.write_bytes(with_header(middle.read_bytes(), "fileopen_time", fileopen))
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 0
+    assert [d.name for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")] == [clean.name]
+    assert pq.read_metadata(out / clean.name / "navigation" / "trajectory.parquet").num_rows == \
+        pq.read_metadata(clean / "navigation" / "trajectory.parquet").num_rows
+
+
+def test_impossible_depths_and_speeds_never_reach_navigation(sim, tmp_path):
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    head, names, rows = _dba_rows(source.read_bytes())
+    depth, speed = names.index("m_depth"), names.index("m_speed")
+    hit = [i for i, r in enumerate(rows) if r[depth] != "NaN"][10:13]
+    for i in hit:
+        rows[i][depth], rows[i][speed] = "1e6", "50"
+    inbox = tmp_path / "in"
+    shutil.copytree(sim / "dba", inbox)
+    (inbox / source.name).write_bytes(_dba_bytes(head, rows))
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 0
+    deployment = _first_deployment(out)
+    nav = json.loads((deployment / "report.json").read_text())["navigation"]
+    assert nav["impossible_readings"]["m_depth"]["dropped"] == len(hit)
+    assert nav["impossible_readings"]["m_speed"]["dropped"] == len(hit)
+    trajectory = pd.read_parquet(deployment / "navigation" / "trajectory.parquet")
+    assert trajectory["depth_m"].max() < 1500
+
+
+@pytest.mark.parametrize("key,value", [("sensors_per_cycle", "99999999"), ("sensors_per_cycle", "-5"),
+                                       ("total_num_sensors", "lots"), ("state_bytes_per_cycle", "999"),
+                                       ("sensor_list_factored", "7")])
+def test_absurd_header_counts_are_a_clear_error_for_that_file(sim, tmp_path, key, value):
+    source = sorted((sim / "dbd").glob("*.dbd"))[0]
+    inbox = _inbox(sim, tmp_path, {source.name: with_header(source.read_bytes(), key, value)})
+    out = tmp_path / "out"
+    # its own process with a deadline: an absurd count must not become a huge allocation or loop
+    done = subprocess.run([sys.executable, "-m", "gliderlog", "process", str(inbox), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr
+    reason = _rejects(out)[source.name]
+    assert key in reason and ("implausible" in reason or "malformed" in reason), reason
+    assert "Traceback" not in done.stderr
+
+
+def test_a_message_time_mcap_cannot_hold_is_left_out_not_the_replay(sim, tmp_path):
+    from gliderlog.replay.build import deployment_to_mcap
+    from mcap.reader import make_reader
+
+    out = tmp_path / "out"
+    assert main(["process", str(sim / "dbd"), "--out", str(out), "--quiet"]) == 0
+    deployment = _first_deployment(out)
+    path = deployment / "navigation" / "trajectory.parquet"
+    table = pq.read_table(path)
+    frame = table.to_pandas()
+    frame.loc[0, "time"] = pd.Timestamp("1960-01-01", tz="UTC")
+    pq.write_table(pa_table_like(frame, table), path)
+    mcap = deployment_to_mcap(deployment, sensors=["m_depth"])
+    with mcap.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts["/track/reconstructed"] == counts["/track/local"] == len(frame) - 1
+
+
+def pa_table_like(frame: pd.DataFrame, like):
+    import pyarrow as pa
+    return pa.Table.from_pandas(frame, schema=like.schema, preserve_index=False)
