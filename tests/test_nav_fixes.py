@@ -57,7 +57,10 @@ def test_rejects_sentinel_zero_zero_status_hdop_and_outlier_but_keeps_neighbours
     reasons = df.reject_reason.tolist()
     assert reasons == ["sentinel", "", "", "", "speed", "zero_zero", "", "status", "", "hdop", ""]
     assert df.valid.sum() == 6
-    assert np.isnan(df.lat.iat[0]) or df.reject_reason.iat[0] == "sentinel"
+    no_position = df.reject_reason.isin(["sentinel", "zero_zero"]).to_numpy()
+    assert no_position.sum() == 2
+    assert np.isnan(df.lat[no_position]).all() and np.isnan(df.lon[no_position]).all()
+    assert np.isfinite(df.lat[~no_position]).all() and np.isfinite(df.lon[~no_position]).all()
 
 
 def test_stale_first_fix_after_a_dive_is_blamed_not_its_good_successor():

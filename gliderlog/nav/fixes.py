@@ -117,9 +117,11 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
         orphan = ok & np.asarray(underwater, bool)[rec] & (surf < 0)
         reason[orphan] = "underwater"
         ok &= ~orphan
-    lat = np.where(reason == "missing", np.nan, nmea_to_deg(la))
-    lon = np.where(reason == "missing", np.nan, nmea_to_deg(lo))
+    # a position reject (missing, sentinel, out of range, 0,0) has no position to keep: NaN, and the
+    # reason says why; the others (status, accuracy, hdop, underwater, later speed) are real places
     pos_ok = np.isin(reason, ["", "status", "accuracy", "hdop", "underwater"])
+    lat = np.where(pos_ok, nmea_to_deg(la), np.nan)
+    lon = np.where(pos_ok, nmea_to_deg(lo), np.nan)
     east = np.full(len(rec), np.nan)
     north = np.full(len(rec), np.nan)
 
