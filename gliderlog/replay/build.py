@@ -3,8 +3,12 @@
 Topics (DESIGN.md, MCAP): `/gps/fix`, `/gps/rejected`, `/track/reconstructed`,
 `/track/dead_reckoning`, `/currents/location` (foxglove.LocationFix); `/track/local`
 (foxglove.PointCloud, one point per record: x east, y north, z = -depth, frame "local");
-`/currents/dac` (gliderlog.DepthAveragedCurrent); `/sensors/<name>` (gliderlog.ScalarSample);
-`/events` (foxglove.Log); and a metadata record "deployment".
+`/currents/dac` (gliderlog.DepthAveragedCurrent); `/sensors/<name>` (gliderlog.ScalarSample;
+a sensor logged in radians is written in degrees, units "deg"); `/events` (foxglove.Log);
+`/tf_static` (foxglove.FrameTransform, one message at the first message's time: frame "local" is
+the identity child of "tf#/", the frame Rerun gives the root entity, so that a viewer opening the
+MCAP directly can place `/track/local`; Foxglove users pick "local" as the display frame); and a
+metadata record "deployment".
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
 from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
 
 UERE_M = 2.0  # metres of horizontal accuracy per unit HDOP, where a fix has no accuracy of its own
+LOCAL_PARENT_FRAME = "tf#/"  # Rerun's name for the frame of entity "/" (its implicit entity frames are "tf#<path>")
 
 
 def _ns(col: pd.Series) -> np.ndarray:
@@ -110,6 +115,23 @@ def sensor_samples(raw: Path, names: list[str]) -> dict[str, tuple[np.ndarray, n
     return out
 
 
+def _in_degrees(values: np.ndarray, units: str) -> tuple[np.ndarray, str]:
+    """Degrees for angles logged in radians (pitch, roll, heading): outputs speak degrees."""
+    if units.strip().lower() in ("rad", "radian", "radians"):
+        return np.degrees(values), "deg"
+    return values, units
+
+
+def _local_frame(t0_ns: int) -> TopicMessages:
+    """One foxglove.FrameTransform making "local" an identity child of Rerun's root frame."""
+    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+
+    m = FrameTransform(parent_frame_id=LOCAL_PARENT_FRAME, child_frame_id="local")
+    m.timestamp.FromNanoseconds(t0_ns)
+    m.rotation.w = 1.0  # identity; translation left at its zero default
+    return _topic("/tf_static", FrameTransform.DESCRIPTOR, np.array([t0_ns]), lambda _t: pb.from_serialized([m.SerializeToString()]))
+
+
 def _events(report: dict, t0_ns: int) -> TopicMessages | None:
     """foxglove.Log for what the run reported: rejected files, flags, navigation warnings."""
     from foxglove_schemas_protobuf.Log_pb2 import Log
@@ -166,10 +188,14 @@ def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict |
                              f["lat_uv"], f["lon_uv"], 0.0, frame_id="current"))
 
     for name, (ts, values, units) in sensor_samples(deployment / "raw", sensors).items():
+        values, units = _in_degrees(values, units)
         topics.append(_topic(f"/sensors/{name}", ScalarSample.DESCRIPTOR, ts, pb.scalar_samples, values, units))
 
     t0 = int(t[0]) if len(t) else 0
     topics.append(_events(report, t0))
+    written = [x.log_time_ns for x in topics if x is not None]
+    if len(t):  # the frame is for /track/local; at the first message so that it holds from the start
+        topics.append(_local_frame(int(min(w.min() for w in written))))
 
     meta = {
         "deployment": deployment.name,
