@@ -128,7 +128,8 @@ def _local_frame(t0_ns: int) -> TopicMessages:
 
     m = FrameTransform(parent_frame_id=LOCAL_PARENT_FRAME, child_frame_id="local")
     m.timestamp.FromNanoseconds(t0_ns)
-    m.rotation.w = 1.0  # identity; translation left at its zero default
+    m.rotation.w = 1.0  # identity
+    m.translation.SetInParent()  # written though zero: Rerun reads an absent translation as null, not 0
     return _topic("/tf_static", FrameTransform.DESCRIPTOR, np.array([t0_ns]), lambda _t: pb.from_serialized([m.SerializeToString()]))
 
 
@@ -161,9 +162,12 @@ def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict |
 
     topics = []
     valid = fixes["valid"].to_numpy(bool)
-    placed = np.isfinite(fixes["lat"].to_numpy(float)) & np.isfinite(fixes["lon"].to_numpy(float))
+    fix_lat, fix_lon = fixes["lat"].to_numpy(float), fixes["lon"].to_numpy(float)
+    # a sentinel (NaN, or a 69696969-style number decoded as degrees) has nowhere to be drawn, and
+    # one such point puts a map's bounds off the planet
+    placed = (np.abs(fix_lat) <= 90.0) & (np.abs(fix_lon) <= 180.0)
     topics.append(_fix_topic("/gps/fix", fixes[valid]))
-    topics.append(_fix_topic("/gps/rejected", fixes[~valid & placed]))  # a sentinel has nowhere to be drawn
+    topics.append(_fix_topic("/gps/rejected", fixes[~valid & placed]))
 
     t = _ns(traj["time"])
     topics.append(_topic("/track/reconstructed", _foxglove("LocationFix"), t, pb.location_fixes,
