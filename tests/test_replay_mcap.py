@@ -11,7 +11,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from gliderlog.cli import main
-from tests.mcap_check import load
+from gliderlog.pipeline import load_pipeline
+from tests.mcap_check import blueprint_views, load
 
 rc = pytest.importorskip("rerun.chunk")
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +55,8 @@ def test_rerun_loads_every_topic_with_parquet_row_counts_and_times(sample_replay
     assert "Points3D" in archetypes["/track/local"]
 
     assert rows["/gps/fix"] == int(fixes["valid"].sum())
-    assert rows["/gps/rejected"] == int((~fixes["valid"] & fixes["lat"].notna()).sum())
+    on_earth = fixes["lat"].between(-90, 90) & fixes["lon"].between(-180, 180)  # not a sentinel
+    assert rows["/gps/rejected"] == int((~fixes["valid"] & on_earth).sum())
     traj_ns = traj["time"].astype("int64").to_numpy()
     for topic in ("/track/reconstructed", "/track/local"):
         assert rows[topic] == len(traj)
@@ -124,3 +126,40 @@ def test_view_save_turns_a_processed_deployment_into_a_laid_out_recording(sample
     assert rows["/currents/dac/u"] == rows["/currents/dac/v"] == len(cur)
     assert any("Arrows3D" in k for k in kinds.values()) and any("GeoLineStrings" in k for k in kinds.values())
     assert "GeoPoints" in kinds["/track/reconstructed"] and "Points3D" in kinds["/track/local"]
+
+
+def test_angles_are_written_in_degrees(sample_replay):
+    units, peak = {}, {}
+    for chunk in rc.McapReader(sample_replay / "replay" / f"{sample_replay.name}.mcap").stream():
+        rb = chunk.to_record_batch()
+        if "gliderlog.ScalarSample:message" in rb.schema.names:
+            msgs = rb.column("gliderlog.ScalarSample:message").flatten()
+            units.setdefault(chunk.entity_path, set()).update(msgs.field("units").unique().to_pylist())
+            peak[chunk.entity_path] = max(peak.get(chunk.entity_path, 0.0), float(np.abs(msgs.field("value").to_numpy(zero_copy_only=False)).max()))
+    for name in ("m_pitch", "m_roll", "m_heading"):
+        assert units[f"/sensors/{name}"] == {"deg"}, name
+    assert 5 < peak["/sensors/m_pitch"] <= 90 and 90 < peak["/sensors/m_heading"] <= 360  # degrees, not radians
+
+
+def test_the_mcap_gives_rerun_a_path_from_local_to_its_root_frame(sample_replay):
+    frames, transforms = set(), []
+    for chunk in rc.McapReader(sample_replay / "replay" / f"{sample_replay.name}.mcap").stream():
+        rb = chunk.to_record_batch()
+        if chunk.entity_path == "/track/local" and "CoordinateFrame:frame" in rb.schema.names:
+            frames |= {f[0] for f in rb.column("CoordinateFrame:frame").to_pylist()}
+        if "Transform3D:child_frame" in rb.schema.names:
+            transforms += list(zip(rb.column("Transform3D:parent_frame").to_pylist(), rb.column("Transform3D:child_frame").to_pylist(),
+                                   rb.column("Transform3D:translation").to_pylist()))
+    assert frames == {"local"}
+    assert transforms == [(["tf#/"], ["local"], [[0.0, 0.0, 0.0]])]  # "tf#/" is Rerun's frame of entity "/"
+
+
+def test_every_replayed_sensor_is_in_some_view(sample_replay, tmp_path):
+    rrd = tmp_path / "mission.rrd"
+    assert main(["view", str(sample_replay), "--save", str(rrd)]) == 0
+    sensors = load_pipeline(None)["replay"]["sensors"]
+    views = blueprint_views(rrd)
+    shown = set().union(*(v.get("query", set()) for v in views.values()))
+    assert {f"/sensors/{n}" for n in sensors} <= shown
+    [m] = [v for v in views.values() if v.get("class") == "Map"]
+    assert 8 <= m["zoom"] <= 16  # a deployment of kilometres, not the default zoom on the default place

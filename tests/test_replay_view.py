@@ -21,10 +21,14 @@ pytest.importorskip("mcap_protobuf")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from gliderlog.cli import main  # noqa: E402
+from gliderlog.replay.layout import DEPTH_VIEW  # noqa: E402
+from tests.mcap_check import blueprint_views  # noqa: E402
+
+WHOLE = [("timestamp", "Infinite", "Infinite")]  # a visible time range over the whole mission
 
 T0_NS = 1_700_000_000 * 10**9
 LAT0, LON0 = 27.5, -83.0
-SENSORS = {"m_depth": "m", "m_pitch": "rad", "m_roll": "rad", "m_heading": "rad", "m_speed": "m/s"}
+SENSORS = {"m_depth": "m", "m_pitch": "deg", "m_roll": "deg", "m_heading": "deg", "m_speed": "m/s"}  # as replay writes them
 
 
 def _project_messages():
@@ -117,8 +121,8 @@ def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: 
             data = np.array([east, north, -depth], dtype="<f4").tobytes()
             w.write_message("/track/local", PointCloud(timestamp=ts(ns), frame_id="local", point_stride=12, fields=xyz,
                                                        data=data), log_time=ns, publish_time=ns)
-            values = {"m_depth": depth, "m_pitch": -0.4 if i % 80 < 40 else 0.4, "m_roll": 0.01,
-                      "m_heading": 1.35, "m_speed": 0.3}
+            values = {"m_depth": depth, "m_pitch": -23.0 if i % 80 < 40 else 23.0, "m_roll": 0.5,
+                      "m_heading": 77.0, "m_speed": 0.3}
             for name, units in SENSORS.items():
                 w.write_message(f"/sensors/{name}", ScalarSample(timestamp=ts(ns), value=values[name], units=units),
                                 log_time=ns, publish_time=ns)
@@ -209,15 +213,56 @@ def test_blueprint_lays_out_map_3d_and_time_series(saved):
         if "TimePanelBlueprint:timeline" in rb.schema.names:
             timeline = rb.column("TimePanelBlueprint:timeline").to_pylist()[0][0]
     assert timeline == "timestamp"
-    assert views["map"] == "Map" and views["events"] == "TextLog"
+    assert [v for k, v in views.items() if k.startswith("map")] == ["Map"] and views["events"] == "TextLog"
     assert [k for k, v in views.items() if v == "3D"][0].startswith("track: east, north, depth")
-    assert {"depth", "pitch / roll", "heading", "speed", "current (u east, v north)"} <= {
+    assert {DEPTH_VIEW, "pitch / roll", "heading", "speed", "current (u east, v north)"} <= {
         k for k, v in views.items() if v == "TimeSeries"}
     assert {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"} in [
         q & {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"}
         for q in queries]
     assert {"/track/local", "/currents/arrows"} in queries
     assert {"/currents/dac/u", "/currents/dac/v"} in queries
+
+
+def test_map_shows_the_whole_mission_fitted_to_the_deployment(saved):
+    rrd, e = saved
+    [m] = [v for v in blueprint_views(rrd).values() if v.get("class") == "Map"]
+    geo = {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/location",
+           "/currents/arrows_geo"}
+    assert geo <= m["query"]
+    for entity in geo:  # not Rerun's latest-at (one point) nor "up to the cursor" (nothing at the start)
+        assert m["entity_ranges"][entity] == WHOLE, entity
+    track = np.array([row[0] for rb in e["/track/reconstructed"]["chunks"] if "GeoPoints:positions" in rb.schema.names
+                      for row in rb.column("GeoPoints:positions").to_pylist()])
+    width_pt = 256 * 2 ** m["zoom"] * np.ptp(track[:, 1]) / 360  # the track's east-west extent on screen
+    assert 100 < width_pt < 600, (m["zoom"], width_pt)  # neither a dot nor off the view
+
+
+def test_time_series_span_the_whole_mission_with_angles_in_degrees_and_depth_down(saved):
+    rrd, e = saved
+    series = {k: v for k, v in blueprint_views(rrd).items() if v.get("class") == "TimeSeries"}
+    for name, v in series.items():
+        assert v["ranges"] == WHOLE and v["axis_x"] == [("axis", "Infinite", "Infinite")], name
+    shown = set().union(*(v["query"] for v in series.values()))
+    assert {f"/sensors/{n}" for n in SENSORS} <= shown
+    for name in ("m_pitch", "m_roll", "m_heading"):
+        [label] = [rb.column("SeriesLines:names")[0][0].as_py() for rb in e[f"/sensors/{name}"]["chunks"]
+                   if "SeriesLines:names" in rb.schema.names]
+        assert label == f"{name} [deg]"
+    depth = np.array([v[0] if isinstance(v, list) else v for rb in e["/sensors/m_depth"]["chunks"]
+                      if "Scalars:scalars" in rb.schema.names for v in rb.column("Scalars:scalars").to_pylist()], float)
+    assert depth.max() <= 0 and depth.min() == pytest.approx(-100.0, abs=0.5)  # deeper is lower on the plot
+
+
+def test_spatial_views_show_every_record_and_current_arrows_are_visible(saved):
+    rrd, e = saved
+    [v3] = [v for v in blueprint_views(rrd).values() if v.get("class") == "3D"]
+    assert v3["ranges"] == WHOLE
+    rb = next(rb for rb in e["/currents/arrows"]["chunks"] if "Arrows3D:vectors" in rb.schema.names)
+    vectors = np.array([row[0] for row in rb.column("Arrows3D:vectors").to_pylist()])
+    span_m = 9.0 * 239  # the track's east-west extent
+    length_per_10cms = np.linalg.norm(vectors[0]) / np.hypot(0.1, 0.0) * 0.1  # dive 0: u = 0.1, v = 0
+    assert 0.05 * span_m < length_per_10cms < 0.5 * span_m
 
 
 def test_one_utc_timeline_from_the_message_times(saved):

@@ -10,10 +10,12 @@ by row:
 * `/currents/dac` (gliderlog.DepthAveragedCurrent) -> Scalars at `/currents/dac/u` and
   `/currents/dac/v`, Arrows3D at `/currents/arrows` (local east/north frame, at the surface) and
   GeoLineStrings at `/currents/arrows_geo` (the same arrows on the map). An arrow is the drift the
-  current would cause in `CURRENT_ARROW_S` seconds.
+  current would cause in a time scaled to the deployment (`layout.nice_drift_s`), so that a 10 cm/s
+  current is a tenth of the track's span.
 
 Everything is put on one timeline, `timestamp` (UTC, the message's own time; the MCAP log and
-publish times are dropped), and sent with a blueprint: map, 3D track, time series, events.
+publish times are dropped), and sent with the blueprint of `gliderlog.replay.layout`, fitted to the
+extent measured here while the chunks pass: map, 3D track, time series, events.
 """
 
 from __future__ import annotations
@@ -29,34 +31,28 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-__all__ = ["CURRENT_ARROW_S", "TIMELINE", "ViewError", "ViewResult", "build_blueprint", "find_mcap", "mcap_to_recording"]
+from gliderlog.replay.layout import (
+    ARROWS_3D,
+    ARROWS_GEO,
+    CURRENT_U,
+    CURRENT_V,
+    DEPTH,
+    DEPLOYMENT_DOC,
+    MAP_ENTITIES,
+    TIMELINE,
+    TRACK_3D,
+    Extent,
+    build_blueprint,
+    nice_drift_s,
+    styles,
+)
+
+__all__ = ["TIMELINE", "ViewError", "ViewResult", "build_blueprint", "find_mcap", "mcap_to_recording"]
 
 APPLICATION_ID = "gliderlog"
-TIMELINE = "timestamp"
-CURRENT_ARROW_S = 3600.0  # an arrow is one hour of drift: 0.1 m/s -> 360 m
 _R_EARTH_M = 6371000.0
-
-# MCAP topics, as written by gliderlog.replay.mcap_bulk, and the entities this module adds
-MAP_ENTITIES = {  # entity: (colour, radius in UI points)
-    "/track/reconstructed": ((31, 119, 180), 2.0),
-    "/track/dead_reckoning": ((150, 150, 150), 1.5),
-    "/gps/fix": ((44, 160, 44), 4.0),
-    "/gps/rejected": ((214, 39, 40), 4.0),
-    "/currents/location": ((148, 103, 189), 3.0),
-}
-TRACK_3D = "/track/local"
-CURRENT_U, CURRENT_V = "/currents/dac/u", "/currents/dac/v"
-ARROWS_3D, ARROWS_GEO = "/currents/arrows", "/currents/arrows_geo"
-EVENTS = "/events"
-DEPLOYMENT_DOC = "/deployment"
-ARROW_COLOUR = (148, 103, 189)
-SERIES = (  # (view name, entities) of the time-series column, top to bottom
-    ("depth", ("/sensors/m_depth",)),
-    ("pitch / roll", ("/sensors/m_pitch", "/sensors/m_roll")),
-    ("heading", ("/sensors/m_heading",)),
-    ("speed", ("/sensors/m_speed",)),
-    ("current (u east, v north)", (CURRENT_U, CURRENT_V)),
-)
+# what the map is fitted to: the tracks, the valid fixes and the currents (a rejected fix may be far off)
+_MAP_EXTENT = ("/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/currents/location")
 # columns of the decoded MCAP that the recording does not keep: every chunk keeps one timeline;
 # /track/local stays in the implicit frame of its entity (x east, y north, z up) rather than an
 # explicit "local" coordinate frame with identity instance poses; the decoder's point colours are
@@ -122,15 +118,17 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     collect = _Collector(_schema_names(info, "ScalarSample"), _schema_names(info, "DepthAveragedCurrent"))
     name = mcap.stem
 
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    recording_id = uuid.uuid4()
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     if save is not None:
         save = Path(save)
         save.parent.mkdir(parents=True, exist_ok=True)
         rec.save(save)
-    elif spawn:
-        rec.spawn()
     else:
-        rec.connect_grpc()
+        try:
+            rec.spawn() if spawn else rec.connect_grpc()
+        except RuntimeError as exc:  # e.g. no `rerun` on PATH: say so instead of a traceback
+            raise ViewError(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]})") from exc
     try:
         rec.send_chunks(reader.stream().flat_map(collect.transform))
         rec.send_chunks(collect.derived_chunks())
@@ -142,64 +140,33 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
             name = collect.deployment.get("name") or collect.deployment.get("deployment") or name
             rec.log(DEPLOYMENT_DOC, rr.TextDocument(doc, media_type="text/markdown"), static=True)
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # x east, y north, z up
+        for entity, style in styles(set(collect.rows)):
+            rec.log(entity, style, static=True)
         rec.send_recording_name(name)
         entities = set(collect.rows) | ({DEPLOYMENT_DOC} if doc else set())
-        rec.send_blueprint(build_blueprint(entities, depth_exaggeration=exaggeration), make_active=True, make_default=True)
+        rec.send_blueprint(build_blueprint(entities, collect.extent()), make_active=True, make_default=True)
         rec.flush()
+        if save is None:
+            _cursor_to_start(f"Recording:{APPLICATION_ID}:{recording_id}", collect.time_ns[0])
     finally:
         if save is not None:
             rec.disconnect()  # closes the file: footer and manifest written
     return ViewResult(mcap=mcap, rrd=save, entities=dict(collect.rows))
 
 
-def build_blueprint(entities: set[str], *, depth_exaggeration: int = 1):
-    """The layout for a recording with these entities (views without data are left out):
-    map and 3D track side by side over events/deployment tabs, time series down the right.
-    depth_exaggeration only names the 3D view (the scale itself is a Transform3D on the track)."""
+def _cursor_to_start(store_id: str, start_ns: int | None) -> None:
+    """A viewer that watched the data stream in follows its end; a pilot starts at the mission's
+    start, paused. (A saved .rrd opens at its start by itself.) Best effort: an older viewer
+    without the control API keeps its own cursor."""
     import rerun as rr
-    import rerun.blueprint as rrb
 
-    up_to_cursor = rrb.VisibleTimeRanges(
-        timeline=TIMELINE, start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.cursor_relative()
-    )
-    left = []
-    geo = [e for e in [*MAP_ENTITIES, ARROWS_GEO] if e in entities]
-    if geo:
-        overrides = {e: [rr.GeoPoints.from_fields(colors=[c], radii=rr.Radius.ui_points(r)), up_to_cursor]
-                     for e, (c, r) in MAP_ENTITIES.items() if e in geo}
-        if ARROWS_GEO in entities:
-            overrides[ARROWS_GEO] = [rr.GeoLineStrings.from_fields(colors=[ARROW_COLOUR], radii=rr.Radius.ui_points(1.5)),
-                                     up_to_cursor]
-        left.append(rrb.MapView(name="map", origin="/", contents=geo, overrides=overrides))
-    if TRACK_3D in entities:
-        contents = [TRACK_3D] + ([ARROWS_3D] if ARROWS_3D in entities else [])
-        overrides = {TRACK_3D: rr.Points3D.from_fields(colors=[(31, 119, 180)], radii=rr.Radius.ui_points(1.5))}
-        if ARROWS_3D in entities:
-            overrides[ARROWS_3D] = rr.Arrows3D.from_fields(colors=[ARROW_COLOUR])
-        title = "track: east, north, depth" + (f" (depth ×{depth_exaggeration})" if depth_exaggeration > 1 else "")
-        left.append(rrb.Spatial3DView(name=title, origin="/", contents=contents,
-                                      overrides=overrides, time_ranges=up_to_cursor))
-
-    tabs = []
-    if EVENTS in entities:
-        tabs.append(rrb.TextLogView(name="events", origin=EVENTS))
-    if DEPLOYMENT_DOC in entities:
-        tabs.append(rrb.TextDocumentView(name="deployment", origin=DEPLOYMENT_DOC))
-    parts = ([rrb.Horizontal(*left)] if left else []) + ([rrb.Tabs(*tabs)] if tabs else [])
-    left_column = rrb.Vertical(*parts, row_shares=[3, 1] if len(parts) == 2 else None)
-
-    series = []
-    for view_name, members in SERIES:
-        present = [e for e in members if e in entities]
-        if present:
-            series.append(rrb.TimeSeriesView(name=view_name, origin="/", contents=present))
-    layout = rrb.Horizontal(left_column, rrb.Vertical(*series), column_shares=[3, 2]) if series else left_column
-    return rrb.Blueprint(
-        layout,
-        rrb.TimePanel(timeline=TIMELINE, play_state="following"),
-        rrb.SelectionPanel(state="collapsed"),
-        auto_views=False,
-    )
+    if start_ns is None:
+        return
+    try:
+        rr.Viewer.connect().set_time(TIMELINE, timestamp=np.datetime64(start_ns, "ns"), play_state="paused",
+                                     recording=store_id)
+    except Exception as exc:  # the viewer answers over gRPC; failing here must not fail the view
+        print(f"gliderlog view: could not move the time cursor to the start ({exc})", file=sys.stderr)
 
 
 # --- chunk transforms ------------------------------------------------------------------------------
@@ -218,6 +185,9 @@ class _Collector:
         self.local: list[tuple[np.ndarray, np.ndarray]] = []  # (time ns, x/y/z) of /track/local
         self.deployment: dict[str, str] = {}
         self.rows: dict[str, int] = {}
+        self.time_ns = [None, None]  # first and last time on TIMELINE
+        self.geo_box = np.array([np.inf, np.inf, -np.inf, -np.inf])  # lat, lon min; lat, lon max (map)
+        self.drift_s: float | None = None
 
     def transform(self, chunk):
         if chunk.is_static:
@@ -232,7 +202,8 @@ class _Collector:
                 values = _flat_struct(rb.column(component))
                 if len(values) and "units" in values.type.names:
                     self.units.setdefault(chunk.entity_path, values.field("units")[0].as_py())
-                out = _apply(chunk, lambda timeline: [_scalar_lens(component, None, "value", timeline)])
+                down = chunk.entity_path == DEPTH  # drawn as -depth: Rerun's plot axes cannot be turned over
+                out = _apply(chunk, lambda timeline: [_scalar_lens(component, None, "value", timeline, negate=down)])
         for component in self.current_components:
             if component in names:
                 self.currents.append(_flat_struct(rb.column(component)))
@@ -241,11 +212,61 @@ class _Collector:
         out = [c2 for c in out for c2 in _one_timeline(c)]
         for c in out:
             self.rows[c.entity_path] = self.rows.get(c.entity_path, 0) + c.num_rows
-            if c.entity_path == "/track/reconstructed":
-                self.geo.append(_positions(c, "GeoPoints:positions", 2))
+            self._span_time(c)
+            if c.entity_path in _MAP_EXTENT:
+                t, latlon = _positions(c, "GeoPoints:positions", 2)
+                self._span_geo(latlon)
+                if c.entity_path == "/track/reconstructed":
+                    self.geo.append((t, latlon))
             elif c.entity_path == TRACK_3D:
                 self.local.append(_positions(c, "Points3D:positions", 3))
         return out
+
+    def _span_time(self, chunk):
+        rb = chunk.to_record_batch()
+        if TIMELINE in rb.schema.names and chunk.num_rows:
+            span = pc.min_max(rb.column(TIMELINE).cast(pa.int64()))
+            lo, hi = span["min"].as_py(), span["max"].as_py()
+            if lo is not None:
+                self.time_ns = [lo if self.time_ns[0] is None else min(lo, self.time_ns[0]),
+                                hi if self.time_ns[1] is None else max(hi, self.time_ns[1])]
+
+    def _span_geo(self, latlon: np.ndarray):
+        ok = np.isfinite(latlon).all(axis=1)
+        if ok.any():
+            self.geo_box[:2] = np.minimum(self.geo_box[:2], latlon[ok].min(axis=0))
+            self.geo_box[2:] = np.maximum(self.geo_box[2:], latlon[ok].max(axis=0))
+
+    def _local_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        if not self.local:
+            return None
+        p = np.concatenate([xyz for _, xyz in self.local])
+        p = p[np.isfinite(p).all(axis=1)]
+        return (p.min(axis=0), p.max(axis=0)) if len(p) else None
+
+    def _span_m(self) -> float:
+        """The deployment's horizontal span in metres: of the local track, else of the map box."""
+        box = self._local_box()
+        if box is not None:
+            return float(np.max(box[1][:2] - box[0][:2]))
+        if not np.isfinite(self.geo_box).all():
+            return 0.0
+        k = math.pi * _R_EARTH_M / 180.0
+        d_lat, d_lon = self.geo_box[2:] - self.geo_box[:2]
+        return float(max(d_lat * k, d_lon * k * math.cos(math.radians(self.geo_box[[0, 2]].mean()))))
+
+    def extent(self) -> Extent:
+        """What the layout is fitted to (call after the stream and derived_chunks)."""
+        box = self._local_box()
+        geo = self.geo_box if np.isfinite(self.geo_box).all() else None
+        return Extent(
+            start_ns=self.time_ns[0], end_ns=self.time_ns[1],
+            lat_deg=None if geo is None else (float(geo[0]), float(geo[2])),
+            lon_deg=None if geo is None else (float(geo[1]), float(geo[3])),
+            local_min_m=None if box is None else box[0], local_max_m=None if box is None else box[1],
+            depth_exaggeration=self.depth_exaggeration(),
+            arrow_drift_s=self.drift_s,
+        )
 
     def _read_metadata(self, chunk):
         rb = chunk.to_record_batch()
@@ -268,7 +289,7 @@ class _Collector:
 
         chunks = []
         for entity, units in sorted(self.units.items()):
-            label = entity.rsplit("/", 1)[-1] + (f" [{units}]" if units else "")
+            label = ("−" if entity == DEPTH else "") + entity.rsplit("/", 1)[-1] + (f" [{units}]" if units else "")
             chunks.append(Chunk.from_columns(entity, [], rr.SeriesLines.columns(names=[label])))
         if self.currents:
             chunks.append(Chunk.from_columns(CURRENT_U, [], rr.SeriesLines.columns(names=["u east [m/s]"])))
@@ -279,13 +300,10 @@ class _Collector:
     def depth_exaggeration(self) -> int:
         """A 1-2-5 vertical scale for the 3D view that makes the depth range about a quarter of the
         horizontal extent (a glider goes kilometres for every hundred metres of depth), at least 1."""
-        if not self.local:
+        box = self._local_box()
+        if box is None:
             return 1
-        p = np.concatenate([xyz for _, xyz in self.local])
-        p = p[np.isfinite(p).all(axis=1)]
-        if len(p) < 2:
-            return 1
-        span = np.ptp(p, axis=0)
+        span = box[1] - box[0]
         horizontal, vertical = max(span[0], span[1]), span[2]
         if vertical <= 0 or horizontal <= 4 * vertical:
             return 1
@@ -306,7 +324,8 @@ class _Collector:
             return []
         t, u, v, lat, lon = (a[ok] for a in (t, u, v, lat, lon))
         times = [rr.TimeColumn(TIMELINE, timestamp=t.astype("datetime64[ns]"))]
-        east, north = u * CURRENT_ARROW_S, v * CURRENT_ARROW_S
+        self.drift_s = nice_drift_s(self._span_m())
+        east, north = u * self.drift_s, v * self.drift_s
 
         # on the map: shaft and head as one line string per dive
         head = _arrow_head(east, north)  # (n, 3, 2) east/north offsets from the start: tip, barb, barb
@@ -314,6 +333,7 @@ class _Collector:
         k_lon = k_lat / np.cos(np.radians(lat))
         pts = [np.zeros_like(east)[:, None].repeat(2, 1)] + [head[:, i] for i in (0, 1, 0, 2)]
         lines = np.stack([np.stack([lat + p[:, 1] * k_lat, lon + p[:, 0] * k_lon], axis=1) for p in pts], axis=1)
+        self._span_geo(lines.reshape(-1, 2))  # the map shows the arrows whole
         chunks = [Chunk.from_columns(ARROWS_GEO, times, rr.GeoLineStrings.columns(line_strings=list(lines)))]
         self.rows[ARROWS_GEO] = len(t)
 
@@ -354,10 +374,15 @@ def _schema_names(info, message: str) -> list[str]:
                    if ch.schema is not None and ch.schema.name.rsplit(".", 1)[-1] == message})
 
 
-def _scalar_lens(component: str, output_entity: str | None, value: str, timeline: bool):
+def _scalar_lens(component: str, output_entity: str | None, value: str, timeline: bool, *, negate: bool = False):
+    import rerun as rr
     from rerun.chunk import DeriveLens, Selector
 
-    lens = DeriveLens(component, output_entity=output_entity).to_scalars(value)
+    lens = DeriveLens(component, output_entity=output_entity)
+    if negate:
+        lens = lens.to_component(rr.Scalars.descriptor_scalars(), Selector(f".{value}").pipe(pc.negate))
+    else:
+        lens = lens.to_scalars(value)
     if timeline:
         lens = lens.to_timeline(TIMELINE, "timestamp_ns", Selector(".timestamp").pipe(_timestamp_ns))
     return lens
