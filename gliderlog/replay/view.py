@@ -6,7 +6,8 @@
 arrive as one struct column per topic; lenses turn them into archetypes chunk by chunk, never row
 by row:
 
-* `/sensors/<name>` (gliderlog.ScalarSample) -> Scalars at `/sensors/<name>`, named with its units;
+* `/sensors/<name>` (gliderlog.ScalarSample) -> Scalars at `/sensors/<name>`, named with its units
+  (`m_depth` as -depth, named `−m_depth`, so that deeper is lower on the plot);
 * `/currents/dac` (gliderlog.DepthAveragedCurrent) -> Scalars at `/currents/dac/u` and
   `/currents/dac/v`, Arrows3D at `/currents/arrows` (local east/north frame, at the surface) and
   GeoLineStrings at `/currents/arrows_geo` (the same arrows on the map). An arrow is the drift the
