@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Extent", "SERIES", "build_blueprint", "map_zoom", "nice_drift_s", "styles"]
+__all__ = ["Extent", "SERIES", "build_blueprint", "map_zoom", "nice_drift_s", "nice_exaggeration", "styles"]
 
 TIMELINE = "timestamp"
 MAP_ENTITIES = {  # entity: (colour, radius in UI points)
@@ -73,6 +73,17 @@ def nice_drift_s(span_m: float, *, reference_mps: float = 0.1, fraction: float =
     want_h = fraction * max(span_m, 0.0) / reference_mps / 3600.0
     nice = [m * 10**e for e in range(0, 4) for m in (1, 2, 5)]
     return 3600.0 * max([n for n in nice if n <= want_h] or [1])
+
+
+def nice_exaggeration(span_m) -> int:
+    """A 1-2-5 vertical scale for the 3D view that makes the depth range of a box of (east, north,
+    up) spans about a quarter of its horizontal extent (a glider goes kilometres for every hundred
+    metres of depth), at least 1."""
+    horizontal, vertical = max(span_m[0], span_m[1]), span_m[2]
+    if vertical <= 0 or horizontal <= 4 * vertical:
+        return 1
+    nice = [m * 10**e for e in range(0, 6) for m in (1, 2, 5)]
+    return int(max(n for n in nice if n <= horizontal / (4 * vertical)))
 
 
 def map_zoom(lat_deg: tuple[float, float], lon_deg: tuple[float, float],

@@ -45,6 +45,7 @@ from gliderlog.replay.layout import (
     Extent,
     build_blueprint,
     nice_drift_s,
+    nice_exaggeration,
     styles,
 )
 
@@ -299,18 +300,8 @@ class _Collector:
         return chunks
 
     def depth_exaggeration(self) -> int:
-        """A 1-2-5 vertical scale for the 3D view that makes the depth range about a quarter of the
-        horizontal extent (a glider goes kilometres for every hundred metres of depth), at least 1."""
         box = self._local_box()
-        if box is None:
-            return 1
-        span = box[1] - box[0]
-        horizontal, vertical = max(span[0], span[1]), span[2]
-        if vertical <= 0 or horizontal <= 4 * vertical:
-            return 1
-        want = horizontal / (4 * vertical)
-        nice = [m * 10**e for e in range(0, 6) for m in (1, 2, 5)]
-        return int(max(n for n in nice if n <= want))
+        return 1 if box is None else nice_exaggeration(box[1] - box[0])
 
     def _arrow_chunks(self):
         import rerun as rr
