@@ -39,7 +39,6 @@ from gliderlog.replay.layout import (
     CURRENT_V,
     DEPTH,
     DEPLOYMENT_DOC,
-    MAP_ENTITIES,
     TIMELINE,
     TRACK_3D,
     Extent,
