@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+NO_VIEWER = 4  # `view`: no display (or viewer) here; distinct from 1, rejected input
+
 
 def _ingest(args) -> int:
     from gliderlog.ingest.run import logs_to_raw_parquet
@@ -85,11 +87,14 @@ def _simulate(args) -> int:
 
 
 def _view(args) -> int:
-    from gliderlog.replay.view import ViewError, mcap_to_recording
+    from gliderlog.replay.view import NoViewer, ViewError, mcap_to_recording
 
     try:
         result = mcap_to_recording(args.path, save=args.save, spawn=args.save is None)
-    except ViewError as exc:
+    except NoViewer as exc:
+        print(f"gliderlog view: {exc}", file=sys.stderr)
+        return NO_VIEWER
+    except ViewError as exc:  # the path names nothing viewable, or no readable MCAP
         print(f"gliderlog view: {exc}", file=sys.stderr)
         return 1
     if args.save is not None:

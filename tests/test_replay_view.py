@@ -324,6 +324,17 @@ def test_missing_or_unreadable_input_is_exit_1_naming_the_path(tmp_path, capsys)
     assert not (tmp_path / "c.rrd").exists()
 
 
+def test_without_a_display_view_exits_with_its_own_status_and_points_to_save(deployment, monkeypatch, capsys):
+    from gliderlog.cli import NO_VIEWER
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert NO_VIEWER not in (0, 1, 2, 3)  # success, rejected input, usage, watch's busy lock
+    assert main(["view", str(deployment)]) == NO_VIEWER
+    err = capsys.readouterr().err
+    assert "no display" in err and "--save" in err
+
+
 def _rerun() -> str:
     exe = shutil.which("rerun")
     if exe is None:

@@ -48,7 +48,7 @@ from gliderlog.replay.layout import (
     styles,
 )
 
-__all__ = ["TIMELINE", "ViewError", "ViewResult", "build_blueprint", "find_mcap", "mcap_to_recording"]
+__all__ = ["TIMELINE", "NoViewer", "ViewError", "ViewResult", "build_blueprint", "find_mcap", "mcap_to_recording"]
 
 APPLICATION_ID = "gliderlog"
 _R_EARTH_M = 6371000.0
@@ -67,6 +67,10 @@ _DROPPED = frozenset({
 
 class ViewError(Exception):
     """The input cannot be viewed (missing, unreadable, not an MCAP) or no viewer can be opened."""
+
+
+class NoViewer(ViewError):
+    """No viewer can be opened here (no display, or the viewer will not start); `--save` still works."""
 
 
 @dataclass
@@ -114,7 +118,7 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     except Exception as exc:  # the reader raises plain ValueError/OSError with the cause
         raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
     if save is None and spawn and not _has_display():
-        raise ViewError("no display to open the Rerun viewer on; use --save FILE.rrd and open it where there is one")
+        raise NoViewer("no display to open the Rerun viewer on; use --save FILE.rrd and open it where there is one")
 
     collect = _Collector(_schema_names(info, "ScalarSample"), _schema_names(info, "DepthAveragedCurrent"))
     name = mcap.stem
@@ -129,7 +133,7 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
         try:
             rec.spawn() if spawn else rec.connect_grpc()
         except RuntimeError as exc:  # e.g. no `rerun` on PATH: say so instead of a traceback
-            raise ViewError(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]})") from exc
+            raise NoViewer(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]}); --save FILE.rrd works without one") from exc
     try:
         rec.send_chunks(reader.stream().flat_map(collect.transform))
         rec.send_chunks(collect.derived_chunks())
