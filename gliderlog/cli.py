@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-NO_VIEWER = 4  # `view`: no display (or viewer) here; distinct from 1, rejected input
+from gliderlog.status import INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE
 
 
 def _ingest(args) -> int:
@@ -19,7 +19,15 @@ def _ingest(args) -> int:
         for d in result.deployments:
             n = sum(f.records for f in d.files)
             print(f"{d.folder}: {len(d.files)} files, {n} records, {len(d.rejects)} rejected")
-    return 0 if result.ok else 1
+    return _status(result, [])
+
+
+def _status(ingest, failed: list[str]) -> int:
+    if ingest.internal_errors or failed:
+        print("gliderlog: internal error (a bug of ours, not of the input; traceback in the report): "
+              f"{len(ingest.internal_errors)} file(s), {len(failed)} deployment stage(s)", file=sys.stderr)
+        return INTERNAL_ERROR
+    return OK if ingest.ok else REJECTED
 
 
 def _process(args) -> int:
@@ -32,12 +40,12 @@ def _process(args) -> int:
         )
     except PipelineError as exc:
         print(f"gliderlog process: {exc}", file=sys.stderr)
-        return 2
+        return USAGE
     if not args.quiet:
         for d in ingest.deployments:
             state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
             print(f"{d.folder}: {len(d.files)} files, {len(d.rejects)} rejected; {state}")
-    return 0 if ingest.ok and not failed else 1
+    return _status(ingest, failed)
 
 
 def _watch(args) -> int:
@@ -47,19 +55,19 @@ def _watch(args) -> int:
 
     if not args.inbox.is_dir():
         print(f"gliderlog watch: {args.inbox} is not a folder", file=sys.stderr)
-        return 2
+        return USAGE
     if args.interval <= 0 or args.settle < 0:
         print("gliderlog watch: --interval must be positive and --settle not negative", file=sys.stderr)
-        return 2
+        return USAGE
     try:
         return watch(args.inbox, args.out, once=args.once, interval_s=args.interval, settle_s=args.settle,
                      wait=args.wait, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir), quiet=args.quiet)
     except PipelineError as exc:
         print(f"gliderlog watch: {exc}", file=sys.stderr)
-        return 2
+        return USAGE
     except LockBusy as exc:
         print(f"gliderlog watch: {exc}", file=sys.stderr)
-        return 3
+        return LOCK_BUSY
 
 
 def _simulate(args) -> int:
@@ -69,7 +77,7 @@ def _simulate(args) -> int:
     unknown = set(formats) - {"dbd", "dba", "csv"}
     if unknown:
         print(f"gliderlog simulate: unknown format(s) {', '.join(sorted(unknown))}; choose from dbd, dba, csv", file=sys.stderr)
-        return 2
+        return USAGE
     written = simulate_to_folder(
         args.out,
         days=args.days,
@@ -96,7 +104,7 @@ def _view(args) -> int:
         return NO_VIEWER
     except ViewError as exc:  # the path names nothing viewable, or no readable MCAP
         print(f"gliderlog view: {exc}", file=sys.stderr)
-        return 1
+        return REJECTED
     if args.save is not None:
         print(f"{result.rrd}: recording and layout of {result.mcap} (open with: rerun {result.rrd})")
     return 0

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from gliderlog.atomic import write_json
 from gliderlog.ingest.catalog import build_catalog
-from gliderlog.ingest.run import IngestResult, logs_to_raw_parquet
+from gliderlog.ingest.run import IngestResult, internal_error, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
 from gliderlog.nav.records import PHYSICAL_LIMITS
@@ -113,9 +113,10 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
         stage = "replay"
         mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), pipeline=config)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}
-    except Exception as exc:  # one deployment's failure must not stop the others
-        reason = f"{stage} failed: {type(exc).__name__}: {exc}"
-        report[stage] = {"error": reason}
-        print(f"gliderlog: {folder.name}: {reason}", file=sys.stderr)
+    except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
+        why, trace = internal_error(exc)
+        reason = f"{stage} failed: {why}"
+        report[stage] = {"error": reason, "traceback": trace}
+        print(f"gliderlog: {folder.name}: {reason}\n{trace}", file=sys.stderr)
     write_json(folder / "report.json", report)
     return reason

@@ -24,6 +24,7 @@ DEPLOYMENT_GAP_S = 5 * 86400.0
 class Reject:
     path: Path
     reason: str
+    traceback: str | None = None  # set for a failure of ours, not of the input (an internal error)
 
 
 @dataclass

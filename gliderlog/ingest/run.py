@@ -15,6 +15,7 @@ import shutil
 import sys
 import tempfile
 import time
+import traceback
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -46,6 +47,7 @@ class FileResult:
     flags: list[str] = field(default_factory=list)
     reason: str | None = None  # set when rejected
     sha256: str = ""
+    traceback: str | None = None  # set when the failure is ours (a bug), not the input's
 
 
 @dataclass
@@ -65,8 +67,18 @@ class IngestResult:
     def ok(self) -> bool:
         return not self.rejects
 
+    @property
+    def internal_errors(self) -> list[Reject]:
+        return [r for r in self.rejects if r.traceback]
 
-def _sha256(path: Path) -> str:
+
+def internal_error(exc: BaseException) -> tuple[str, str]:
+    """(reason, traceback) for an exception no input check named: a bug of ours, reported as one."""
+    return (f"internal error (a gliderlog bug, please report it with this file): {type(exc).__name__}: {exc}",
+            "".join(traceback.format_exception(exc)))
+
+
+def file_sha256(path: Path) -> str:
     with path.open("rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
@@ -89,15 +101,15 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
     try:
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
         _drop_implausible_times(decoded, ident)
-        result.sha256 = _sha256(ident.path)
+        result.sha256 = file_sha256(ident.path)
         meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
         result.staged = temp_file(staging, ident.output_name + ".")
         write_raw(decoded.table, meta, result.staged)
     except RejectedFile as exc:
         result.reason = str(exc)
         return result
-    except Exception as exc:  # a decoder bug or an unforeseen damage: reject this file, keep the run going
-        result.reason = f"unexpected {type(exc).__name__}: {exc}"
+    except Exception as exc:  # not a reason we can name: a bug of ours; the run goes on, the exit says so
+        result.reason, result.traceback = internal_error(exc)
         if result.staged:
             result.staged.unlink(missing_ok=True)
             result.staged = None
@@ -145,6 +157,28 @@ def decode_all(tasks, workers: int, progress: tqdm):
             progress.update()
 
 
+def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *, cache_dirs: tuple[Path, ...] = (),
+                workers: int | None = None, quiet: bool = False, desc: str = "ingest") -> tuple[dict[Path, FileResult], Path]:
+    """Decode each log (path -> (identity, pair)) into a new staging folder under `state`, in a
+    pool of worker processes, largest file first. Returns the results by path and the staging
+    folder, which the caller empties by placing the files and then removes. `ingest`, `process`
+    and `watch` all decode through here."""
+    staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
+    scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
+    try:
+        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch)
+        tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
+        n_workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
+        with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress:
+            results = {r.ident.path: r for r in decode_all(tasks, n_workers, progress)}
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return results, staging
+
+
 def logs_to_raw_parquet(
     inputs: list[Path],
     out: Path,
@@ -159,31 +193,21 @@ def logs_to_raw_parquet(
     catalog = catalog or build_catalog(inputs)
     state = out / STATE_DIR
     state.mkdir(exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
-    scratch = Path(tempfile.mkdtemp(prefix="gliderlog-cache-"))
-    ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch)
-    workers = workers or os.cpu_count() or 1
+    logs = {}
+    for dep in catalog.deployments:
+        paired = pairs(dep)
+        logs.update({log.path: (log, paired[log.path]) for log in dep.logs})
+    results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, workers=workers, quiet=quiet)
     try:
-        tasks = []
-        for dep in catalog.deployments:
-            paired = pairs(dep)
-            tasks.extend((log, ctx, staging, paired[log.path]) for log in dep.logs)
-        tasks.sort(key=lambda t: -_size(t[0].path))
-        progress = tqdm(total=len(tasks), unit="file", desc="ingest", disable=quiet, file=sys.stderr)
-        results = {}
-        for r in decode_all(tasks, workers, progress):
-            results[r.ident.path] = r
-        progress.close()
         deployments = [_place(dep, results, out) for dep in catalog.deployments]
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-        shutil.rmtree(scratch, ignore_errors=True)
 
     all_rejects = list(catalog.rejects)
     for d in deployments:
         all_rejects.extend(d.rejects)
     if catalog.rejects:  # no deployment could be told for these
-        write_json(out / "report.json", {"rejects": [_reject_json(r) for r in catalog.rejects]})
+        write_json(out / "report.json", {"rejects": [reject_json(r) for r in catalog.rejects]})
     for reject in all_rejects:
         print(f"gliderlog: rejected {reject.path}: {reject.reason}", file=sys.stderr)
     return IngestResult(deployments, all_rejects)
@@ -227,7 +251,7 @@ def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> 
             if r.staged is not None:
                 r.staged.unlink(missing_ok=True)
         if r.reason is not None:
-            rejects.append(Reject(log.path, r.reason))
+            rejects.append(Reject(log.path, r.reason, r.traceback))
             continue
         if r.staged is not None:
             try:
@@ -244,8 +268,8 @@ def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> 
     return files, rejects
 
 
-def _reject_json(r: Reject) -> dict:
-    return {"source": str(r.path), "reason": r.reason}
+def reject_json(r: Reject) -> dict:
+    return {"source": str(r.path), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
 
 
 def _iso(t: float | None) -> str | None:
@@ -294,5 +318,5 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
             }
             for f in files
         ],
-        "rejects": [_reject_json(r) for r in rejects],
+        "rejects": [reject_json(r) for r in rejects],
     }

@@ -19,21 +19,18 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow.parquet as pq
-from tqdm import tqdm
 
 from gliderlog.atomic import inside, temp_path_beside, write_json
-from gliderlog.ingest.base import LogIdentity, ReadContext, RejectedFile
+from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
 from gliderlog.ingest.parquet import write_raw
 from gliderlog.ingest.registry import identify
-from gliderlog.ingest.run import (STATE_DIR, FileResult, _reject_json, _sha256, decode_all, deployment_name,
+from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment_name, file_sha256, reject_json,
                                   ingest_report, pairs, place_files)
 from gliderlog.pipeline import derive_deployment, nav_params
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
@@ -46,6 +43,7 @@ class PassResult:
     decoded: list[str] = field(default_factory=list)
     deferred: dict[str, str] = field(default_factory=dict)  # path -> why
     rejected: dict[str, str] = field(default_factory=dict)  # rejected in this pass: path -> reason
+    errors: dict[str, str] = field(default_factory=dict)  # of those, failures of ours (bugs): path -> reason
     derived: list[str] = field(default_factory=list)  # deployments re-derived
     failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
     removed: list[str] = field(default_factory=list)  # deployment folders removed (all their files moved)
@@ -127,7 +125,7 @@ def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
         if row is not None and row.status != "deferred":
             if seen and row.ctime_ns in (None, st.st_ctime_ns):
                 continue
-            if row.sha256 and row.size == st.st_size and _sha256(path) == row.sha256:
+            if row.sha256 and row.size == st.st_size and file_sha256(path) == row.sha256:
                 row.mtime_ns, row.ctime_ns = st.st_mtime_ns, st.st_ctime_ns  # touched, same content
                 quiet_rows.append(row)
                 continue
@@ -215,19 +213,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
     if new:
         deps = group_deployments(list(known().values()), gap_s)
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
-        staging = Path(tempfile.mkdtemp(prefix="staging-", dir=out / STATE_DIR))
-        scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=out / STATE_DIR))
-        ctx = ReadContext(cache_dirs=cache_dirs, scratch_cache=scratch)
-        tasks = [(ident, ctx, staging, paired[k]) for k, ident in new.items()]
-        tasks.sort(key=lambda t: -stats[str(t[0].path)].st_size)  # largest first keeps the workers busy
-        n_workers = min(workers or os.cpu_count() or 1, len(tasks))
-        progress = tqdm(total=len(tasks), unit="file", desc="watch", disable=quiet, file=sys.stderr)
-        try:
-            for r in decode_all(tasks, n_workers, progress):
-                staged_results[str(r.ident.path)] = r
-        finally:
-            progress.close()
-            shutil.rmtree(scratch, ignore_errors=True)
+        decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
+                                 cache_dirs=cache_dirs, workers=workers, quiet=quiet, desc="watch")
+        staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
         for key, r in list(staged_results.items()):
             st = stats[key]
             if r.reason and ends_mid_block(r.reason) and now - st.st_mtime_ns / 1e9 < YOUNG_S:
@@ -276,6 +264,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
             result.decoded.append(key)
         else:
             result.rejected[key] = r.reason
+            if r.traceback:
+                result.errors[key] = r.reason
         placed.append(row)
     ledger.put(placed)
     _repair_pairs(ledger, out, named)
@@ -329,7 +319,7 @@ def rewrite_pair(path: Path, pair: list[str]) -> None:
 
 def _sha_or_none(path: Path) -> str | None:
     try:
-        return _sha256(path)
+        return file_sha256(path)
     except OSError:
         return None
 
@@ -344,7 +334,7 @@ def _write_unassigned(out: Path, rows: dict[str, FileRow], order: list[str]) -> 
         if path.exists() and _ours(path):  # the rejects it listed have since been read
             path.unlink()
         return
-    report = {"rejects": [_reject_json(Reject(Path(r.path), r.reason)) for r in lost]}
+    report = {"rejects": [reject_json(Reject(Path(r.path), r.reason)) for r in lost]}
     text = json.dumps(report, indent=2, default=str) + "\n"
     if not path.exists() or path.read_text() != text:
         write_json(path, report)

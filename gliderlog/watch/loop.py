@@ -9,6 +9,7 @@ from pathlib import Path
 
 from gliderlog.ingest.run import STATE_DIR
 from gliderlog.pipeline import load_pipeline
+from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
 from gliderlog.watch.job import PassResult, inbox_to_outputs
 from gliderlog.watch.lock import pass_lock
 
@@ -50,18 +51,22 @@ def _wake_on_events(inbox: Path, wake: threading.Event):
     return observer
 
 
+def pass_status(result) -> int:
+    return INTERNAL_ERROR if result.errors or result.failed else (REJECTED if result.rejected else OK)
+
+
 def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.0, settle_s: float = 30.0,
           wait: bool = False, pipeline: Path | None = None, cache_dirs=(), quiet: bool = False) -> int:
-    """Exit status: 0 nothing rejected, 1 a file rejected, in the (last) pass.
-
-    A deployment whose navigation or replay fails is named on stderr and in its report, as in process.
+    """Exit status of the (last) pass: 0 nothing rejected, 1 a file rejected, 5 an internal error
+    (a bug of ours: a file or a deployment's navigation or replay failed for no reason we can name;
+    the traceback is in the report).
 
     Raises `PipelineError` for a bad pipeline file and `LockBusy` when another pass holds the lock.
     """
     config = load_pipeline(pipeline)
     kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet)
     if once:
-        return 1 if one_pass(inbox, out, wait=wait, **kw).rejected else 0
+        return pass_status(one_pass(inbox, out, wait=wait, **kw))
     wake = threading.Event()
     observer = _wake_on_events(inbox, wake)
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # systemd stop: exit like Ctrl-C
@@ -70,7 +75,7 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
         while True:
             wake.clear()
             result = one_pass(inbox, out, wait=wait, **kw)
-            status = 1 if result.rejected else 0
+            status = pass_status(result)
             # A deferred file is looked at again once it may have settled.
             timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
             if wake.wait(timeout):
