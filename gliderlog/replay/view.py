@@ -32,6 +32,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from gliderlog.nav.geodesy import EARTH_RADIUS_M
 from gliderlog.replay.layout import (
     ARROWS_3D,
     ARROWS_GEO,
@@ -51,7 +52,6 @@ from gliderlog.replay.layout import (
 __all__ = ["TIMELINE", "NoViewer", "ViewError", "ViewResult", "build_blueprint", "find_mcap", "mcap_to_recording"]
 
 APPLICATION_ID = "gliderlog"
-_R_EARTH_M = 6371000.0
 # what the map is fitted to: the tracks, the valid fixes and the currents (a rejected fix may be far off)
 _MAP_EXTENT = ("/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/currents/location")
 # columns of the decoded MCAP that the recording does not keep: every chunk keeps one timeline;
@@ -208,12 +208,15 @@ class _Collector:
                 if len(values) and "units" in values.type.names:
                     self.units.setdefault(chunk.entity_path, values.field("units")[0].as_py())
                 down = chunk.entity_path == DEPTH  # drawn as -depth: Rerun's plot axes cannot be turned over
-                out = _apply(chunk, lambda timeline: [_scalar_lens(component, None, "value", timeline, negate=down)])
+                timeline = _has_own_time(values)
+                out = chunk.apply_lenses([_scalar_lens(component, None, "value", timeline, negate=down)])
         for component in self.current_components:
             if component in names:
-                self.currents.append(_flat_struct(rb.column(component)))
-                out = _apply(chunk, lambda timeline: [_scalar_lens(component, CURRENT_U, "u_mps", timeline),
-                                                      _scalar_lens(component, CURRENT_V, "v_mps", timeline)])
+                values = _flat_struct(rb.column(component))
+                self.currents.append(values)
+                timeline = _has_own_time(values)
+                out = chunk.apply_lenses([_scalar_lens(component, CURRENT_U, "u_mps", timeline),
+                                          _scalar_lens(component, CURRENT_V, "v_mps", timeline)])
         out = [c2 for c in out for c2 in _one_timeline(c)]
         for c in out:
             self.rows[c.entity_path] = self.rows.get(c.entity_path, 0) + c.num_rows
@@ -256,7 +259,7 @@ class _Collector:
             return float(np.max(box[1][:2] - box[0][:2]))
         if not np.isfinite(self.geo_box).all():
             return 0.0
-        k = math.pi * _R_EARTH_M / 180.0
+        k = math.pi * EARTH_RADIUS_M / 180.0
         d_lat, d_lon = self.geo_box[2:] - self.geo_box[:2]
         return float(max(d_lat * k, d_lon * k * math.cos(math.radians(self.geo_box[[0, 2]].mean()))))
 
@@ -324,7 +327,7 @@ class _Collector:
 
         # on the map: shaft and head as one line string per dive
         head = _arrow_head(east, north)  # (n, 3, 2) east/north offsets from the start: tip, barb, barb
-        k_lat = 180.0 / (math.pi * _R_EARTH_M)
+        k_lat = 180.0 / (math.pi * EARTH_RADIUS_M)
         k_lon = k_lat / np.cos(np.radians(lat))
         pts = [np.zeros_like(east)[:, None].repeat(2, 1)] + [head[:, i] for i in (0, 1, 0, 2)]
         lines = np.stack([np.stack([lat + p[:, 1] * k_lat, lon + p[:, 0] * k_lon], axis=1) for p in pts], axis=1)
@@ -359,7 +362,7 @@ class _Collector:
             out = np.column_stack([np.ones(len(lat)), lat, lon]) @ coef
             return out[:, 0], out[:, 1]
         lat0, lon0 = g[0]
-        k = math.pi * _R_EARTH_M / 180.0
+        k = math.pi * EARTH_RADIUS_M / 180.0
         return (p[0, 0] + (lon - lon0) * k * math.cos(math.radians(lat0)), p[0, 1] + (lat - lat0) * k)
 
 
@@ -383,13 +386,10 @@ def _scalar_lens(component: str, output_entity: str | None, value: str, timeline
     return lens
 
 
-def _apply(chunk, lenses_for):
-    """The lenses on the chunk, with the message's own `timestamp` as the timeline; if that field is
-    unusable (unset in some message) the MCAP log time stands in for it (see _one_timeline)."""
-    try:
-        return chunk.apply_lenses(lenses_for(True))
-    except Exception:
-        return chunk.apply_lenses(lenses_for(False))
+def _has_own_time(messages: pa.StructArray) -> bool:
+    """Whether every message carries its own `timestamp`, to be the timeline; where one lacks it the
+    MCAP log time stands in (see _one_timeline), which the writer sets to the same instant."""
+    return "timestamp" in messages.type.names and messages.field("timestamp").null_count == 0
 
 
 def _timestamp_ns(ts: pa.Array) -> pa.Array:
