@@ -74,7 +74,8 @@ def test_runs_surrogate_edges():
     # no frame; a NaN point stays NaN; a run wider than the surrogate's box goes to pymap3d
     e = np.array([0.0, 10.0, np.nan, 200_000.0, 5.0])
     n = np.array([0.0, -20.0, 1.0, 100.0, 5.0])
-    lat, lon = enu_m_to_geodetic_runs(e, n, [0, 3], [36.7, 37.0], [-122.4, -122.0])
+    lat, lon, fe, fn = enu_m_to_geodetic_runs(e, n, [0, 3], [36.7, 37.0], [-122.4, -122.0])
+    assert np.isnan(fe).all() and np.isnan(fn).all()  # no frame asked for: one shape, NaN
     assert np.isnan(lat[2]) and np.isnan(lon[2])
     ok = [0, 1, 3, 4]
     ref_lat, ref_lon = enu_m_to_geodetic(e[ok], n[ok], [36.7, 36.7, 37.0, 37.0], [-122.4, -122.4, -122.0, -122.0])

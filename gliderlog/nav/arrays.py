@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ffill", "ffill_bfill", "runs", "prev_index", "next_index", "NOT_UPDATED_INTS"]
+__all__ = ["ffill", "ffill_bfill", "runs", "prev_index", "NOT_UPDATED_INTS"]
 
 # what some decoders write for "not updated" in int8/int16 columns (SLOCUM.md section 6)
 NOT_UPDATED_INTS = (-127.0, -32768.0)
@@ -45,11 +45,3 @@ def prev_index(n: int, marks: np.ndarray) -> np.ndarray:
     marks = np.asarray(marks, dtype=np.int64)
     k = np.searchsorted(marks, np.arange(n), side="right") - 1
     return np.where(k >= 0, marks[np.maximum(k, 0)] if len(marks) else -1, -1)
-
-
-def next_index(n: int, marks: np.ndarray) -> np.ndarray:
-    """For each of n positions, the smallest index in sorted `marks` that is >= it (-1 if none)."""
-    marks = np.asarray(marks, dtype=np.int64)
-    k = np.searchsorted(marks, np.arange(n), side="left")
-    ok = k < len(marks)
-    return np.where(ok, marks[np.minimum(k, len(marks) - 1)] if len(marks) else -1, -1)

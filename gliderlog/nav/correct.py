@@ -32,8 +32,10 @@ __all__ = ["Anchors", "LineFit", "Spread", "robust_line_fit", "robust_line_fits"
            "span_discrepancies",
            "SOURCE_NAMES"]
 
-SOURCE_NAMES = np.array(["gps", "corrected", "dead_reckoned", "interpolated"], dtype=object)
-GPS, CORRECTED, DEAD_RECKONED, INTERPOLATED = 0, 1, 2, 3
+# where a record's position comes from: a fix's own ("gps"), a surfacing's drift fit ("surface_fit",
+# method surface), DR corrected between anchors, DR alone, or interpolated between surface anchors
+SOURCE_NAMES = np.array(["gps", "corrected", "dead_reckoned", "interpolated", "surface_fit"], dtype=object)
+GPS, CORRECTED, DEAD_RECKONED, INTERPOLATED, SURFACE_FIT = 0, 1, 2, 3, 4
 
 
 @dataclass
@@ -45,6 +47,7 @@ class Anchors:
     lon: np.ndarray
     sigma_m: np.ndarray
     info: dict = field(default_factory=dict)
+    from_fit: np.ndarray | None = None  # per anchor: placed on a surface drift fit, not a fix of its own
 
 
 @dataclass
@@ -66,12 +69,6 @@ class LineFit:
         dt = np.asarray(t, "float64") - self.t_ref
         return self.e0 + self.ve_mps * dt, self.n0 + self.vn_mps * dt
 
-    def sigma_at(self, t) -> np.ndarray:
-        """Horizontal 1-sigma (m) of the line's position at t."""
-        t = np.asarray(t, "float64")
-        n = max(self.n_used, 1)
-        lever = (t - self.t_mean) ** 2 / self.sxx if self.sxx > 0 else np.zeros(t.shape)
-        return np.sqrt(2.0) * self.sigma_m * np.sqrt(1.0 / n + lever)
 
 
 def _masked_ols(t, y, w):
@@ -268,18 +265,19 @@ def surface_anchors(time_s, moving, surf_table, fix_record, fix_surfacing, fix_l
     idx = np.concatenate([recs, frec[lz]])
     if len(idx) == 0:
         z = np.zeros(0)
-        return Anchors(np.zeros(0, np.int64), z, z, z, dict(fits=[], fit_outlier_records=[]))
+        return Anchors(np.zeros(0, np.int64), z, z, z, dict(fits=[], fit_outlier_records=[]), np.zeros(0, bool))
     # one plane per group (its first fix's), and one per loose fix
     run_origin = np.concatenate([o[members[np.cumsum(sizes) - sizes]], o[lz]])
     run_start = np.concatenate([np.cumsum(count) - count, len(recs) + np.arange(len(lz))])
-    lat, lon = enu_m_to_geodetic_runs(np.concatenate([pe, fe[lz]]), np.concatenate([pn, fn[lz]]), run_start,
-                                      flat[run_origin], flon[run_origin])
+    lat, lon, _, _ = enu_m_to_geodetic_runs(np.concatenate([pe, fe[lz]]), np.concatenate([pn, fn[lz]]), run_start,
+                                            flat[run_origin], flon[run_origin])
     sig = np.concatenate([psig, fsig[lz]])
+    from_fit = np.r_[np.ones(len(recs), bool), np.zeros(len(lz), bool)]
     order = np.argsort(idx, kind="stable")
-    idx, lat, lon, sig = idx[order], lat[order], lon[order], sig[order]
+    idx, lat, lon, sig, from_fit = idx[order], lat[order], lon[order], sig[order], from_fit[order]
     idx, first = np.unique(idx, return_index=True)
     return Anchors(idx, lat[first], lon[first], sig[first],
-                   dict(fits=fits_info, fit_outlier_records=sorted(outliers)))
+                   dict(fits=fits_info, fit_outlier_records=sorted(outliers)), from_fit[first])
 
 
 @dataclass
@@ -368,6 +366,8 @@ def spread(time_s, cum_e_m, cum_n_m, underwater, anchors: Anchors, *, cum_under_
     under = np.asarray(underwater, bool)
     source = np.full(nrec, DEAD_RECKONED, np.int8)
     source[is_anchor & ~under] = GPS
+    if anchors.from_fit is not None and len(anchors.from_fit):
+        source[is_anchor & ~under & anchors.from_fit[np.maximum(ka, 0)]] = SURFACE_FIT
     source[is_anchor & under] = CORRECTED
     source[between & under] = CORRECTED
     source[between & ~under] = INTERPOLATED

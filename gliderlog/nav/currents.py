@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill
+from gliderlog.nav.arrays import ffill
+from gliderlog.nav.deadreckon import magnetic_variation_rad
 from gliderlog.nav.geodesy import magnetic_to_true
 
 __all__ = ["CURRENT_COLUMNS", "dive_currents", "glider_currents", "glider_current_in_use", "running_field",
@@ -49,13 +50,10 @@ def glider_currents(dives: pd.DataFrame, surfacings: pd.DataFrame, water_vx, wat
     vy = np.asarray(water_vy, "float64")
     upd = np.isfinite(vx) & np.isfinite(vy)
     if x_dr_state is not None:
-        st = np.asarray(x_dr_state, "float64").copy()
-        st[np.isin(st, NOT_UPDATED_INTS)] = np.nan
-        upd &= ~(ffill(st) == 0)
+        upd &= ~(ffill(np.asarray(x_dr_state, "float64")) == 0)
     if not upd.any():
         return u, v
-    mv = ffill_bfill(mag_var_rad) if mag_var_rad is not None else np.full(len(vx), np.nan)
-    mv = np.where(np.isfinite(mv), mv, -np.radians(declination_deg))
+    mv = magnetic_variation_rad(mag_var_rad, len(vx), declination_deg)
     last_upd = np.where(upd, np.arange(len(vx)), -1)
     np.maximum.accumulate(last_upd, out=last_upd)
     sa = dives.surfacing_after.to_numpy()
@@ -87,8 +85,7 @@ def glider_current_in_use(dives: pd.DataFrame, water_vx, water_vy, mag_var_rad,
     i0 = dives.i_start.to_numpy()
     j = np.where(i0 > 0, last[np.maximum(i0 - 1, 0)], -1)
     ok = j >= 0
-    mv = ffill_bfill(mag_var_rad) if mag_var_rad is not None else np.full(len(vx), np.nan)
-    mv = np.where(np.isfinite(mv), mv, -np.radians(declination_deg))
+    mv = magnetic_variation_rad(mag_var_rad, len(vx), declination_deg)
     u[ok], v[ok] = magnetic_to_true(vx[j[ok]], vy[j[ok]], mv[j[ok]])
     return u, v
 

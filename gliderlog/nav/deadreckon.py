@@ -22,6 +22,7 @@ import numpy as np
 from gliderlog.nav.arrays import ffill, ffill_bfill
 
 __all__ = [
+    "magnetic_variation_rad",
     "true_heading_rad",
     "speed_from_m_speed",
     "speed_from_pitch",
@@ -32,13 +33,17 @@ __all__ = [
 ]
 
 
+def magnetic_variation_rad(mag_var_rad, n: int, declination_deg: float = 0.0) -> np.ndarray:
+    """m_gps_mag_var (radians, logged at the surface) per record of n, carried both ways; where a
+    deployment never logs it, the configured declination (positive east: mag_var = -declination)."""
+    mv = np.full(n, np.nan) if mag_var_rad is None else ffill_bfill(mag_var_rad)
+    return np.where(np.isfinite(mv), mv, -math.radians(declination_deg))
+
+
 def true_heading_rad(m_heading_rad, mag_var_rad=None, declination_deg: float = 0.0) -> np.ndarray:
     """True heading (radians) per record from the magnetic m_heading and m_gps_mag_var."""
     h = ffill(m_heading_rad)
-    mv = None if mag_var_rad is None else ffill_bfill(mag_var_rad)
-    if mv is None or not np.isfinite(mv).any():
-        mv = np.full(len(h), -math.radians(declination_deg))
-    return h - mv
+    return h - magnetic_variation_rad(mag_var_rad, len(h), declination_deg)
 
 
 def speed_from_m_speed(m_speed_mps) -> np.ndarray:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill, ffill_bfill, runs
+from gliderlog.nav.arrays import ffill, ffill_bfill, runs
 
 __all__ = ["Phases", "detect_phases", "fix_surfacing", "fix_nav_record"]
 
@@ -48,7 +48,7 @@ def _clean_state(x: np.ndarray | None) -> np.ndarray | None:
     if x is None:
         return None
     x = np.asarray(x, dtype="float64").copy()
-    x[np.isin(x, NOT_UPDATED_INTS) | (x < 0)] = np.nan
+    x[x < 0] = np.nan  # no state is negative
     return x if np.isfinite(x).any() else None
 
 

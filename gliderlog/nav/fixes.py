@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill
+from gliderlog.nav.arrays import ffill
 from gliderlog.nav.currents import to_datetime
 from gliderlog.nav.geodesy import geodetic_to_enu_m, nmea_to_deg, position_reject_reason
 
@@ -90,13 +90,11 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
     def at_fix(col):
         if col is None:
             return np.full(len(rec), np.nan)
-        c = np.asarray(col, "float64").copy()
-        c[np.isin(c, NOT_UPDATED_INTS)] = np.nan
-        return c[rec]
+        return np.asarray(col, "float64")[rec]
 
     st = at_fix(status)
     if status is not None and np.isfinite(st).any():
-        st_ff = ffill(np.where(np.isin(status, NOT_UPDATED_INTS), np.nan, np.asarray(status, "float64")))[rec]
+        st_ff = ffill(np.asarray(status, "float64"))[rec]
         st = np.where(np.isfinite(st), st, st_ff)
     hd = at_fix(hdop)
     acc_in = at_fix(accuracy_m)

@@ -17,7 +17,9 @@ import pymap3d as pm
 from numpy.polynomial.chebyshev import chebvander
 
 __all__ = [
+    "EARTH_RADIUS_M",
     "NMEA_SENTINEL",
+    "deg_to_nmea",
     "nmea_to_deg",
     "position_reject_reason",
     "geodetic_to_enu_m",
@@ -27,7 +29,15 @@ __all__ = [
 ]
 
 NMEA_SENTINEL = 69696969.0  # m_gps_lat/lon value "never set"
-_R_EARTH_M = 6371000.0
+EARTH_RADIUS_M = 6371000.0  # mean radius, for small-angle metres <-> degrees where the ellipsoid adds nothing
+
+
+def deg_to_nmea(deg) -> np.ndarray:
+    """Decimal degrees -> NMEA [-]DDMM.MMMM (sign kept on the whole number)."""
+    deg = np.asarray(deg, dtype="float64")
+    a = np.abs(deg)
+    d = np.floor(a)
+    return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
 
 
 def nmea_to_deg(x) -> np.ndarray:
@@ -78,7 +88,7 @@ def enu_m_to_geodetic(east_m, north_m, origin_lat_deg, origin_lon_deg):
     lat0 = np.asarray(origin_lat_deg, "float64")
     lon0 = np.asarray(origin_lon_deg, "float64")
     d2 = east_m * east_m + north_m * north_m
-    up = -d2 / (2.0 * _R_EARTH_M)  # the sphere's drop: leaves < 0.1 mm within 10 km
+    up = -d2 / (2.0 * EARTH_RADIUS_M)  # the sphere's drop: leaves < 0.1 mm within 10 km
     lat, lon, h = pm.enu2geodetic(east_m, north_m, up, lat0, lon0, 0.0)
     for _ in range(2):
         if not np.any(d2 > 1e8):  # beyond 10 km, lower by the residual height too
@@ -164,9 +174,10 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
                            tol_m: float = 1e-4):
     """`enu_m_to_geodetic` for points that come in runs sharing one plane: points
     run_start[j]:run_start[j + 1] (the last run to the end) are in the plane of origin j.
-    east_m, north_m: shape (n,) or (n, k) (k sets of points in the same planes). Returns lat_deg,
-    lon_deg and, with frame_deg = (lat, lon), east_m, north_m of the result in that frame's plane
-    (as `geodetic_to_enu_m` would give). Agrees with pymap3d to `tol_m` (metres; checked).
+    east_m, north_m: shape (n,) or (n, k) (k sets of points in the same planes). Returns (lat_deg,
+    lon_deg, frame_east_m, frame_north_m): the last two are the result in the plane of frame_deg =
+    (lat, lon) (as `geodetic_to_enu_m` would give), NaN when no frame is given. Agrees with pymap3d
+    to `tol_m` (metres; checked).
 
     Per run: a polynomial in (e, n) over the box of the largest run (one `_plane_surrogate` for
     every latitude of the origins), lat/lon to it, and the frame's east/north by the rigid
@@ -181,7 +192,7 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     nrec, nrun = len(e), len(starts)
     out = np.full((4,) + e.shape, np.nan)
     if nrec == 0 or nrun == 0:
-        return _split(out.reshape((4,) + shape), frame_deg)
+        return tuple(out.reshape((4,) + shape))
     lens = np.diff(starts, append=nrec)
     run = np.repeat(np.arange(nrun), lens)
     finite = np.isfinite(e) & np.isfinite(n)
@@ -237,11 +248,7 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
-    return _split(out.reshape((4,) + shape), frame_deg)
-
-
-def _split(out, frame_deg):
-    return (out[0], out[1]) + ((out[2], out[3]) if frame_deg is not None else ())
+    return tuple(out.reshape((4,) + shape))
 
 
 def magnetic_to_true(x_mps, y_mps, mag_var_rad):

@@ -15,6 +15,7 @@ import pyarrow.parquet as pq
 
 from gliderlog.ingest.base import SCIENCE_EXTS, parse_long_name
 from gliderlog.ingest.parquet import footer_of, source_rank
+from gliderlog.nav.geodesy import deg_to_nmea
 from gliderlog.nav.records import FlightRecords, concat_segments
 
 NAV_SENSORS = (
@@ -26,12 +27,6 @@ NAV_SENSORS = (
     "m_dr_x_postfix_drift", "m_dr_y_postfix_drift", "m_dr_x_ta_postfix_drift", "m_dr_y_ta_postfix_drift",
     "m_dr_x_actual_err", "m_dr_y_actual_err", "m_altitude", "m_water_depth", "c_heading",
 )
-def _deg_to_nmea(deg: np.ndarray) -> np.ndarray:
-    a = np.abs(deg)
-    d = np.floor(a)
-    return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
-
-
 def _read_source(source: pq.ParquetFile, meta: dict[str, str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(time_s, sensors) of one raw file's flight records, in Slocum names and units.
 
@@ -47,7 +42,7 @@ def _read_source(source: pq.ParquetFile, meta: dict[str, str]) -> tuple[np.ndarr
                 continue
             values = table.column(column).to_numpy(zero_copy_only=False).astype("float64")
             if sensor in ("lat", "lon"):  # decimal degrees in exports; NMEA like the glider's own
-                sensor, values = f"m_gps_{sensor}", _deg_to_nmea(values)
+                sensor, values = f"m_gps_{sensor}", deg_to_nmea(values)
             sensors[sensor] = values
         return sensors["m_present_time"], sensors
     wanted = [c for c in (*NAV_SENSORS, "sci_m_present_time") if c in names]

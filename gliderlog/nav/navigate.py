@@ -10,6 +10,8 @@ deployment frame (origin: the first valid fix). Frames carry times as datetime64
 
 from __future__ import annotations
 
+import functools
+
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 
@@ -19,7 +21,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from gliderlog.nav import correct
-from gliderlog.nav.arrays import NOT_UPDATED_INTS, ffill
+from gliderlog.nav.arrays import ffill
 from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, running_field, to_datetime
 from gliderlog.nav.deadreckon import (
     cumulative_displacement_m,
@@ -139,7 +141,10 @@ def _last_in_surfacing(dives, surfacings, col):
     return out
 
 
-_STR = pd.Series(["-"]).dtype  # what this pandas makes of a column of str
+@functools.cache
+def _str_dtype():
+    """What this pandas makes of a column of str (asked once, when first needed)."""
+    return pd.Series(["-"]).dtype
 
 
 def _labels(labels, codes):
@@ -147,8 +152,9 @@ def _labels(labels, codes):
     it is taken in Arrow: pandas would convert one Python object per record."""
     labels = [str(x) for x in labels]
     codes = np.asarray(codes).astype(np.int32)
-    if isinstance(_STR, pd.StringDtype) and _STR.storage == "pyarrow":
-        return pd.array(pc.take(pa.array(labels, pa.large_string()), pa.array(codes)), dtype=_STR)
+    dtype = _str_dtype()
+    if isinstance(dtype, pd.StringDtype) and dtype.storage == "pyarrow":
+        return pd.array(pc.take(pa.array(labels, pa.large_string()), pa.array(codes)), dtype=dtype)
     return np.asarray(labels, dtype=object)[codes]
 
 
@@ -279,7 +285,7 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
     A = anchors.index
     mission_start = np.zeros(nd, bool)
     if xs is not None and nd:
-        st = ffill(np.where(np.isin(xs, NOT_UPDATED_INTS), np.nan, xs))
+        st = ffill(xs)
         zeros = np.concatenate([[0], np.cumsum(st == 0)])  # state-0 records before each index
         has, a, b = _surfacing_bounds(dives, phases.surfacings, "surfacing_before")
         mission_start = has & (zeros[b + 1] > zeros[a])

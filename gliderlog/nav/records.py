@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gliderlog.nav.arrays import NOT_UPDATED_INTS
+
 # Readings no Slocum glider can log, whatever its mission: damage (bit flips, garbled DBA numbers).
 # They are set to NaN (not updated) before navigation and counted in the report; GPS positions have
 # their own quality control with a reason per fix (nav/fixes.py).
@@ -73,13 +75,25 @@ def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) 
     segment = np.concatenate([np.full(len(t), i, dtype=np.int32) for i, t in enumerate(times)]) if times else np.zeros(0, np.int32)
     sensors = {}
     for k in all_sensors:  # one float64 conversion per column, after joining the parts
-        pieces = [p[2][k] if k in p[2] else np.full(len(t), np.nan, dtype="float32") for p, t in zip(parts, times)]
+        pieces = [_not_updated_as_nan(p[2][k]) if k in p[2] else np.full(len(t), np.nan, dtype="float32")
+                  for p, t in zip(parts, times)]
         sensors[k] = np.concatenate(pieces).astype("float64", copy=False)
     finite = np.isfinite(time_s)
     running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if len(time_s) else time_s
     keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if len(time_s) else finite
     sensors = {k: v[keep] for k, v in sensors.items()}
     return FlightRecords(time_s[keep], segment[keep], names, sensors, drop_impossible(sensors))
+
+
+def _not_updated_as_nan(values: np.ndarray) -> np.ndarray:
+    """xarray-dbd's not-updated marks in integer sensors (-127, -32768) as NaN, here once, so no
+    navigation function has to know them."""
+    values = np.asarray(values)
+    if values.dtype.kind not in "iu":
+        return values
+    out = values.astype("float64")
+    out[np.isin(values, NOT_UPDATED_INTS)] = np.nan
+    return out
 
 
 def drop_impossible(sensors: dict[str, np.ndarray]) -> dict[str, int]:

@@ -27,7 +27,6 @@ from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
 from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
 
-UERE_M = 2.0  # metres of horizontal accuracy per unit HDOP, where a fix has no accuracy of its own
 LOCAL_PARENT_FRAME = "tf#/"  # Rerun's name for the frame of entity "/" (its implicit entity frames are "tf#<path>")
 
 
@@ -65,9 +64,9 @@ def _topic(topic: str, descriptor, time_ns: np.ndarray, encode, *columns, **opti
 
 
 def _fix_covariance(fixes: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonal ENU covariance (m^2) from each fix's accuracy, else from its HDOP."""
+    """Diagonal ENU covariance (m^2) from each fix's `accuracy_m`: navigation has already made it
+    from HDOP with the pipeline's `uere_m` where the input gave no accuracy of its own."""
     acc = fixes["accuracy_m"].to_numpy(float)
-    acc = np.where(np.isfinite(acc), acc, fixes["hdop"].to_numpy(float) * UERE_M)
     known = np.isfinite(acc)
     var = np.where(known, acc, 0.0) ** 2
     cov = np.column_stack([var, var, 4.0 * var])  # vertical about twice as poor as horizontal

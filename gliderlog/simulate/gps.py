@@ -6,23 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pymap3d as pm
 
-NMEA_SENTINEL = 69696969.0
-_R_EARTH = 6371000.0
-
-
-def deg_to_nmea(deg) -> np.ndarray:
-    """Decimal degrees -> NMEA [-]DDMM.MMMM (sign kept on the whole number)."""
-    deg = np.asarray(deg, dtype=float)
-    a = np.abs(deg)
-    d = np.floor(a)
-    return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
-
-
-def nmea_to_deg(x) -> np.ndarray:
-    """NMEA [-]DDMM.MMMM -> decimal degrees: trunc(x/100) + (x - 100 trunc(x/100))/60."""
-    x = np.asarray(x, dtype=float)
-    d = np.trunc(x / 100.0)
-    return d + (x - 100.0 * d) / 60.0
+# the NMEA conventions are the navigation's own, re-exported here for the simulator's modules
+from gliderlog.nav.geodesy import EARTH_RADIUS_M, NMEA_SENTINEL, deg_to_nmea, nmea_to_deg  # noqa: F401 (re-exported)
 
 
 def quantize_nmea(x, decimals: int = 4) -> np.ndarray:
@@ -39,7 +24,7 @@ def enu_to_geodetic(east, north, lat0: float, lon0: float):
     (east, north) again (to well below a millimetre)."""
     east = np.asarray(east, dtype=float)
     north = np.asarray(north, dtype=float)
-    up = -(east * east + north * north) / (2.0 * _R_EARTH)
+    up = -(east * east + north * north) / (2.0 * EARTH_RADIUS_M)
     for _ in range(2):
         lat, lon, h = pm.enu2geodetic(east, north, up, lat0, lon0, 0.0)
         up = up - h
