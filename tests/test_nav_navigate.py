@@ -130,7 +130,9 @@ def test_outputs_follow_the_contracts(realistic):
         assert list(df.columns) == schema.names
         pa.Table.from_pandas(df, schema=schema, preserve_index=False)  # raises on a mistyped column
     tr = out.trajectory
-    assert set(tr.source) <= {"gps", "corrected", "dead_reckoned", "interpolated"}
+    assert set(tr.source) <= {"gps", "surface_fit", "corrected", "dead_reckoned", "interpolated"}
+    assert "surface_fit" in set(tr.source)  # the surface method places surface records on drift fits
+    assert (tr.source == "gps").sum() <= out.fixes.valid.sum()  # "gps" is a fix's own position, no more
     assert set(tr.phase) == {"surface", "underwater"}
     assert tr.segment.iloc[0] == m.segments[0].name and tr.segment.iloc[-1] == m.segments[-1].name
     assert str(tr.time.dtype) == "datetime64[ns, UTC]"
