@@ -248,6 +248,8 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
+    if frame_deg is None:
+        out[2:] = np.nan
     return tuple(out.reshape((4,) + shape))
 
 
