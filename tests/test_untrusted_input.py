@@ -248,3 +248,24 @@ def test_a_message_time_mcap_cannot_hold_is_left_out_not_the_replay(sim, tmp_pat
 def pa_table_like(frame: pd.DataFrame, like):
     import pyarrow as pa
     return pa.Table.from_pandas(frame, schema=like.schema, preserve_index=False)
+
+
+def test_a_damaged_cache_serves_only_the_logs_that_found_it(sim, tmp_path):
+    clean_out = tmp_path / "clean"
+    assert main(["ingest", str(sim / "dbd"), "--out", str(clean_out), "--quiet"]) == 0
+    inbox = tmp_path / "in"
+    for name in ("a", "b"):  # the same mission twice, each folder with its own cache/ of the same CRCs
+        shutil.copytree(sim / "dbd", inbox / name / "dbd")
+        shutil.copytree(sim / "cache", inbox / name / "cache")
+    for cac in (inbox / "b" / "cache").glob("*.cac"):
+        lines = cac.read_bytes().splitlines(keepends=True)
+        cac.write_bytes(b"".join(lines[: len(lines) // 2]))  # half the sensor list lost
+    out = tmp_path / "out"
+    assert main(["ingest", str(inbox / "b"), str(inbox / "a"), "--out", str(out), "--quiet", "--workers", "1"]) == 1
+    rejected = {Path(r["source"]) for report in out.rglob("report.json") for r in json.loads(report.read_text())["rejects"]}
+    assert rejected == set((inbox / "b" / "dbd").iterdir())  # b's logs refused, a's never read with b's lists
+    assert all("damaged or foreign cache" in reason for reason in _rejects(out).values())
+    good = {p.name: p for p in clean_out.glob("*/raw/*.parquet")}
+    placed = {p.name: p for p in out.glob("*/raw/*.parquet")}
+    for name, path in good.items():
+        pd.testing.assert_frame_equal(pd.read_parquet(placed[name]), pd.read_parquet(path), obj=name)

@@ -84,18 +84,22 @@ class BinaryAdapter:
         raw = path.read_bytes()
         plain = plain_bytes(raw, ident.ext)  # walks every LZ4 block: damage gets a reason here
         fields, end = parse_ascii_header(plain)
-        total, _, state_bytes = header_counts(fields)
+        total, per_cycle, state_bytes = header_counts(fields)
         factored = fields.get("sensor_list_factored", "0").strip() == "1"
         crc = fields["sensor_list_crc"]
-        scratch = ctx.scratch_cache
+        cache_dir = ctx.scratch_cache  # an inline list: the decoder writes its cache here, never in the inputs
         if factored:
-            cache.materialise(crc, cache.find_cache(crc, path, ctx.cache_dirs), scratch)
+            cache_dir = cache.materialise(crc, cache.find_cache(crc, path, ctx.cache_dirs), ctx.scratch_cache)
         try:
-            result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(scratch), skip_first_record=False)
+            result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(cache_dir), skip_first_record=False)
         except RuntimeError as exc:
             raise RejectedFile(f"xarray-dbd could not decode it: {str(exc).replace(str(path) + ': ', '')}") from None
 
         names = list(result["sensor_names"])
+        if len(names) != per_cycle:  # a cache of the right name but the wrong list decodes to garbage
+            where = f"its cache {crc.lower()}" if factored else "its inline sensor list"
+            raise RejectedFile(f"{where} gives {len(names)} sensors in the file but the header says "
+                               f"sensors_per_cycle {per_cycle} (a damaged or foreign cache)")
         units = list(result["sensor_units"])
         sizes = [int(s) for s in result["sensor_sizes"]]
         n = int(result["n_records"])

@@ -9,6 +9,7 @@ written into the user's folders.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -60,11 +61,16 @@ def find_cache(crc: str, log: Path, cache_dirs: tuple[Path, ...]) -> Path:
     )
 
 
-def materialise(crc: str, source: Path, scratch: Path) -> None:
-    """Write `scratch/<crc>.cac` (plain, LF line endings) from `source`, once per run."""
-    targets = {scratch / f"{crc.lower()}.cac", scratch / f"{crc}.cac"}
+def materialise(crc: str, source: Path, scratch: Path) -> Path:
+    """Write `<crc>.cac` (plain, LF line endings) from `source` into a folder of the scratch space
+    kept for that source, once per run, and return the folder to hand the decoder. One folder per
+    source: two caches of one CRC in different places (one of them damaged, or another group's)
+    must each serve only the logs that found them."""
+    folder = scratch / hashlib.sha256(str(source.resolve()).encode()).hexdigest()[:16]
+    targets = {folder / f"{crc.lower()}.cac", folder / f"{crc}.cac"}
     if all(t.exists() for t in targets):
-        return
+        return folder
+    folder.mkdir(exist_ok=True)
     raw = source.read_bytes()
     if source.suffix.lower() == ".ccc":
         try:
@@ -76,3 +82,4 @@ def materialise(crc: str, source: Path, scratch: Path) -> None:
         tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         tmp.write_bytes(raw)
         os.replace(tmp, target)
+    return folder
