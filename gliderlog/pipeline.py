@@ -14,7 +14,7 @@ from pathlib import Path
 
 from gliderlog.atomic import write_json
 from gliderlog.ingest.catalog import build_catalog
-from gliderlog.ingest.run import IngestResult, internal_error, logs_to_raw_parquet
+from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
 from gliderlog.nav.records import PHYSICAL_LIMITS
@@ -92,9 +92,8 @@ def process(
     params = nav_params(config)
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     catalog = build_catalog(inputs, gap_s=gap_s)
-    ingest = logs_to_raw_parquet(inputs, out, cache_dirs=cache_dirs, workers=workers, quiet=quiet, catalog=catalog)
-    failed = [dep.name for dep in ingest.deployments
-              if derive_deployment(dep.folder, json.loads((dep.folder / "report.json").read_text()), config, params)]
+    ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, workers=workers, quiet=quiet, catalog=catalog)
+    failed = [dep.name for dep in ingest.deployments if derive_deployment(dep.folder, dep.report, config, params)]
     return ingest, failed
 
 
@@ -109,9 +108,8 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
     stage, reason = "navigation", None
     try:
         report["navigation"] = raw_to_navigation(folder, params)
-        write_json(folder / "report.json", report)  # the replay's event log reads it
         stage = "replay"
-        mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), pipeline=config)
+        mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}
     except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
         why, trace = internal_error(exc)

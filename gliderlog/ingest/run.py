@@ -56,6 +56,7 @@ class DeploymentResult:
     folder: Path
     files: list[FileResult]
     rejects: list[Reject]
+    report: dict  # its ingest report, the start of report.json
 
 
 @dataclass
@@ -179,7 +180,15 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     return results, staging
 
 
-def logs_to_raw_parquet(
+def logs_to_raw_parquet(inputs: list[Path], out: Path, **kw) -> IngestResult:
+    """`gliderlog ingest`: raw Parquet for every log in `inputs`, and each deployment's report.json."""
+    result = raw_parquet_of(inputs, out, **kw)
+    for d in result.deployments:
+        write_json(d.folder / "report.json", d.report)
+    return result
+
+
+def raw_parquet_of(
     inputs: list[Path],
     out: Path,
     *,
@@ -188,7 +197,9 @@ def logs_to_raw_parquet(
     quiet: bool = False,
     catalog: Catalog | None = None,
 ) -> IngestResult:
-    """Ingest every log found in `inputs` into `out/<deployment>/raw/`; write each deployment's report."""
+    """Every log found in `inputs` decoded into `out/<deployment>/raw/`; the deployments' reports
+    are returned, not written (process writes each once, whole, after its navigation and replay:
+    a kill between the stages must not leave an earlier run's full report.json cut short)."""
     out.mkdir(parents=True, exist_ok=True)
     catalog = catalog or build_catalog(inputs)
     state = out / STATE_DIR
@@ -221,12 +232,11 @@ def _size(path: Path) -> int:
 
 
 def _place(dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
-    """Rename a deployment's staged files into place and write its report."""
+    """Rename a deployment's staged files into place; its report is made, not written."""
     name = deployment_name(dep, results)
     folder = inside(out, name)
     files, rejects = place_files(dep, results, folder / "raw")
-    write_json(folder / "report.json", ingest_report(name, dep, files, rejects))
-    return DeploymentResult(name, folder, files, rejects)
+    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects))
 
 
 def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> tuple[list[FileResult], list[Reject]]:

@@ -160,13 +160,15 @@ def _events(report: dict, t0_ns: int) -> TopicMessages | None:
     return _topic("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), lambda _t: (np.frombuffer(b"".join(msgs), np.uint8), offsets))
 
 
-def deployment_to_mcap(deployment: Path, *, sensors: list[str], pipeline: dict | None = None) -> Path:
-    """Write `deployment/replay/<deployment>.mcap` from its navigation tables, raw sensors and report."""
+def deployment_to_mcap(deployment: Path, *, sensors: list[str], report: dict | None = None,
+                       pipeline: dict | None = None) -> Path:
+    """Write `deployment/replay/<deployment>.mcap` from its navigation tables, raw sensors and report
+    (the one given, else `deployment/report.json`)."""
     nav = deployment / "navigation"
     fixes = pd.read_parquet(nav / "fixes.parquet")
     traj = pd.read_parquet(nav / "trajectory.parquet")
     cur = pd.read_parquet(nav / "currents.parquet")
-    report = json.loads((deployment / "report.json").read_text())
+    report = json.loads((deployment / "report.json").read_text()) if report is None else report
 
     topics = []
     valid = fixes["valid"].to_numpy(bool)
