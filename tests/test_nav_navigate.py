@@ -95,30 +95,63 @@ def _dive_position_errors(m, res):
     return best, raw
 
 
+# The README's accuracy table (benchmarks/accuracy.py, 5 seeds x 10 days) with a 15 % margin, for
+# underwater position error against truth (RMS, p95, max, m) and per-dive current error (RMS, m/s).
+# These 3 seeds measured (2026-12): surface 60.7 / 121.3 / 225.7 m, 1.76 cm/s; linear 68.6 / 139.6 /
+# 241.5 m, 1.82 cm/s. An error that doubles fails.
+README_ACCURACY = {  # method: (RMS m, p95 m, max m, current RMS m/s)
+    "linear": (69.9, 134.4, 258.3, 0.0181),
+    "surface": (62.5, 119.4, 226.7, 0.0176),
+}
+MARGIN = 1.15
+
+
+def _pooled(realistic, method):
+    pos, raw, cur = [], [], []
+    for m, _, res in realistic:
+        best, dr = _dive_position_errors(m, res[method])
+        pos.append(best), raw.append(dr), cur.append(current_errors(res[method], m))
+    return np.concatenate(pos), np.concatenate(raw), np.concatenate(cur)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_position_error_within_the_readme_ceilings(realistic, method):
+    pos, _, _ = _pooled(realistic, method)
+    got = (float(np.sqrt(np.mean(pos**2))), float(np.percentile(pos, 95)), float(pos.max()))
+    ceiling = tuple(MARGIN * x for x in README_ACCURACY[method][:3])
+    assert all(g < c for g, c in zip(got, ceiling)), f"{method}: RMS, p95, max {got} m, ceilings {ceiling} m"
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_current_error_within_the_readme_ceiling(realistic, method):
+    _, _, cur = _pooled(realistic, method)
+    rms, ceiling = float(np.sqrt(np.mean(cur**2))), MARGIN * README_ACCURACY[method][3]
+    assert rms < ceiling, f"{method}: current RMS {rms:.4f} m/s, ceiling {ceiling:.4f} m/s"
+
+
 def test_surface_beats_linear_beats_raw_dr(realistic):
-    pos = {k: [] for k in ("raw", "linear", "surface", "glider")}
-    cur = {k: [] for k in ("raw", "linear", "surface", "glider")}
-    for m, r, res in realistic:
-        for meth in METHODS:
-            best, raw = _dive_position_errors(m, res[meth])
-            pos[meth].append(best)
-            if meth == "linear":
-                pos["raw"].append(raw)
-            cur[meth].append(current_errors(res[meth], m))
-        assert np.sqrt(np.mean(pos["surface"][-1] ** 2)) < np.sqrt(np.mean(pos["linear"][-1] ** 2))
-        assert np.sqrt(np.mean(pos["linear"][-1] ** 2)) < np.sqrt(np.mean(pos["raw"][-1] ** 2))
-        tc = m.truth_currents
-        cur["raw"].append(np.hypot(tc.u_mps, tc.v_mps).to_numpy())  # DR alone knows no current
-        c = res["surface"].currents
-        cur["glider"].append(np.hypot(c.glider_u_mps - tc.u_mps, c.glider_v_mps - tc.v_mps).to_numpy())
-    rms = {k: float(np.sqrt(np.nanmean(np.concatenate(v) ** 2))) for k, v in cur.items()}
-    prms = {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in pos.items() if v}
-    assert prms["surface"] < prms["linear"] < prms["raw"]
-    assert rms["surface"] < rms["linear"] < rms["raw"]
-    assert rms["surface"] < rms["glider"]
-    # worst dives: the surface fits remove stale first fixes, the linear method cannot
-    worst = {k: float(np.nanmax(np.concatenate(cur[k]))) for k in METHODS}
-    assert worst["surface"] < worst["linear"]
+    """The ordering of the README's table, per seed and pooled: position RMS surface < linear < raw
+    dead reckoning; current RMS surface < linear < no current at all, and below the glider's own."""
+    rms = lambda a: float(np.sqrt(np.nanmean(a**2)))  # noqa: E731
+    per_seed = []
+    for m, _, res in realistic:
+        sur, _ = _dive_position_errors(m, res["surface"])
+        lin, raw = _dive_position_errors(m, res["linear"])
+        per_seed.append((rms(sur), rms(lin), rms(raw)))
+    assert all(s < l < r for s, l, r in per_seed), f"position RMS (surface, linear, raw DR) per seed: {per_seed}"
+    tc = [m.truth_currents for m, _, _ in realistic]
+    cur = {meth: rms(_pooled(realistic, meth)[2]) for meth in METHODS}
+    cur["none"] = rms(np.concatenate([np.hypot(t.u_mps, t.v_mps).to_numpy() for t in tc]))  # DR alone knows no current
+    cur["glider"] = rms(np.concatenate([
+        np.hypot(res["surface"].currents.glider_u_mps - t.u_mps, res["surface"].currents.glider_v_mps - t.v_mps).to_numpy()
+        for (_, _, res), t in zip(realistic, tc)]))
+    assert cur["surface"] < cur["linear"] < cur["none"] and cur["surface"] < cur["glider"], cur
+
+
+def test_surface_fits_remove_the_worst_dives_stale_first_fixes(realistic):
+    """Worst dive's current error: the surface fits remove stale first fixes, the linear method cannot."""
+    worst = {meth: float(np.max(_pooled(realistic, meth)[2])) for meth in METHODS}
+    assert worst["surface"] < worst["linear"], worst
 
 
 def test_outputs_follow_the_contracts(realistic):
@@ -184,7 +217,11 @@ def test_pitch_speed_and_declination_fallbacks(short_mission):
                    NavParams(declination_deg=-np.degrees(m.params["mag_var_rad"])))
     assert res.report["speed_source"] == "pitch" and len(res.report["warnings"]) == 2
     base = navigate(records_of(m))
-    assert np.nanmax(np.abs(res.currents.u_mps - base.currents.u_mps)) < 0.03
+    # speed from depth rate and pitch against m_speed: measured 0.014 (u) and 0.013 m/s (v) at worst
+    du = float(np.nanmax(np.abs(res.currents.u_mps - base.currents.u_mps)))
+    dv = float(np.nanmax(np.abs(res.currents.v_mps - base.currents.v_mps)))
+    assert res.currents.u_mps.notna().all() and res.currents.v_mps.notna().all()
+    assert du < 0.02 and dv < 0.02, f"|du| {du:.4f}, |dv| {dv:.4f} m/s; ceiling 0.02"
     # the glider's own currents are rotated by the declination instead: the same figures
     np.testing.assert_allclose(res.currents.glider_u_mps, base.currents.glider_u_mps, atol=1e-6)
 
