@@ -51,10 +51,44 @@ def test_report_gains_navigation_figures(sample_processed):
     nav = report["navigation"]
     assert nav["parameters"]["method"] == "surface"
     assert "error" not in nav
-    text = json.dumps(nav)
-    for key in ("closing_error_m", "prediction_error_m", "distance"):
-        assert key in text, key
     assert report["counts"]["files"] == 12  # the ingest part is still there
+
+
+def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed):
+    """report.json navigation.per_dive: one entry per row of currents.parquet, the same dive, start,
+    end and closing error; the closing error is the current times the underwater time."""
+    _, deployment = sample_processed
+    nav = json.loads((deployment / "report.json").read_text())["navigation"]
+    cur = pd.read_parquet(deployment / "navigation" / "currents.parquet")
+    per = pd.DataFrame(nav["per_dive"])
+    assert nav["dives"] == len(per) == len(cur) == 6
+    assert per["dive"].tolist() == cur["dive"].tolist()
+    for col in ("t_start", "t_end"):
+        assert (pd.to_datetime(per[col]) == cur[col]).all(), col
+    np.testing.assert_allclose(per["closing_error_m"], cur["closing_error_m"], rtol=1e-12)
+    np.testing.assert_allclose(np.hypot(cur["u_mps"], cur["v_mps"]) * per["underwater_s"], cur["closing_error_m"], rtol=1e-9)
+    assert ((per["underwater_s"] > 0) & (per["underwater_s"] <= (cur["t_end"] - cur["t_start"]).dt.total_seconds() + 60)).all()
+
+
+def test_report_summaries_are_those_of_its_per_dive_figures(sample_processed):
+    _, deployment = sample_processed
+    nav = json.loads((deployment / "report.json").read_text())["navigation"]
+    per = pd.DataFrame(nav["per_dive"])
+    for key in ("closing_error_m", "prediction_error_m", "glider_ini_err_m"):
+        values = per[key].dropna().to_numpy()
+        s = nav[key]
+        assert s["n"] == len(values) > 0, key
+        assert s["median"] == pytest.approx(float(np.median(values)), rel=1e-12), key
+        assert s["max"] == pytest.approx(float(values.max()), rel=1e-12), key
+
+
+def test_report_fix_counts_are_those_of_fixes_parquet(sample_processed):
+    _, deployment = sample_processed
+    nav = json.loads((deployment / "report.json").read_text())["navigation"]
+    fixes = pd.read_parquet(deployment / "navigation" / "fixes.parquet")
+    rejected = fixes.loc[~fixes["valid"], "reject_reason"].value_counts().to_dict()
+    assert nav["fixes"] == {"total": len(fixes), "valid": int(fixes["valid"].sum()), "rejected": rejected}
+    assert nav["fixes"]["rejected"] == {"sentinel": 1, "speed": 4}  # the sample mission's, as simulated
 
 
 def test_fixes_table_keeps_rejected_fixes_with_reasons(sample_processed):
