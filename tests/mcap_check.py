@@ -103,6 +103,20 @@ def blueprint_views(rrd: Path) -> dict[str, dict]:
     return {v.get("name", k): v for k, v in by_id.items()}
 
 
+def blueprint_timeline(rrd: Path) -> str | None:
+    """The time panel's timeline in the saved blueprint, by the TimePanelBlueprint public descriptor."""
+    import rerun.blueprint as rrb
+    from rerun.chunk import RrdReader
+
+    col = rrb.archetypes.TimePanelBlueprint.descriptor_timeline().component
+    reader = RrdReader(rrd)
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = chunk.to_record_batch()
+        if col in rb.schema.names:
+            return rb.column(col)[0][0].as_py()
+    return None
+
+
 def pa_struct_as_ranges(column):
     """A TimeAxis view_range column (list of {start, end}) as VisibleTimeRanges-shaped rows."""
     import pyarrow as pa

@@ -83,7 +83,7 @@ def test_outputs_name_their_source_and_keep_the_header(real_ingest, real_logs):
     "rosie_713-2019-166-0-157.tbd", "unit_997-2022-142-0-0.dbd", "test.sbd", "00300000.dcd",
 ])
 def test_navigation_sensors_equal_dbdreader(real_ingest, real_logs, name, tmp_path):
-    dbdreader = pytest.importorskip("dbdreader")
+    import dbdreader
     _, out = real_ingest
     source = next(real_logs.glob(f"*/{name}"))
     cache = tmp_path / "cache"  # dbdreader wants lower-case names and a folder it may write to

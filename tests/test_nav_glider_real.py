@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from gliderlog.nav import deadreckon
 from gliderlog.nav import glider as G
 from gliderlog.nav.arrays import ffill, ffill_bfill, prev_index
 from gliderlog.nav.geodesy import geodetic_to_enu_m, magnetic_to_true, nmea_to_deg
@@ -210,7 +211,7 @@ def _forward_displacement(time_s, ve, vn, under):
 
 
 def test_our_true_north_dr_reproduces_m_x_lmc(osu684):
-    dr = pytest.importorskip("gliderlog.nav.deadreckon")
+    dr = deadreckon
     fr = osu684
     mv = ffill_bfill(fr.get("m_gps_mag_var"))
     s = ffill(fr.get("m_present_secs_into_mission"))
@@ -247,7 +248,7 @@ def test_k999_true_north_makes_dr_land_on_the_fixes(k999):
     does have is the glider's LMC velocity (m_vx/vy_lmc, magnetic axes, from GPS) and true fixes at
     mag var -18.2 deg. Fed to our true-north DR as speed + magnetic heading, it lands near the true
     (pymap3d ENU) fixes; the same DR taking the magnetic heading as true misses by kilometres."""
-    dr = pytest.importorskip("gliderlog.nav.deadreckon")
+    dr = deadreckon
     fr = k999
     lat, lon = nmea_to_deg(fr.get("m_gps_lat")), nmea_to_deg(fr.get("m_gps_lon"))
     ok = np.isfinite(lat) & np.isfinite(fr.get("m_gps_x_lmc")) & (fr.get("m_gps_status") == 0)

@@ -129,7 +129,7 @@ def test_time_slice_through_the_indexes(mission, written):
 
 
 def test_rerun_reads_it(mission, written):
-    rc = pytest.importorskip("rerun.chunk")
+    import rerun.chunk as rc
     path, _ = written
     reader = rc.McapReader(path)
     info = reader.info()
@@ -155,7 +155,7 @@ def test_rerun_reads_it(mission, written):
 
 
 def test_rerun_positions_are_the_inputs(mission, written):
-    rc = pytest.importorskip("rerun.chunk")
+    import rerun.chunk as rc
     path, _ = written
     geo, points = [], []
     for chunk in rc.McapReader(path, include_topic_regex=["^/track/"]).stream():

@@ -37,7 +37,6 @@ def _times(rng, n):
 
 
 def test_generated_module_matches_the_proto(tmp_path):
-    pytest.importorskip("grpc_tools")
     subprocess.run([sys.executable, "-m", "grpc_tools.protoc", f"-I{REPO / 'schemas'}",
                     f"--python_out={tmp_path}", str(REPO / "schemas" / "gliderlog.proto")], check=True)
     fresh = descriptor_pb2.FileDescriptorProto()

@@ -1,77 +1,32 @@
 """`gliderlog view`: a replay MCAP becomes a Rerun recording with its layout, read back from the .rrd.
 
 The test MCAPs are written here with the standard mcap-protobuf writer: the project's messages
-(gliderlog.proto, or the same fields built here when the generated module is absent) and the
-foxglove schemas, on the topics gliderlog.replay writes.
+(gliderlog.proto's generated module) and the foxglove schemas, on the topics gliderlog.replay writes.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
-pytest.importorskip("rerun")
-pytest.importorskip("mcap_protobuf")
-
-from rerun.chunk import RrdReader  # noqa: E402
-
-from gliderlog.cli import main  # noqa: E402
-from gliderlog.replay.layout import DEPTH_VIEW  # noqa: E402
-from tests.mcap_check import blueprint_views  # noqa: E402
+from gliderlog.cli import main
+from gliderlog.replay import gliderlog_pb2
+from gliderlog.replay.layout import DEPTH_VIEW
+from tests.mcap_check import blueprint_timeline, blueprint_views
 
 WHOLE = [("timestamp", "Infinite", "Infinite")]  # a visible time range over the whole mission
 
 T0_NS = 1_700_000_000 * 10**9
 LAT0, LON0 = 27.5, -83.0
 SENSORS = {"m_depth": "m", "m_pitch": "deg", "m_roll": "deg", "m_heading": "deg", "m_speed": "m/s"}  # as replay writes them
-
-
-def _project_messages():
-    """(ScalarSample, DepthAveragedCurrent) classes: the generated module when it is there, else
-    the same messages added to the default descriptor pool (which then has no generated module
-    to clash with)."""
-    try:
-        from gliderlog.replay import gliderlog_pb2
-
-        return gliderlog_pb2.ScalarSample, gliderlog_pb2.DepthAveragedCurrent
-    except ImportError:
-        pass
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2  # noqa: F401
-
-    pool = descriptor_pool.Default()
-    try:
-        pool.FindFileByName("gliderlog.proto")
-    except KeyError:
-        pool.Add(_fallback_proto(descriptor_pb2))
-    return tuple(message_factory.GetMessageClass(pool.FindMessageTypeByName(f"gliderlog.{n}"))
-                 for n in ("ScalarSample", "DepthAveragedCurrent"))
-
-
-def _fallback_proto(descriptor_pb2):
-    fdp = descriptor_pb2.FileDescriptorProto(name="gliderlog.proto", package="gliderlog", syntax="proto3",
-                                             dependency=["google/protobuf/timestamp.proto"])
-    F = descriptor_pb2.FieldDescriptorProto
-    for name, fields in (
-        ("ScalarSample", [("timestamp", None), ("value", F.TYPE_DOUBLE), ("units", F.TYPE_STRING)]),
-        ("DepthAveragedCurrent", [("timestamp", None), ("dive", F.TYPE_INT64), ("u_mps", F.TYPE_DOUBLE),
-                                  ("v_mps", F.TYPE_DOUBLE), ("err_mps", F.TYPE_DOUBLE), ("t_start", None),
-                                  ("t_end", None), ("lat_uv", F.TYPE_DOUBLE), ("lon_uv", F.TYPE_DOUBLE),
-                                  ("glider_u_mps", F.TYPE_DOUBLE), ("glider_v_mps", F.TYPE_DOUBLE),
-                                  ("closing_error_m", F.TYPE_DOUBLE)]),
-    ):
-        m = fdp.message_type.add(name=name)
-        for number, (field, kind) in enumerate(fields, 1):
-            f = m.field.add(name=field, number=number, label=F.LABEL_OPTIONAL)
-            if kind is None:
-                f.type, f.type_name = F.TYPE_MESSAGE, ".google.protobuf.Timestamp"
-            else:
-                f.type = kind
-    return fdp
 
 
 def _east(i):
@@ -92,7 +47,7 @@ def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: 
     from google.protobuf.timestamp_pb2 import Timestamp
     from mcap_protobuf.writer import Writer
 
-    ScalarSample, DepthAveragedCurrent = _project_messages()
+    ScalarSample, DepthAveragedCurrent = gliderlog_pb2.ScalarSample, gliderlog_pb2.DepthAveragedCurrent
     m_per_deg = math.pi * 6371000.0 / 180.0
 
     def ts(ns):
@@ -201,25 +156,16 @@ def test_save_writes_the_archetypes_and_a_blueprint(saved):
 
 def test_blueprint_lays_out_map_3d_and_time_series(saved):
     rrd, _ = saved
-    reader = RrdReader(rrd)
-    views, queries, timeline = {}, [], None
-    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
-        rb = chunk.to_record_batch()
-        if "ViewBlueprint:display_name" in rb.schema.names:
-            views[rb.column("ViewBlueprint:display_name").to_pylist()[0][0]] = rb.column(
-                "ViewBlueprint:class_identifier").to_pylist()[0][0]
-        if "ViewContents:query" in rb.schema.names:
-            queries.append(set(rb.column("ViewContents:query").to_pylist()[0]))
-        if "TimePanelBlueprint:timeline" in rb.schema.names:
-            timeline = rb.column("TimePanelBlueprint:timeline").to_pylist()[0][0]
-    assert timeline == "timestamp"
-    assert [v for k, v in views.items() if k.startswith("map")] == ["Map"] and views["events"] == "TextLog"
-    assert [k for k, v in views.items() if v == "3D"][0].startswith("track: east, north, depth")
+    views = blueprint_views(rrd)  # read through the blueprint archetypes' public descriptors
+    classes = {name: v.get("class") for name, v in views.items()}
+    queries = [v.get("query", set()) for v in views.values()]
+    assert blueprint_timeline(rrd) == "timestamp"
+    assert [v for k, v in classes.items() if k.startswith("map")] == ["Map"] and classes["events"] == "TextLog"
+    assert [k for k, v in classes.items() if v == "3D"][0].startswith("track: east, north, depth")
     assert {DEPTH_VIEW, "pitch / roll", "heading", "speed", "current (u east, v north)"} <= {
-        k for k, v in views.items() if v == "TimeSeries"}
-    assert {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"} in [
-        q & {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"}
-        for q in queries]
+        k for k, v in classes.items() if v == "TimeSeries"}
+    geo = {"/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/gps/rejected", "/currents/arrows_geo"}
+    assert geo in [q & geo for q in queries]
     assert {"/track/local", "/currents/arrows"} in queries
     assert {"/currents/dac/u", "/currents/dac/v"} in queries
 
@@ -336,9 +282,9 @@ def test_without_a_display_view_exits_with_its_own_status_and_points_to_save(dep
 
 
 def _rerun() -> str:
-    exe = shutil.which("rerun")
-    if exe is None:
-        pytest.skip("the rerun CLI (shipped with rerun-sdk) is not on PATH")
+    """The `rerun` CLI rerun-sdk installs beside this interpreter (or on PATH): a hard dependency."""
+    exe = shutil.which("rerun", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+    assert exe is not None, "the rerun CLI that rerun-sdk installs is neither beside the interpreter nor on PATH"
     return exe
 
 

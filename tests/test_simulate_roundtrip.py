@@ -94,7 +94,7 @@ def test_csv_export_round_trip_is_exact(mission, tmp_path):
 
 
 def test_simulated_binaries_decode_with_dbdreader(mission, tmp_path):
-    dbdreader = pytest.importorskip("dbdreader")
+    import dbdreader
     sim = tmp_path / "sim"
     assert main(["simulate", "--out", str(sim), "--days", str(DAYS), "--seed", str(SEED), "--quiet", "--byte-order", "big"]) == 0
     for seg in mission.segments[:3]:

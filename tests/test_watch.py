@@ -43,10 +43,9 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+import rerun.chunk as rc
 
 from gliderlog.cli import main
-
-rc = pytest.importorskip("rerun.chunk")
 
 REPO = Path(__file__).resolve().parents[1]
 NAV_TABLES = ("fixes", "trajectory", "currents")

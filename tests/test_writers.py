@@ -13,15 +13,15 @@ import lz4.block
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
+import dbdreader
 import pytest
+import xarray_dbd
 
 from gliderlog.simulate.csv_writer import write_export_csv
 from gliderlog.simulate.dba_writer import write_dba
 from gliderlog.simulate.dbd_writer import list_crc, sensor_list_crc, write_dbd
 from gliderlog.simulate.tables import Sensor, SensorTable
 
-xarray_dbd = pytest.importorskip("xarray_dbd")
-dbdreader = pytest.importorskip("dbdreader")
 
 REAL_LOGS = Path(os.environ.get("GLIDERLOG_REAL_LOGS", Path(__file__).resolve().parents[2] / "shared" / "real_logs"))
 
