@@ -189,24 +189,50 @@ def test_dbd2csv_files_agree_with_their_binaries(real_ingest, csv_name, binary_n
     assert compared >= min(5, len(binary.column_names) - 1)
 
 
+USF_BASS_SEGMENTS = (["usf-bass-2016-252-0-0"] + [f"usf-bass-2016-252-1-{i}" for i in range(25)]
+                     + [f"usf-bass-2016-253-0-{i}" for i in range(9)])  # header order, as SECOORA__GUTILS has them
+USF_BASS_UNPAIRED = ["usf-bass-2016-252-0-0", "usf-bass-2016-253-0-7", "usf-bass-2016-253-0-8"]  # a .tbd without its .sbd
+
+
 def test_usf_bass_set_is_one_deployment_in_segment_order(real_ingest):
     _, out = real_ingest
     folders = [d for d in out.iterdir() if d.name.startswith("usf-bass")]
     assert [d.name for d in folders] == ["usf-bass-20160909T1333"]
     report = json.loads((folders[0] / "report.json").read_text())
-    order = [tuple(int(x) for x in s["segment"].split("-")[-4:]) for s in report["segments"]]
-    assert order == sorted(order)
-    assert len(order) == len(set(order)) >= 35
     names = [s["segment"] for s in report["segments"]]
-    assert names.index("usf-bass-2016-252-1-3") < names.index("usf-bass-2016-252-1-20")  # not lexical
-    assert sum(1 for f in report["files"] if f["format"] == "binary") == 67
-    paired = [s for s in report["segments"] if s["paired"]]
-    assert len(paired) >= 30
+    assert names == USF_BASS_SEGMENTS  # by year, day, mission, segment numbers: 1-3 before 1-20, not lexical
 
 
-def test_real_folders_are_left_untouched(real_ingest, real_logs):
-    # the decoder writes caches for inline sensor lists: never into the user's folders
-    assert not (real_logs / "mousebrains__dbd2netcdf" / "cache").exists()
+def test_usf_bass_files_and_pairs(real_ingest):
+    _, out = real_ingest
+    report = json.loads((out / "usf-bass-20160909T1333" / "report.json").read_text())
+    formats = sorted(f["format"] for f in report["files"])
+    assert formats == ["binary"] * 67 + ["dba"]  # 35 .tbd + 32 .sbd, and the dbd2asc .dat of 1-8
+    assert [s["segment"] for s in report["segments"] if not s["paired"]] == USF_BASS_UNPAIRED
+
+
+def _tree_digest(root: Path) -> dict[str, tuple[str, int, int]]:
+    """Every file and folder under root: sha256 (files), mode and mtime_ns."""
+    import hashlib
+
+    digest = {}
+    for p in sorted(root.rglob("*")):
+        st = p.lstat()
+        content = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        digest[str(p.relative_to(root))] = (content, st.st_mode, st.st_mtime_ns)
+    return digest
+
+
+def test_real_folders_are_left_untouched(real_logs, tmp_path):
+    """gliderlog never writes into the inputs (the decoder writes caches for inline sensor lists):
+    every file and folder of the real logs has the same content, mode and mtime after a process run,
+    and none is added or removed."""
+    before = _tree_digest(real_logs)
+    assert main(["process", str(real_logs), "--out", str(tmp_path / "out"), "--quiet"]) == 1  # the two damaged files
+    after = _tree_digest(real_logs)
+    assert sorted(set(after) - set(before)) == [] and sorted(set(before) - set(after)) == []
+    changed = sorted(k for k in before if before[k] != after[k])
+    assert changed == []
 
 
 @pytest.mark.parametrize("name, order", [("amadeus-2014-204-05-000.dbd", "big"), ("01330000.dcd", "little"), ("modena-2015-174-7-0.dbd", "big")])
