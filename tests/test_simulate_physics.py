@@ -7,7 +7,6 @@ the heading convention, dive geometry, surface intervals and GPS errors, and the
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 import pandas as pd
@@ -388,18 +387,12 @@ def test_missions_restart_lmc_and_names():
         assert s.flight.header["full_filename"] == s.name and len(day) == 3
 
 
-def test_one_day_is_fast():
-    t0 = time.perf_counter()
-    simulate_mission(1.0, 1)
-    assert time.perf_counter() - t0 < 5
-
-
 @pytest.mark.slow
-def test_thirty_days_within_a_minute():
-    t0 = time.perf_counter()
+def test_thirty_days_keep_to_the_waypoint_box():
+    """A 30-day mission spans 29-30 days and the glider keeps working its waypoint box rather than
+    drifting away. (How fast the simulator runs is benchmarks/' business, not a test's: a shared CPU
+    makes any time bound flaky.)"""
     m = simulate_mission(30.0, 2)
-    assert time.perf_counter() - t0 < 60
     days = (m.truth["time"].iloc[-1] - m.truth["time"].iloc[0]).total_seconds() / 86400
     assert 29 < days <= 30
-    # the glider keeps working its waypoint box rather than drifting away
     assert np.hypot(m.truth["east_m"], m.truth["north_m"]).max() < 60e3
