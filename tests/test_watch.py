@@ -30,13 +30,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import random
 import shutil
 import signal
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
-import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -489,11 +490,16 @@ def test_a_pass_killed_at_any_moment_leaves_whole_outputs_and_the_next_pass_comp
     t_inc = timed_pass(inbox_inc, probe)
     assert summary(probe) == want
 
-    # 24 moments: 12 fractions of each scenario's pass; at every other one only the pass's own process is
-    # killed (its worker processes, if any, are left to themselves), at the others its whole process group
-    trials = [("empty", "pass" if k % 2 == 0 else "group", (k + 0.25) / 12 * t_full) for k in range(12)]
-    trials += [("incremental", "group" if k % 2 == 0 else "pass", (k + 0.75) / 12 * t_inc) for k in range(12)]
-    failures, leftovers = [], {}
+    # 24 moments: a seeded random moment in each twelfth of each scenario's pass; at every other one only
+    # the pass's own process is killed (its worker processes, if any, are left to themselves), at the
+    # others its whole process group. GLIDERLOG_KILL_SEED=<seed> replays the delays of a failed run.
+    seed = int(os.environ.get("GLIDERLOG_KILL_SEED", random.SystemRandom().randrange(2**32)))
+    rng = random.Random(seed)
+    trials = [("empty", "pass" if k % 2 == 0 else "group", (k + rng.random()) / 12 * t_full) for k in range(12)]
+    trials += [("incremental", "group" if k % 2 == 0 else "pass", (k + rng.random()) / 12 * t_inc) for k in range(12)]
+    replay = (f"GLIDERLOG_KILL_SEED={seed}; delays (s): " + ", ".join(f"{d:.3f}" for _, _, d in trials)
+              + f"; uninterrupted passes {t_full:.2f} s (empty), {t_inc:.2f} s (incremental)")
+    failures = []
     for i, (scenario, mode, delay) in enumerate(trials):
         out = tmp_path / f"kill{i:02d}"
         inbox = inbox_full if scenario == "empty" else inbox_inc
@@ -524,8 +530,7 @@ def test_a_pass_killed_at_any_moment_leaves_whole_outputs_and_the_next_pass_comp
             got = summary(out)
             assert got == want, {"files equal": got["files"] == want["files"], "tables equal": got["tables"] == want["tables"],
                                  "mcap equal": got["mcap"] == want["mcap"]}
-            if hidden_leftovers(out):
-                leftovers[where] = hidden_leftovers(out)
+            assert not hidden_leftovers(out), f"temporary files left beside outputs after recovery: {hidden_leftovers(out)}"
         except Exception as exc:  # every trial runs; all failures are reported together
             failures.append(f"{where}: {type(exc).__name__}: {exc}")
         finally:
@@ -534,9 +539,7 @@ def test_a_pass_killed_at_any_moment_leaves_whole_outputs_and_the_next_pass_comp
             except ProcessLookupError:
                 pass
             shutil.rmtree(out, ignore_errors=True)
-    if leftovers:
-        warnings.warn(f"temporary files left beside outputs after a killed pass and its recovery: {leftovers}")
-    assert not failures, f"{len(failures)} of {len(trials)} trials failed:\n" + "\n".join(failures)
+    assert not failures, f"{len(failures)} of {len(trials)} trials failed ({replay}):\n" + "\n".join(failures)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -550,19 +553,30 @@ def test_two_waiting_passes_on_one_dir_do_the_work_once(mission, reference, tmp_
         drop(f, inbox), drop(s, inbox)
     cmd = watch_cmd(inbox, out, cache, "--wait")
     procs = [subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
-    ended = {}
-    while len(ended) < 2:
-        for i, p in enumerate(procs):
-            if i not in ended and p.poll() is not None:
-                ended[i] = time.time()
-        time.sleep(0.01)
+    # the moment the first pass ends, on the file system's own clock: a marker file created as soon as
+    # either process is reaped (no tolerance between clocks is needed; a write of the second pass within
+    # the same clock tick is not caught, never a false failure)
+    marker = tmp_path / "first_pass_ended"
+    first = threading.Lock()
+
+    def reap(p):
+        p.wait()
+        with first:
+            if not marker.exists():
+                marker.touch()
+
+    reapers = [threading.Thread(target=reap, args=(p,)) for p in procs]
+    for r in reapers:
+        r.start()
     results = [p.communicate() for p in procs]
+    for r in reapers:
+        r.join()
     assert [p.returncode for p in procs] == [0, 0], results
     said = ["nothing new" in (o + e).lower() for o, e in results]
     assert said.count(True) == 1, results  # the pass that waited found the work done
-    first_end = min(ended.values())
-    for p in visible_files(out):
-        assert p.stat().st_mtime <= first_end + 0.05, f"{p} written after the first pass ended"
+    first_end_ns = marker.stat().st_mtime_ns
+    late = [str(p) for p in visible_files(out) if p.stat().st_mtime_ns > first_end_ns]
+    assert late == [], f"written after the first pass ended: {late}"
     check_ledger_consistent(out)
     assert_same_outputs(out, reference)
 
