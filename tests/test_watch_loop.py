@@ -1,0 +1,126 @@
+"""`gliderlog watch` without --once (README, Scheduled job: "without it, it loops, woken by file-system
+events (watchdog) and polling every --interval seconds; Ctrl-C or SIGTERM stop it cleanly").
+
+`gliderlog watch INBOX --out OUT --interval 1 --settle 0` runs as a subprocess; a simulated mission's
+files are dropped into INBOX in two batches (each file written beside the inbox and renamed in, as an
+upload tool does), and after each batch the test polls, with a deadline, until the ledger has every
+dropped file done and no deployment dirty. Then SIGTERM: exit status 0, and OUT equal to one
+`gliderlog process` over the same files."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gliderlog.cli import main
+from tests.outputs_check import assert_same_outputs, read_whole
+from tests.outputs_check import visible_files as visible_outputs
+
+REPO = Path(__file__).resolve().parents[1]
+DEADLINE_S = 120  # generous: a pass over these files takes a few seconds
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory) -> Path:
+    sim = tmp_path_factory.mktemp("loop_sim")
+    assert main(["simulate", "--out", str(sim), "--days", "1", "--seed", "7", "--quiet"]) == 0
+    return sim
+
+
+def _ledger_state(out: Path) -> tuple[dict[str, str], list[str]]:
+    """({file name: status}, [dirty deployments]); empty while the ledger does not exist yet."""
+    db = out / ".gliderlog" / "ledger.sqlite"
+    if not db.is_file():
+        return {}, []
+    con = sqlite3.connect(db, timeout=30)
+    try:
+        files = {Path(p).name: s for p, s in con.execute("SELECT path, status FROM files")}
+        dirty = [n for (n,) in con.execute("SELECT name FROM deployments WHERE dirty != 0")]
+    except sqlite3.OperationalError:  # tables not created yet
+        return {}, []
+    finally:
+        con.close()
+    return files, dirty
+
+
+def _wait_until_done(proc, out: Path, names: set[str]) -> None:
+    deadline = time.monotonic() + DEADLINE_S
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, f"watch exited ({proc.returncode}) while files were waiting"
+        files, dirty = _ledger_state(out)
+        if names <= {n for n, s in files.items() if s == "done"} and not dirty:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"after {DEADLINE_S} s the ledger says {_ledger_state(out)}; waiting for {sorted(names)}")
+
+
+def _drop(src: Path, inbox: Path) -> None:
+    staging = inbox.parent / "staging"
+    staging.mkdir(exist_ok=True)
+    tmp = staging / src.name
+    tmp.write_bytes(src.read_bytes())
+    os.replace(tmp, inbox / src.name)
+
+
+def test_watch_loop_follows_the_inbox_and_stops_cleanly_on_sigterm(mission, tmp_path):
+    files = sorted((mission / "dbd").iterdir())
+    inbox, out, ref = tmp_path / "inbox", tmp_path / "out", tmp_path / "ref"
+    inbox.mkdir()
+    cache = mission / "cache"
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
+                             "--settle", "0", "--cache-dir", str(cache), "--quiet"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        half = len(files) // 2
+        for batch in (files[:half], files[half:]):
+            for f in batch:
+                _drop(f, inbox)
+            _wait_until_done(proc, out, {f.name for f in files[:files.index(batch[-1]) + 1]})
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, (proc.returncode, stderr[-2000:])
+    assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert_same_outputs(out, ref)
+
+
+def test_sigterm_during_a_pass_stops_cleanly_and_the_next_pass_completes(mission, tmp_path):
+    """SIGTERM as soon as the loop's first pass has created its ledger (the handler is in place by
+    then): exit status 0 (a clean stop for systemd), whatever outputs are there whole, and one
+    `watch --once` afterwards brings OUT to what `process` writes."""
+    inbox, out, ref = tmp_path / "inbox", tmp_path / "out", tmp_path / "ref"
+    inbox.mkdir()
+    for f in sorted((mission / "dbd").iterdir()):
+        _drop(f, inbox)
+    cache = mission / "cache"
+    cmd = [sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--settle", "0",
+           "--cache-dir", str(cache), "--quiet"]
+    proc = subprocess.Popen(cmd + ["--interval", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + DEADLINE_S
+        while not (out / ".gliderlog" / "ledger.sqlite").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert proc.poll() is None, f"watch exited ({proc.returncode}) before its first pass"
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, (proc.returncode, stderr[-2000:])
+    for name in visible_outputs(out):
+        read_whole(out / name)
+    res = subprocess.run(cmd + ["--once"], cwd=REPO, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert_same_outputs(out, ref)
