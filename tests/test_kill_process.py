@@ -9,8 +9,8 @@ reference time, either into an empty --out or over a --out holding the reference
 each kill: every output present is whole (each Parquet reads completely, report.json is valid JSON,
 the MCAP reads to its end); over earlier outputs, every one of them is still there and equal to the
 reference (a re-run writes the same content, so "equal or replaced whole" is "equal"); and one more
-run completes to outputs equal to the reference. GLIDERLOG_KILL_SEED=<seed> replays the delays that
-a failure message names."""
+run completes to outputs equal to the reference. GLIDERLOG_KILL_SEED=<seed> replays the kill moments (as
+fractions of the reference run's time) that a failure message names."""
 
 from __future__ import annotations
 
@@ -78,19 +78,24 @@ def test_a_killed_run_leaves_whole_outputs_and_a_rerun_completes(mission, refere
         proc = subprocess.Popen(_cmd(command, mission, out), cwd=REPO, start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         where = f"trial {i}, SIGKILL after {delay:.3f} s"
+        stage = "killing"
         try:
             time.sleep(delay)
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+            stage = "after the kill, an output present is not whole"
             if out.exists():
                 _check_whole(out)
             if over_earlier:  # nothing earlier lost or half-written
+                stage = "after the kill, an earlier output is missing or not what it was"
                 assert_same_outputs(out, ref, files=visible_files(ref))
+            stage = "the re-run"
             res = subprocess.run(_cmd(command, mission, out), cwd=REPO, capture_output=True, text=True)
-            assert res.returncode == 0, f"the re-run exited {res.returncode}: {res.stderr[-1000:]}"
+            assert res.returncode == 0, f"exited {res.returncode}: {res.stderr[-1000:]}"
+            stage = "after the re-run, outputs differ from the uninterrupted run's"
             assert_same_outputs(out, ref)
         except Exception as exc:  # every trial runs; all failures are reported together
-            failures.append(f"{where}: {type(exc).__name__}: {exc}")
+            failures.append(f"{where}: {stage}: {type(exc).__name__}: {exc}")
         finally:
             try:
                 os.killpg(proc.pid, signal.SIGKILL)
