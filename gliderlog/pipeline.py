@@ -71,7 +71,7 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
     write_frame(result.currents, out / "currents.parquet", "currents", meta)
     impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
-    return {"sources": used, "parameters": dataclasses.asdict(params), "impossible_readings": impossible, **result.report}
+    return {"sources": used, "impossible_readings": impossible, **result.report}
 
 
 def process(

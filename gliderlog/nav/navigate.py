@@ -327,7 +327,7 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
     return {
         "method": params.method,
         "speed_source": speed_source,
-        "params": asdict(params),
+        "parameters": asdict(params),
         "records": int(len(t)),
         "dives": int(nd),
         "surfacings": int(len(phases.surfacings)),
