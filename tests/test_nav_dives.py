@@ -96,3 +96,46 @@ def test_fix_without_its_own_depth_is_at_the_surface():
     ph = detect_phases(t, z, fix_record=fix)
     assert len(ph.dives) == 1 and len(ph.surfacings) == 2
     assert not ph.underwater[fix].any()
+
+
+def _glider_day(offsets: bool, surface_s: float = 180.0, fix_every_s: float = 15.0, seed: int = 3):
+    """Two-hour dives to 150 m at 0.15 m/s and short surfacings with fixes every fix_every_s;
+    with `offsets`, the depth sensor reads 0.05 m at some surface records and 2-3 m at others
+    (as a real deployment's did), and no x_dr_state is logged."""
+    rng = np.random.default_rng(seed)
+    dt, dive_s = 4.0, 7200.0
+    t, z, fix, truth_surface = [], [], [], []
+    t0 = 0.0
+    for k in range(12):
+        ts = t0 + np.arange(0.0, surface_s, dt)
+        zs = np.where(rng.random(len(ts)) < 0.5, 0.05, rng.uniform(2.0, 3.0, len(ts))) if offsets else np.full(len(ts), 0.2)
+        fs = np.zeros(len(ts), bool)
+        fs[(np.round((ts - t0 - 20.0) / fix_every_s) * fix_every_s + t0 + 20.0 - ts == 0) & (ts - t0 >= 20.0)] = True
+        td = ts[-1] + dt + np.arange(0.0, dive_s, dt)
+        s = (td - td[0]) / dive_s
+        zd = 150.0 * np.abs(np.sin(2 * np.pi * s)) + 1.5
+        t += [ts, td]; z += [zs, zd]; fix += [fs, np.zeros(len(td), bool)]
+        truth_surface += [np.ones(len(ts), bool), np.zeros(len(td), bool)]
+        t0 = td[-1] + dt
+    return np.concatenate(t), np.concatenate(z), np.concatenate(fix), np.concatenate(truth_surface)
+
+
+def test_surfacings_with_a_depth_offset_and_no_x_dr_state_are_found_from_their_fixes():
+    t, z, fix, surface = _glider_day(offsets=True)
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.surfacings) == 12 and len(ph.dives) == 12  # not one day-long "dive"
+    assert not ph.underwater[fix].any()  # a surfacing with fixes is never inside a dive
+    # every true surface record is surface except the few where the ascent/descent is still shallow
+    assert (ph.underwater == ~surface).mean() > 0.995
+
+
+def test_one_minute_surfacings_are_kept():
+    t, z, fix, surface = _glider_day(offsets=True, surface_s=60.0, fix_every_s=10.0)
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.surfacings) == 12 and not ph.underwater[fix].any()
+
+
+def test_without_offsets_the_depth_rule_is_unchanged():
+    t, z, fix, surface = _glider_day(offsets=False)
+    ph = detect_phases(t, z, fix_record=fix)
+    np.testing.assert_array_equal(ph.underwater, z > 1.0)

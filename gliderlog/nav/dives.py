@@ -2,9 +2,14 @@
 intervals.
 
 Sources, best first: `x_dr_state` where logged (1 = underwater DR, SLOCUM.md section 4; carried
-forward, since it is logged on change), otherwise depth: deeper than `surface_depth_m` is
+forward, since it is logged on change), otherwise depth and fixes: deeper than `surface_depth_m` is
 underwater, shallow excursions that never reach `min_dive_depth_m` are surface, and short shallow
-moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. A fix on a record
+moments (< `min_surface_s`) without a GPS fix inside a dive are underwater. GPS fixes come only at
+the surface, and some depth sensors read 2-3 m there (real files mix 0.05 m and 2-3 m records in
+one surfacing): a run of fixes logged shallower than `min_dive_depth_m`, no more than
+`FIX_RUN_GAP_S` apart, is a surfacing whatever the depth reads, and so are the records around it
+as deep as its deepest fix (plus `surface_depth_m`, at most `min_dive_depth_m`). A surfacing with
+fixes is never inside a dive. A fix on a record
 without a depth of its own is at the surface (decimated files log depth only underwater), but a fix
 does not make a record with a logged depth a surface record: decimated files log the last fix seconds into the descent (e.g. at
 3.4 m, and up to minutes in, in usf-bass .sbd): `fix_surfacing` gives such a fix to the
@@ -24,6 +29,8 @@ import pandas as pd
 from gliderlog.nav.arrays import ffill, ffill_bfill, runs
 
 __all__ = ["Phases", "detect_phases", "fix_surfacing", "fix_nav_record"]
+
+FIX_RUN_GAP_S = 300.0  # fixes further apart than this are not one surfacing's (a dive lasts far longer)
 
 
 @dataclass
@@ -59,6 +66,8 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
     under = d > surface_depth_m
     # a fix where depth was not logged (decimated files) is at the surface, whatever depth was last
     under &= ~(fix_record & ~np.isfinite(np.asarray(depth_m, "float64")))
+    for a, b in _fix_runs(time_s, d, fix_record, surface_depth_m, min_dive_depth_m):
+        under[a:b + 1] = False
     # underwater excursions that never reach a dive's depth are surface bobbing
     s, e = runs(under)
     if len(s):
@@ -74,6 +83,38 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
         if time_s[b - 1] - time_s[a] < min_surface_s and not fix_record[a:b].any():
             under[a:b] = True
     return under
+
+
+def _fix_runs(time_s, d, fix_record, surface_depth_m, min_dive_depth_m) -> list[tuple[int, int]]:
+    """(first, last) record of each surfacing that fixes show: runs of shallow fix records no more
+    than FIX_RUN_GAP_S apart, widened to the neighbouring records as shallow as the run's own level
+    (the deepest its fixes were logged at, plus surface_depth_m, at most min_dive_depth_m: the
+    sensor's surface offset varies within one surfacing). One step per run, not per record."""
+    f = np.flatnonzero(fix_record & (d < min_dive_depth_m))
+    if len(f) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(time_s[f]) > FIX_RUN_GAP_S) + 1
+    spans = []
+    for run in np.split(f, breaks):
+        level = min(float(d[run].max()) + surface_depth_m, min_dive_depth_m)
+        before = _nearest_deeper(d, int(run[0]), level, -1)
+        after = _nearest_deeper(d, int(run[-1]), level, +1)
+        spans.append((0 if before is None else before + 1, len(d) - 1 if after is None else after - 1))
+    return spans
+
+
+def _nearest_deeper(d, i: int, level: float, step: int) -> int | None:
+    """The nearest record before (step -1) or after (+1) record i deeper than level, searched in
+    growing windows: the descent or ascent is usually a few records away, the whole array is not."""
+    width = 256
+    while True:
+        lo, hi = (max(i - width, 0), i) if step < 0 else (i + 1, min(i + 1 + width, len(d)))
+        hit = np.flatnonzero(d[lo:hi] > level)
+        if len(hit):
+            return lo + int(hit[-1] if step < 0 else hit[0])
+        if (step < 0 and lo == 0) or (step > 0 and hi == len(d)):
+            return None
+        width *= 4
 
 
 def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_depth_m: float = 1.0,
