@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from gliderlog.executors.registry import EXECUTORS
 from gliderlog.status import INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE
 
 
@@ -36,7 +37,7 @@ def _process(args) -> int:
     try:
         ingest, failed = process(
             args.inputs, args.out, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir),
-            workers=args.workers, quiet=args.quiet,
+            workers=args.workers, executor=args.executor, scheduler=args.scheduler, quiet=args.quiet,
         )
     except PipelineError as exc:
         print(f"gliderlog process: {exc}", file=sys.stderr)
@@ -61,7 +62,8 @@ def _watch(args) -> int:
         return USAGE
     try:
         return watch(args.inbox, args.out, once=args.once, interval_s=args.interval, settle_s=args.settle,
-                     wait=args.wait, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir), quiet=args.quiet)
+                     wait=args.wait, pipeline=args.pipeline, cache_dirs=tuple(args.cache_dir), quiet=args.quiet,
+                     executor=args.executor, scheduler=args.scheduler)
     except PipelineError as exc:
         print(f"gliderlog watch: {exc}", file=sys.stderr)
         return USAGE
@@ -120,6 +122,15 @@ def _log_inputs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
+def _executor_options(p: argparse.ArgumentParser) -> None:
+    """Where the units of work run (gliderlog/executors/)."""
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local: this machine's processes (default); dask: a Dask cluster")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --executor dask: a running scheduler (tcp://host:8786; default $DASK_SCHEDULER_ADDRESS, "
+                        "else a LocalCluster with one worker per core)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gliderlog", description="Slocum glider logs to Parquet, tracks, currents and replay.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -131,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("process", help="ingest, then rebuild each deployment's track and currents")
     _log_inputs(p)
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
+    _executor_options(p)
     p.set_defaults(func=_process)
 
     p = sub.add_parser("watch", help="the scheduled job: bring new logs arriving in INBOX into the outputs")
@@ -144,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
                    help="folder of sensor-list caches (.cac/.ccc); may repeat")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    _executor_options(p)
     p.set_defaults(func=_watch)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")

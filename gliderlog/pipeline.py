@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 from gliderlog.atomic import write_json
+from gliderlog.executors import Executor, make_executor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
 from gliderlog.nav.inputs import flight_records
@@ -81,9 +82,12 @@ def process(
     pipeline: Path | None = None,
     cache_dirs: tuple[Path, ...] = (),
     workers: int | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
     quiet: bool = False,
 ) -> tuple[IngestResult, list[str]]:
-    """Ingest every log under `inputs`, then derive each deployment's navigation.
+    """Ingest every log under `inputs`, then derive each deployment's navigation and replay; units
+    (a file, a deployment) run on `executor` ("local" processes or "dask", at `scheduler`).
 
     Returns the ingest result and the deployments whose navigation or replay failed (named on stderr
     and in their report); the other deployments are still processed.
@@ -92,16 +96,33 @@ def process(
     params = nav_params(config)
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     catalog = build_catalog(inputs, gap_s=gap_s)
-    ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, workers=workers, quiet=quiet, catalog=catalog)
-    failed = [dep.name for dep in ingest.deployments if derive_deployment(dep.folder, dep.report, config, params)]
+    with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
+        ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog)
+        failed = derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
     return ingest, failed
+
+
+def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, params: NavParams, executor: Executor) -> list[str]:
+    """`derive_deployment` for each (folder, ingest report), one unit each on the executor; the
+    names of those that failed, each named on stderr."""
+    units = [(folder, report, config, params) for folder, report in deployments]
+    failed = []
+    for folder, reason in executor.map_unordered(derive_unit, units):
+        if reason:
+            print(f"gliderlog: {folder.name}: {reason} (traceback in its report.json)", file=sys.stderr)
+            failed.append(folder.name)
+    return sorted(failed)
+
+
+def derive_unit(folder: Path, report: dict, config: dict, params: NavParams) -> tuple[Path, str | None]:
+    return folder, derive_deployment(folder, report, config, params)
 
 
 def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None) -> str | None:
     """A deployment's ingest report (over all its files) -> navigation/, replay/ and the full report.json.
 
     Every output is written under a temporary name and renamed into place. Returns None, or the reason
-    navigation or replay failed (named on stderr and in the report; the report is still written).
+    navigation or replay failed (with its traceback in the report, which is still written).
     """
     params = params or nav_params(config)
     report = dict(report)
@@ -115,6 +136,5 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
         why, trace = internal_error(exc)
         reason = f"{stage} failed: {why}"
         report[stage] = {"error": reason, "traceback": trace}
-        print(f"gliderlog: {folder.name}: {reason}\n{trace}", file=sys.stderr)
     write_json(folder / "report.json", report)
     return reason

@@ -9,14 +9,13 @@ known; a run that is killed leaves every earlier output whole.
 from __future__ import annotations
 
 import hashlib
-import multiprocessing
 import os
 import shutil
 import sys
 import tempfile
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -27,6 +26,8 @@ from tqdm import tqdm
 
 from gliderlog import __version__
 from gliderlog.atomic import UnsafePath, inside, temp_file, write_json
+from gliderlog.executors import Executor
+from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
 from gliderlog.ingest.parquet import footer, write_raw
@@ -142,36 +143,24 @@ def pairs(dep: Deployment) -> dict[Path, list[str]]:
     return out
 
 
-def decode_all(tasks, workers: int, progress: tqdm):
-    """`ingest_one` over (ident, ctx, staging, pair) tasks, in a pool when there are workers and tasks to share."""
-    if workers <= 1 or len(tasks) <= 1:
-        for t in tasks:
-            yield ingest_one(*t)
-            progress.update()
-        return
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        # Largest files first keeps both workers busy to the end.
-        for r in pool.map(ingest_one, *zip(*tasks), chunksize=1):
-            yield r
-            progress.update()
-
-
 def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *, cache_dirs: tuple[Path, ...] = (),
-                workers: int | None = None, quiet: bool = False, desc: str = "ingest") -> tuple[dict[Path, FileResult], Path]:
-    """Decode each log (path -> (identity, pair)) into a new staging folder under `state`, in a
-    pool of worker processes, largest file first. Returns the results by path and the staging
-    folder, which the caller empties by placing the files and then removes. `ingest`, `process`
-    and `watch` all decode through here."""
+                executor: Executor | None = None, workers: int | None = None, quiet: bool = False,
+                desc: str = "ingest") -> tuple[dict[Path, FileResult], Path]:
+    """Decode each log (path -> (identity, pair)) into a new staging folder under `state`, one unit
+    per file on `executor` (default: this machine's processes, `workers` of them), largest file
+    first. Returns the results by path and the staging folder, which the caller empties by placing
+    the files and then removes. `ingest`, `process` and `watch` all decode through here."""
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
         ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch)
         tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
-        n_workers = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
-        with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress:
-            results = {r.ident.path: r for r in decode_all(tasks, n_workers, progress)}
+        with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress, \
+                (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
+            results = {}
+            for r in run.map_unordered(ingest_one, tasks):
+                results[r.ident.path] = r
+                progress.update()
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -194,6 +183,7 @@ def raw_parquet_of(
     *,
     cache_dirs: tuple[Path, ...] = (),
     workers: int | None = None,
+    executor: Executor | None = None,
     quiet: bool = False,
     catalog: Catalog | None = None,
 ) -> IngestResult:
@@ -208,7 +198,7 @@ def raw_parquet_of(
     for dep in catalog.deployments:
         paired = pairs(dep)
         logs.update({log.path: (log, paired[log.path]) for log in dep.logs})
-    results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, workers=workers, quiet=quiet)
+    results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet)
     try:
         deployments = [_place(dep, results, out) for dep in catalog.deployments]
     finally:

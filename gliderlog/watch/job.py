@@ -19,7 +19,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +34,9 @@ from gliderlog.ingest.parquet import write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment_name, file_sha256, reject_json,
                                   ingest_report, pairs, place_files)
-from gliderlog.pipeline import derive_deployment, nav_params
+from gliderlog.executors import Executor
+from gliderlog.executors.local import LocalExecutor
+from gliderlog.pipeline import derive_unit, nav_params
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -146,10 +150,12 @@ def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
 
 def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[Path, ...] = (),
                      settle_s: float = 30.0, quiet: bool = False, workers: int | None = None,
-                     now: float | None = None) -> PassResult:
+                     executor: Executor | None = None, now: float | None = None) -> PassResult:
     """One pass: bring every new or changed settled log under `inbox` into `out`, as `process` would.
 
     The caller holds the lock (`lock.pass_lock`). Never raises for bad input: rejects are in the result.
+    Units (a file to decode, a deployment to derive) run on `executor`, default this machine's
+    processes (`workers` of them); only this process writes the ledger.
     """
     # The ledger keys files by absolute path: a cron line and a unit file that spell the inbox
     # differently must see the same files.
@@ -159,14 +165,15 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
     clean_stale(out)
     ledger = Ledger(state / "ledger.sqlite")
     try:
-        return _pass(inbox, out, ledger, config, tuple(Path(c) for c in cache_dirs), settle_s, quiet, workers,
-                     time.time() if now is None else now)
+        with nullcontext(executor) if executor else LocalExecutor(workers) as run:
+            return _pass(inbox, out, ledger, config, tuple(Path(c) for c in cache_dirs), settle_s, quiet, run,
+                         time.time() if now is None else now)
     finally:
         ledger.close()
         clean_stale(out)  # the pass's empty staging folder; what a kill leaves is removed at the next start
 
 
-def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now) -> PassResult:
+def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now) -> PassResult:
     result = PassResult()
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     touched = apply_moves(ledger, out)  # a killed pass's moves; their deployments are already dirty
@@ -214,7 +221,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
         deps = group_deployments(list(known().values()), gap_s)
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
         decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
-                                 cache_dirs=cache_dirs, workers=workers, quiet=quiet, desc="watch")
+                                 cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch")
         staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
         for key, r in list(staged_results.items()):
             st = stats[key]
@@ -272,20 +279,24 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, workers, now)
 
     # Re-derive every dirty deployment; clean only once all its outputs are in place.
     params = nav_params(config)
-    for name in sorted(dirty):
-        folder = inside(out, name)
-        if name not in named:
-            shutil.rmtree(folder, ignore_errors=True)  # all its files now belong to another deployment
-            result.removed.append(name)
-        else:
-            files, rejects = lists[name]
-            if derive_deployment(folder, ingest_report(name, named[name], files, rejects), config, params):
-                result.failed.append(name)
-            for mcap in (folder / "replay").glob("*.mcap"):
-                if mcap.name != f"{name}.mcap":
-                    mcap.unlink()
-            result.derived.append(name)
+    for name in sorted(d for d in dirty if d not in named):
+        shutil.rmtree(inside(out, name), ignore_errors=True)  # all its files now belong to another deployment
+        result.removed.append(name)
         ledger.clear_dirty(name)
+    units = [(inside(out, name), ingest_report(name, named[name], *lists[name]), config, params)
+             for name in sorted(d for d in dirty if d in named)]
+    for folder, reason in executor.map_unordered(derive_unit, units):
+        name = folder.name
+        if reason:
+            print(f"gliderlog: {name}: {reason} (traceback in its report.json)", file=sys.stderr)
+            result.failed.append(name)
+        for mcap in (folder / "replay").glob("*.mcap"):
+            if mcap.name != f"{name}.mcap":
+                mcap.unlink()
+        result.derived.append(name)
+        ledger.clear_dirty(name)
+    result.derived.sort()
+    result.failed.sort()
     _write_unassigned(out, ledger.files(), order)
     return result
 

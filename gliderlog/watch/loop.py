@@ -8,6 +8,7 @@ import threading
 from pathlib import Path
 
 from gliderlog.ingest.run import STATE_DIR
+from gliderlog.executors import make_executor
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
 from gliderlog.watch.job import PassResult, inbox_to_outputs
@@ -15,10 +16,11 @@ from gliderlog.watch.lock import pass_lock
 
 
 def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: float = 30.0, wait: bool = False,
-             quiet: bool = False) -> PassResult:
+             quiet: bool = False, executor=None) -> PassResult:
     """Take the lock (waiting for it with `wait`, else `LockBusy`), run one pass, say what it did."""
     with pass_lock(out / STATE_DIR / "lock", wait=wait):
-        result = inbox_to_outputs(inbox, out, config=config, cache_dirs=cache_dirs, settle_s=settle_s, quiet=quiet)
+        result = inbox_to_outputs(inbox, out, config=config, cache_dirs=cache_dirs, settle_s=settle_s, quiet=quiet,
+                                  executor=executor)
     for path, reason in result.rejected.items():
         print(f"gliderlog: rejected {path}: {reason}", file=sys.stderr)
     if not quiet:
@@ -56,17 +58,25 @@ def pass_status(result) -> int:
 
 
 def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.0, settle_s: float = 30.0,
-          wait: bool = False, pipeline: Path | None = None, cache_dirs=(), quiet: bool = False) -> int:
+          wait: bool = False, pipeline: Path | None = None, cache_dirs=(), quiet: bool = False,
+          executor: str = "local", scheduler: str | None = None) -> int:
     """Exit status of the (last) pass: 0 nothing rejected, 1 a file rejected, 5 an internal error
     (a bug of ours: a file or a deployment's navigation or replay failed for no reason we can name;
     the traceback is in the report).
 
-    Raises `PipelineError` for a bad pipeline file and `LockBusy` when another pass holds the lock.
+    Units run on `executor` ("local" or "dask" at `scheduler`), kept from pass to pass in loop mode;
+    only this process writes the ledger. Raises `PipelineError` for a bad pipeline file and
+    `LockBusy` when another pass holds the lock.
     """
     config = load_pipeline(pipeline)
-    kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet)
-    if once:
-        return pass_status(one_pass(inbox, out, wait=wait, **kw))
+    with make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
+        kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet, executor=run)
+        if once:
+            return pass_status(one_pass(inbox, out, wait=wait, **kw))
+        return _loop(inbox, out, interval_s, settle_s, wait, kw)
+
+
+def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool, kw: dict) -> int:
     wake = threading.Event()
     observer = _wake_on_events(inbox, wake)
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # systemd stop: exit like Ctrl-C

@@ -1,0 +1,58 @@
+"""Units on a Dask distributed cluster: the one at `--scheduler` (or $DASK_SCHEDULER_ADDRESS), else
+a LocalCluster with one single-threaded worker process per core.
+
+Dask re-runs a unit whose worker died; a unit's outputs are written under temporary names and
+renamed into place, so a unit run twice writes the same files. Every worker must see the inputs
+and the output folder at the same paths (a shared file system).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+
+class DaskExecutor:
+    name = "dask"
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, quiet: bool = False):
+        from distributed import Client, LocalCluster
+
+        address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+        self._cluster = None
+        if address:
+            self._client = Client(address)
+        else:
+            self._cluster = LocalCluster(n_workers=max(1, workers or os.cpu_count() or 1), threads_per_worker=1,
+                                         processes=True, dashboard_address=":0")
+            self._client = Client(self._cluster)
+        self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        if not quiet:
+            where = address or "a LocalCluster on this machine"
+            print(f"gliderlog: dask: {self.workers} worker(s) at {where}; dashboard {self._client.dashboard_link}",
+                  file=sys.stderr)
+
+    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple]) -> Iterator[Any]:
+        from distributed import as_completed
+
+        tasks = list(tasks)
+        if not tasks:
+            return
+        # pure=False: the same arguments twice (a re-run) must run again, not be answered from memory
+        futures = self._client.map(lambda args: fn(*args), tasks, pure=False)
+        for future in as_completed(futures):
+            yield future.result()
+            future.release()
+
+    def close(self) -> None:
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,96 @@
+"""`--executor dask`: the same outputs as the local executor on a real distributed.LocalCluster
+(processes, 2 workers), through worker deaths, with rejects reported as locally (issue 13)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from distributed import LocalCluster
+
+from gliderlog.cli import main
+from tests.outputs_check import assert_same_outputs
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("mission")
+    assert main(["simulate", "--out", str(out), "--days", "1", "--format", "dbd", "--compress", "--quiet"]) == 0
+    return out
+
+
+def test_dask_writes_what_local_writes_for_every_real_deployment_and_a_simulated_mission(real_logs, mission, cluster, tmp_path):
+    inputs = [str(real_logs), str(mission)]
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    status = main(["process", *inputs, "--out", str(local), "--quiet"])
+    assert status == 1  # two real files are damaged beyond reading: rejected, the rest processed
+    assert main(["process", *inputs, "--out", str(dask), "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                 "--quiet"]) == status
+    names = {d.name for d in dask.iterdir() if d.is_dir() and not d.name.startswith(".")}
+    assert len(names) == 11 and any(n.startswith("sim_unit_01-") for n in names)  # ten real deployments + one
+    assert_same_outputs(dask, local)
+
+
+def test_without_a_scheduler_dask_starts_a_local_cluster_and_reads_the_environment(mission, tmp_path, monkeypatch, cluster, capsys):
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    assert main(["process", str(mission), "--out", str(local), "--quiet"]) == 0
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", cluster.scheduler_address)
+    assert main(["process", str(mission), "--out", str(dask), "--executor", "dask", "--workers", "2"]) == 0
+    assert cluster.scheduler_address in capsys.readouterr().err  # where the work went, and the dashboard
+    assert_same_outputs(dask, local)
+
+
+def test_a_worker_killed_mid_run_leaves_the_same_outputs(mission, tmp_path):
+    """SIGKILL one worker process while units run: Dask re-runs what it held, outputs are whole."""
+    local = tmp_path / "local"
+    assert main(["process", str(mission), "--out", str(local), "--quiet"]) == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        out = tmp_path / "dask"
+        run = subprocess.Popen([sys.executable, "-m", "gliderlog", "process", str(mission), "--out", str(out),
+                                "--executor", "dask", "--scheduler", c.scheduler_address, "--quiet"],
+                               stderr=subprocess.PIPE, text=True)
+        killed = []
+
+        def kill_one_when_busy():
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and run.poll() is None:
+                busy = [w for w, tasks in c.scheduler.workers.items() if c.scheduler.workers[w].processing]
+                if busy:
+                    pid = c.scheduler.workers[busy[0]].pid
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                    return
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_one_when_busy)
+        killer.start()
+        _, err = run.communicate(timeout=600)
+        killer.join()
+        assert killed, "no worker was busy to be killed"
+        assert run.returncode == 0, err
+    assert_same_outputs(out, local)
+
+
+def test_bad_input_is_a_reject_with_dask_exactly_as_locally(real_logs, cluster, tmp_path):
+    damaged = [real_logs / "smerckel__dbdreader" / "02450137.tcd", real_logs / "mousebrains__dbd2netcdf-python" / "01330005.tcd"]
+    good = real_logs / "SECOORA__GUTILS"
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    args = [str(good), *map(str, damaged)]
+    assert main(["process", *args, "--out", str(local), "--quiet"]) == 1
+    assert main(["process", *args, "--out", str(dask), "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                 "--quiet"]) == 1
+    assert_same_outputs(dask, local)
