@@ -19,47 +19,29 @@ import argparse
 import numpy as np
 import pandas as pd
 
-from gliderlog.nav.geodesy import enu_m_to_geodetic, geodetic_to_enu_m, nmea_to_deg
+from gliderlog.evaluate.truth import Truth, current_error, horizontal_error_m, truth_errors, truth_positions
 from gliderlog.nav.arrays import ffill
+from gliderlog.nav.geodesy import enu_m_to_geodetic, nmea_to_deg
 from gliderlog.nav.navigate import NavParams, navigate
 from gliderlog.nav.records import concat_segments
 from gliderlog.simulate.mission import simulate_mission
 
 
-def horizontal_error_m(lat, lon, lat_true, lon_true) -> np.ndarray:
-    e, n = geodetic_to_enu_m(lat, lon, lat_true, lon_true)
-    return np.hypot(e, n)
-
-
-def current_error(currents: pd.DataFrame, truth: pd.DataFrame, u_col: str, v_col: str) -> np.ndarray:
-    """Vector error (m/s) per estimated dive, matched to the truth dive containing its mid-time."""
-    t_mid = currents["time_uv"].to_numpy()
-    idx = np.searchsorted(truth["t_start"].to_numpy(), t_mid, side="right") - 1
-    ok = (idx >= 0) & (t_mid <= truth["t_end"].to_numpy()[np.clip(idx, 0, None)])
-    u = currents[u_col].to_numpy(float)[ok] if u_col else np.zeros(ok.sum())
-    v = currents[v_col].to_numpy(float)[ok] if v_col else np.zeros(ok.sum())
-    du = u - truth["u_mps"].to_numpy()[idx[ok]]
-    dv = v - truth["v_mps"].to_numpy()[idx[ok]]
-    err = np.hypot(du, dv)
-    return err[np.isfinite(err)]
-
-
 def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
     mission = simulate_mission(days, seed)
     records = concat_segments([(s.name, s.flight.columns["m_present_time"], s.flight.columns) for s in mission.segments])
-    truth = mission.truth
-    t_true = truth["time"].astype("int64").to_numpy() / 1e9
-    pick = np.searchsorted(t_true, records.time_s)
-    lat_t, lon_t = truth["lat"].to_numpy()[pick], truth["lon"].to_numpy()[pick]
+    truth = Truth(mission.truth, mission.truth_currents)
+    lat_t, lon_t = truth_positions(mission.truth, records.time_s)
     out = {}
     for method in ("linear", "surface"):
         res = navigate(records, NavParams(method=method))
         traj = res.trajectory
         under = (traj["phase"] == "underwater").to_numpy()
         per_dive = pd.DataFrame(res.report["per_dive"])
+        err = truth_errors(res, records.time_s, truth)  # the figures `gliderlog evaluate` gives a simulated mission
         out[method] = {
-            "pos": horizontal_error_m(traj["lat"].to_numpy(), traj["lon"].to_numpy(), lat_t, lon_t)[under],
-            "cur": current_error(res.currents, mission.truth_currents, "u_mps", "v_mps"),
+            "pos": err["pos_m"],
+            "cur": err["current_mps"],
             "pred": per_dive["prediction_error_m"].to_numpy(float),
         }
         if method == "surface":  # raw DR and the glider's own figures do not depend on the method
