@@ -110,6 +110,29 @@ def _view(args) -> int:
     return 0
 
 
+def _evaluate(args) -> int:
+    from gliderlog.evaluate import EvaluateError, evaluate
+    from gliderlog.evaluate.table import render
+    from gliderlog.pipeline import PipelineError, load_pipeline, nav_params
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
+    try:
+        result = evaluate(args.inputs, args.out, every=args.every, methods=methods, min_surfacings=args.min_surfacings,
+                          base=nav_params(load_pipeline(args.pipeline)), cache_dirs=tuple(args.cache_dir),
+                          workers=args.workers, quiet=args.quiet)
+    except (EvaluateError, PipelineError) as exc:
+        print(f"gliderlog evaluate: {exc}", file=sys.stderr)
+        return USAGE
+    print(render(result.report))
+    if not args.quiet:
+        print(f"{result.path}: every figure, the rotations and the methods' parameters")
+    if result.ingest is not None and (result.ingest.internal_errors or result.failed):
+        return _status(result.ingest, result.failed)
+    if result.failed:
+        return INTERNAL_ERROR
+    return OK if result.ingest is None or result.ingest.ok else REJECTED
+
+
 def _log_inputs(p: argparse.ArgumentParser) -> None:
     """The arguments every command that reads Slocum logs takes."""
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
@@ -159,6 +182,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pad flight logs with N rarely updated sensors, to the width of a real full-resolution .dbd (~1700)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
+
+    p = sub.add_parser(
+        "evaluate", help="score navigation methods at GPS fixes withheld from them (leave-surfacing-out)",
+        description="Withhold every K-th surfacing's GPS fixes (each of the K rotations), navigate the denied "
+        "records with each method and score the track at the withheld fixes (RMS, median, p95, share within 1 "
+        "and 2 pos_err_m where a method gives it; the first valid fix of a surfacing is not scored). A mission "
+        "written by `gliderlog simulate` is also scored against its truth. Prints a table; writes evaluation.json "
+        "in --out (else the current folder).")
+    p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT",
+                   help="log files or folders (ingested first, into --out or a scratch folder), or deployment "
+                        "folders already ingested or processed (OUT/<deployment> with raw/), or such an OUT")
+    p.add_argument("--every", type=int, default=4, metavar="K", help="withhold every K-th surfacing (K rotations; default 4)")
+    p.add_argument("--methods", default=None, metavar="M1,M2",
+                   help="comma-separated navigation methods (default: every known method)")
+    p.add_argument("--min-surfacings", type=int, default=10, metavar="N",
+                   help="skip deployments with fewer surfacings that have a valid fix (default 10)")
+    p.add_argument("--out", type=Path, default=None, help="folder for the ingested logs and evaluation.json (kept)")
+    p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML whose [navigation] parameters every method shares")
+    p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
+                   help="folder of sensor-list caches (.cac/.ccc); may repeat")
+    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (the table is still printed)")
+    p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("view", help="open a deployment's replay MCAP in the Rerun viewer, laid out")
     p.add_argument("path", type=Path, metavar="PATH", help="a deployment folder (OUT/<deployment>) or its replay .mcap")
