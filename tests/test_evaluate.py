@@ -1,0 +1,227 @@
+"""`gliderlog evaluate`: leave-surfacing-out scoring of the navigation methods, and truth on a
+simulated mission.
+
+One small simulated mission (2 days, ~14 surfacings, with the simulator's stale first fixes,
+outliers and bad-status fixes) is written and evaluated once per module; the real usf-sam
+deployment (../shared/dev_deployments, or GLIDERLOG_DEV_DEPLOYMENTS) when it is there.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.evaluate.truth import horizontal_error_m, read_truth, truth_positions
+from gliderlog.evaluate.withhold import deny, errors_at, metrics, plan, sigma_at
+from gliderlog.nav.inputs import flight_records
+from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.simulate.files import simulate_to_folder
+
+REPO = Path(__file__).resolve().parents[1]
+DEV_DEPLOYMENTS = Path(os.environ.get("GLIDERLOG_DEV_DEPLOYMENTS", REPO.parent / "shared" / "dev_deployments"))
+DAYS, SEED, EVERY = 2.0, 5, 3
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    """(simulated mission folder, evaluate's --out, exit status, evaluation.json)."""
+    folder = tmp_path_factory.mktemp("sim")
+    simulate_to_folder(folder, days=DAYS, seed=SEED)
+    out = tmp_path_factory.mktemp("sim_eval")
+    status = main(["evaluate", str(folder), "--every", str(EVERY), "--methods", "linear,surface",
+                   "--min-surfacings", "4", "--out", str(out), "--quiet"])
+    return folder, out, status, json.loads((out / "evaluation.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def full_run(sim):
+    """The simulated deployment's records, full linear run and its withholding plan."""
+    _, out, _, report = sim
+    [dep] = report["deployments"]
+    records, _ = flight_records(Path(dep["folder"]) / "raw")
+    result = navigate(records, NavParams(method="linear"))
+    return records, result, plan(records, result.fixes, result.phases, EVERY)
+
+
+def test_evaluation_json_has_every_figure(sim):
+    _, out, status, report = sim
+    assert status == 0
+    assert report["every"] == EVERY and report["rotations"] == [0, 1, 2]
+    assert report["methods"] == ["linear", "surface"]
+    assert report["parameters"]["surface"]["method"] == "surface"
+    assert report["parameters"]["linear"]["fit_window_s"] == NavParams().fit_window_s
+    [dep] = report["deployments"]
+    assert dep["truth"] is not None and dep["eligible_surfacings"] >= 10
+    assert len(dep["rotations"]) == EVERY
+    for m in ("linear", "surface"):
+        w = dep["methods"][m]["withheld"]
+        assert w["n"] == dep["scored_fixes"] > 20 and w["unpositioned"] == 0
+        assert 0 < w["median_m"] <= w["p95_m"] and w["median_m"] < w["rms_m"]
+        assert w["within_1sigma"] is None  # neither method gives pos_err_m
+        assert sum(r["methods"][m]["n"] for r in dep["rotations"]) == w["n"]
+        t = dep["methods"][m]["truth"]
+        assert t["records"] > 10000 and t["dives"] >= 10
+        assert 0 < t["track_rms_m"] < t["track_p95_m"] and 0 < t["current_rms_cmps"] < 10
+        # one deployment: the total is its figures
+        assert report["total"]["methods"][m]["withheld"] == w
+        assert report["total"]["methods"][m]["truth"] == t
+
+
+def test_rotations_cover_every_eligible_surfacing_exactly_once(sim, full_run):
+    _, _, _, report = sim
+    _, result, _ = full_run
+    [dep] = report["deployments"]
+    withheld = [s for r in dep["rotations"] for s in r["surfacings"]]
+    fixes = result.fixes
+    with_valid = sorted(set(fixes.surfacing[fixes.valid & (fixes.surfacing >= 0)].tolist()))
+    assert sorted(withheld) == with_valid and len(withheld) == len(set(withheld))
+    assert dep["eligible_surfacings"] == len(with_valid)
+    # rotation r holds every K-th one, from the r-th
+    for r in dep["rotations"]:
+        assert r["surfacings"] == with_valid[r["rotation"]:: EVERY]
+
+
+def test_withheld_fixes_are_absent_from_the_denied_run(full_run):
+    records, result, p = full_run
+    for r in range(EVERY):
+        rows = p.withheld(r)
+        denied = navigate(deny(records, p.record[rows]), NavParams(method="linear"))
+        full_times = result.fixes.time.to_numpy()
+        assert not np.isin(full_times[rows], denied.fixes.time.to_numpy()).any()
+        assert len(denied.fixes) == len(result.fixes) - len(rows)
+        # the fixes kept are the same fixes
+        kept = np.setdiff1d(np.arange(len(result.fixes)), rows)
+        assert (denied.fixes.time.to_numpy() == full_times[kept]).all()
+
+
+def test_scoring_the_full_run_at_the_same_fixes_gives_smaller_errors(sim):
+    """A method that was given the fixes stays closer to them than one that was denied them."""
+    _, _, _, report = sim
+    [dep] = report["deployments"]
+    for m in ("linear", "surface"):
+        denied, full = dep["methods"][m]["withheld"], dep["methods"][m]["full_run"]
+        assert full["n"] == denied["n"]
+        assert full["rms_m"] < 0.5 * denied["rms_m"] and full["median_m"] < 0.5 * denied["median_m"]
+
+
+def test_the_first_valid_fix_of_a_surfacing_is_not_scored(sim, full_run):
+    records, _, p = full_run
+    usable = p.valid & (p.surfacing >= 0)
+    first = []
+    for s in p.eligible:
+        rows = np.flatnonzero(usable & (p.surfacing == s))
+        assert not p.scored[rows[0]]
+        assert p.scored[rows[1:]].all()
+        first.append(rows[0])
+    assert not p.scored[~usable].any()  # rejected fixes are no truth
+    assert p.scored.sum() == usable.sum() - len(p.eligible)
+    # why: a stale first fix (100-500 m off, status 0) that QC lets through would be scored as
+    # truth; on this mission one first valid fix is 169 m off, while every scored fix is within metres
+    truth = read_truth(sim[0])
+    lat_t, lon_t = truth_positions(truth.positions, records.time_s[p.record])
+    err = horizontal_error_m(p.lat, p.lon, lat_t, lon_t)
+    assert err[first].max() > 100 > 3 * err[p.scored].max()
+
+
+def test_truth_figures_are_those_of_benchmarks_accuracy(sim):
+    """The simulated mission from its files, through ingest, scores as benchmarks/accuracy.py scores
+    the same mission in memory."""
+    spec = importlib.util.spec_from_file_location("bench_accuracy", REPO / "benchmarks" / "accuracy.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    figs = bench.one_seed(DAYS, SEED)
+    _, _, _, report = sim
+    [dep] = report["deployments"]
+    for m in ("linear", "surface"):
+        pos, cur = figs[m]["pos"], figs[m]["cur"]
+        t = dep["methods"][m]["truth"]
+        assert t["records"] == np.isfinite(pos).sum() and t["dives"] == len(cur)
+        assert t["track_rms_m"] == pytest.approx(np.sqrt(np.nanmean(pos ** 2)), rel=1e-6)
+        assert t["track_p95_m"] == pytest.approx(np.nanpercentile(pos, 95), rel=1e-6)
+        assert t["current_rms_cmps"] == pytest.approx(100 * np.sqrt(np.mean(cur ** 2)), rel=1e-6)
+
+
+def test_an_ingested_deployment_folder_evaluates_as_its_logs(sim, tmp_path, monkeypatch):
+    """INPUT may be the deployment folder evaluate (or ingest/process) wrote: the same figures, truth
+    found through its report.json; without --out, evaluation.json goes to the current folder."""
+    _, out, _, report = sim
+    [dep] = report["deployments"]
+    monkeypatch.chdir(tmp_path)
+    assert main(["evaluate", dep["folder"], "--every", str(EVERY), "--methods", "linear,surface",
+                 "--min-surfacings", "4", "--quiet"]) == 0
+    again = json.loads((tmp_path / "evaluation.json").read_text())
+    assert again["deployments"][0]["methods"] == dep["methods"]
+
+
+def test_too_few_surfacings_is_skipped_not_scored(sim, tmp_path):
+    _, out, _, report = sim
+    [dep] = report["deployments"]
+    assert main(["evaluate", dep["folder"], "--every", "4", "--methods", "linear", "--min-surfacings", "1000",
+                 "--out", str(tmp_path), "--quiet"]) == 0
+    again = json.loads((tmp_path / "evaluation.json").read_text())
+    assert "surfacings with a valid fix, fewer than 1000" in again["deployments"][0]["skipped"]
+    assert again["total"]["deployments"] == []
+
+
+def test_unknown_method_is_a_usage_error_naming_the_known_ones(sim, tmp_path, capsys):
+    folder = sim[0]
+    assert main(["evaluate", str(folder), "--methods", "linear,kalman", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "kalman" in err and "linear" in err and "surface" in err
+    assert not (tmp_path / "evaluation.json").exists()
+    assert main(["evaluate", str(folder), "--every", "1", "--out", str(tmp_path)]) == 2
+    assert main(["evaluate", str(tmp_path / "nowhere"), "--out", str(tmp_path)]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_within_sigma_shares_from_a_pos_err_m_column(full_run):
+    """A method that writes `pos_err_m` in its trajectory gets the within-1/2-sigma shares: here a
+    trajectory given a column of exactly half, then twice, the errors it makes."""
+    records, result, p = full_run
+    sc = np.flatnonzero(p.scored)
+    traj = result.trajectory.copy()
+    offset = traj.copy()
+    offset["lat"] = offset["lat"] + 0.001  # ~111 m north everywhere
+    err = errors_at(offset, p.nav_record[sc], p.lat[sc], p.lon[sc])
+    assert sigma_at(offset, p.nav_record[sc]) is None
+    traj_sigma = offset.assign(pos_err_m=np.nan)
+    half = np.full(len(traj_sigma), np.nan)
+    half[p.nav_record[sc]] = err * 0.6
+    traj_sigma["pos_err_m"] = half
+    got = metrics(err, sigma_at(traj_sigma, p.nav_record[sc]))
+    assert got["n_sigma"] == len(sc) and got["within_1sigma"] == 0.0 and got["within_2sigma"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def usf_sam():
+    folder = DEV_DEPLOYMENTS / "usf-sam-20190909"
+    if not (folder / "PROVENANCE.md").is_file():
+        pytest.skip(f"real usf-sam deployment not found at {folder}")
+    return folder
+
+
+def test_real_usf_sam(usf_sam, tmp_path):
+    """usf-sam, 9-11 Sep 2019 (decimated .sbd/.tbd, 1-2 fixes per surfacing): 34 surfacings, all
+    with a valid fix, 22 fixes scorable (measured when this test was written); every rotation's
+    denied run has fewer fixes, and a method erred by a few hundred metres at withheld fixes
+    (linear 293 m RMS)."""
+    status = main(["evaluate", str(usf_sam), "--every", "4", "--methods", "linear,surface", "--out", str(tmp_path),
+                   "--quiet"])
+    assert status == 0
+    report = json.loads((tmp_path / "evaluation.json").read_text())
+    [dep] = report["deployments"]
+    assert dep["eligible_surfacings"] == 34 and dep["scored_fixes"] == 22
+    for rot in dep["rotations"]:
+        for m in ("linear", "surface"):
+            assert rot["methods"][m]["fixes_in_run"] == dep["fixes"] - rot["withheld_fixes"]
+    for m in ("linear", "surface"):
+        w = dep["methods"][m]["withheld"]
+        assert w["n"] == 22 and 50 < w["rms_m"] < 2000
+        assert dep["methods"][m]["full_run"]["rms_m"] < w["rms_m"]
+        assert "truth" not in dep["methods"][m]
