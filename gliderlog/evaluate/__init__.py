@@ -156,7 +156,8 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
     # every method is denied and scored at the same fixes
     ref = full[methods[0]]
     p = plan(records, ref.fixes, ref.phases, every)
-    entry.update(surfacings=len(ref.phases.surfacings), eligible_surfacings=len(p.eligible),
+    surfacings = len(ref.phases.surfacings) if ref.phases is not None else len(set(p.surfacing[p.surfacing >= 0]))
+    entry.update(surfacings=surfacings, eligible_surfacings=len(p.eligible),
                  fixes=len(p.record), valid_fixes=int(p.valid.sum()), scored_fixes=int(p.scored.sum()))
     if len(p.eligible) < min_surfacings:
         progress.update(runs - len(methods))

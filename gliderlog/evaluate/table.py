@@ -50,7 +50,7 @@ def render(report: dict) -> str:
     def line(cells):
         return "| " + " | ".join(c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right)) + " |"
 
-    out = [f"every {report['every']}th surfacing withheld ({report['every']} rotations); "
+    out = [f"one surfacing in {report['every']} withheld ({report['every']} rotations); "
            "error at the withheld fixes (first valid fix of a surfacing not scored)",
            line(cols), "|" + "|".join(("-" * (w + 1) + ":") if r else ("-" * (w + 2)) for w, r in zip(widths, right)) + "|"]
     out += [line(r) for r in rows]

@@ -61,8 +61,9 @@ class Plan:
         return self.eligible[r:: self.every].tolist()
 
 
-def plan(records: FlightRecords, fixes: pd.DataFrame, phases: Phases, every: int) -> Plan:
-    """The K = `every` rotations over a full run's fixes and phases (see module doc)."""
+def plan(records: FlightRecords, fixes: pd.DataFrame, phases: Phases | None, every: int) -> Plan:
+    """The K = `every` rotations over a full run's fixes and phases (see module doc); a method that
+    returns no phases has its fixes scored where they were logged."""
     if every < 2:
         raise ValueError(f"every must be at least 2 (1 would withhold every fix), not {every}")
     # the fixes table has one row per record where m_gps_lat or m_gps_lon was logged, in order
@@ -82,7 +83,8 @@ def plan(records: FlightRecords, fixes: pd.DataFrame, phases: Phases, every: int
     rotation = np.where(rank >= 0, rank % every, -1)
     scored = usable.copy()
     scored[np.flatnonzero(usable)[first]] = False
-    return Plan(every, record, fix_nav_record(phases, record, surfacing), fixes["lat"].to_numpy(float),
+    nav_record = record if phases is None else fix_nav_record(phases, record, surfacing)
+    return Plan(every, record, nav_record, fixes["lat"].to_numpy(float),
                 fixes["lon"].to_numpy(float), surfacing, valid, rotation, scored, eligible)
 
 
