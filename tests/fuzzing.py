@@ -22,6 +22,7 @@ the manifest. `check_run` says which of the suite's invariants a `process` or `w
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import json
 import os
@@ -626,6 +627,28 @@ def collect_sources(roots: list[Path]) -> list[Source]:
     return sources
 
 
+SIM_VARIANTS = {  # simulator output the suite mutates: small (0.25 days, 2 segments), every format
+    "plain": ["--format", "dbd,dba,csv"],
+    "lz4": ["--format", "dbd", "--compress", "--byte-order", "big"],
+    "inline": ["--format", "dbd", "--inline-sensor-list"],
+}
+
+
+def simulate(base: Path, days: float = 0.25) -> list[Path]:
+    """The SIM_VARIANTS written under `base` (once: kept when already there); their folders."""
+    from gliderlog.cli import main
+
+    roots = []
+    for i, (name, extra) in enumerate(SIM_VARIANTS.items()):
+        root = base / name
+        if not (root / "truth.parquet").is_file():
+            shutil.rmtree(root, ignore_errors=True)
+            status = main(["simulate", "--out", str(root), "--days", str(days), "--seed", str(40 + i), *extra, "--quiet"])
+            assert status == 0, f"simulate {name}: exit {status}"
+        roots.append(root)
+    return roots
+
+
 def _b36(n: int, width: int) -> bytes:
     digits = b"0123456789abcdefghijklmnopqrstuvwxyz"
     out = bytearray()
@@ -832,11 +855,29 @@ class Outcome:
     detail: str = ""  # the reason, or the flags
 
 
+@dataclass(frozen=True)
+class Problem:
+    """One broken invariant: which run, which invariant (a fixed category, for counting), what, and whose."""
+
+    run: str  # process, watch
+    category: str
+    detail: str
+    mutant: int | None = None  # index in the batch, when one mutant is concerned
+
+    def __str__(self) -> str:
+        return f"{self.run}: {self.category}: {self.detail}"
+
+
+CATEGORIES = ("killed at the time limit", "exit status", "traceback", "stage failure", "report", "not accounted for",
+              "accounted for more than once", "insane time", "deployment name", "inputs changed",
+              "written outside --out")
+
+
 def _year(iso: str | None) -> int | None:
     return None if not iso else int(iso[:4])
 
 
-def accounting(out: Path) -> tuple[dict[str, list[Outcome]], list[str]]:
+def accounting(out: Path, run: str = "") -> tuple[dict[str, list[Outcome]], list[Problem]]:
     """realpath of every source named in OUT's reports -> its outcomes; and problems with the reports themselves."""
     seen: dict[str, list[Outcome]] = {}
     problems = []
@@ -847,92 +888,108 @@ def accounting(out: Path) -> tuple[dict[str, list[Outcome]], list[str]]:
     for dep in sorted(p for p in out.iterdir() if p.is_dir() and not p.name.startswith(".")):
         rp = dep / "report.json"
         if not rp.is_file():
-            problems.append(f"deployment folder without report.json: {dep.name}")
+            problems.append(Problem(run, "report", f"deployment folder without report.json: {dep.name}"))
             continue
         try:
             report = json.loads(rp.read_text())
         except ValueError as exc:
-            problems.append(f"{dep.name}/report.json unreadable: {exc}")
+            problems.append(Problem(run, "report", f"{dep.name}/report.json unreadable: {exc}"))
             continue
         for f in report.get("files", []):
             state = "flagged" if f.get("flags") else "ingested"
-            seen.setdefault(os.path.realpath(f["source"]), []).append(Outcome(state, dep.name, "; ".join(f.get("flags", []))))
+            outcome = Outcome(state, dep.name, "; ".join(f.get("flags", [])))
+            seen.setdefault(os.path.realpath(f["source"]), []).append(outcome)
         for r in report.get("rejects", []):
             if not r.get("reason"):
-                problems.append(f"{dep.name}: reject without a reason: {r}")
+                problems.append(Problem(run, "report", f"{dep.name}: reject without a reason: {r}"))
             seen.setdefault(os.path.realpath(r["source"]), []).append(Outcome("rejected", dep.name, r.get("reason", "")))
         for stage in ("navigation", "replay"):
             if isinstance(report.get(stage), dict) and "error" in report[stage]:
-                problems.append(f"stage failure in {dep.name}: {report[stage]['error']}")
-        problems += sane_times(dep.name, report)
+                problems.append(Problem(run, "stage failure", f"{dep.name}: {report[stage]['error']}"))
+        problems += sane_times(dep.name, report, run)
     return seen, problems
 
 
 DEPLOYMENT_NAME = re.compile(r"^.+-(?:(?P<year>\d{4})\d{4}T\d{4}|undated)$")
 
 
-def sane_times(name: str, report: dict) -> list[str]:
-    """A deployment is named by its first record: one from 1970 or 1923 (a damaged clock) must not name it."""
+def sane_times(name: str, report: dict, run: str = "") -> list[Problem]:
+    """A deployment is named by its first record: one from 1970 or 1923 (a damaged clock) must not name it,
+    nor stand as its first or last record."""
     hi = datetime.now(timezone.utc).year + 1
     problems = []
     m = DEPLOYMENT_NAME.match(name)
     if not m:
-        problems.append(f"deployment folder name not <glider>-<YYYYMMDDTHHMM>: {name!r}")
+        problems.append(Problem(run, "deployment name", f"not <glider>-<YYYYMMDDTHHMM>: {name!r}"))
     elif m["year"] and not 1990 <= int(m["year"]) <= hi:
-        problems.append(f"insane deployment time: {name}")
+        problems.append(Problem(run, "insane time", f"deployment named {name}"))
     for key in ("first_record_utc", "last_record_utc"):
         y = _year(report.get(key))
         if y is not None and not 1990 <= y <= hi:
-            problems.append(f"insane {key} in {name}: {report.get(key)}")
+            problems.append(Problem(run, "insane time", f"{key} of {name}: {report.get(key)}"))
     return problems
 
 
 @dataclass
 class Check:
-    problems: list[str] = field(default_factory=list)
+    problems: list[Problem] = field(default_factory=list)
     outcomes: dict[int, list[Outcome]] = field(default_factory=dict)  # mutant index -> its log's outcomes
 
 
 STAGE_FAILURE = re.compile(r"(navigation|replay) failed")
+TB_FRAME = re.compile(r'File "(?P<file>[^"]*gliderlog/[^"]+)", line (?P<line>\d+), in (?P<fn>\S+)')
+
+
+def tracebacks(stderr: str) -> list[str]:
+    """Each Python traceback on stderr as `Type: message (at the innermost gliderlog frame)`."""
+    out = []
+    for block in stderr.split("Traceback (most recent call last):")[1:]:
+        lines = [l for l in block.splitlines() if l.strip()]
+        last = next((l for l in lines if re.match(r"^[A-Za-z_.]+(Error|Exception|Exit|Interrupt)\b", l)),
+                    lines[-1] if lines else "?")
+        frames = TB_FRAME.findall(block)
+        where = f" (at {Path(frames[-1][0]).name}:{frames[-1][1]} in {frames[-1][2]})" if frames else ""
+        out.append(last.strip()[:400] + where)
+    return out
 
 
 def check_run(run: RunResult, manifest: list[Mutant], batch: Path, out: Path, inputs_before: dict[str, str],
               sandbox: Path, sandbox_before: dict[str, str], label: str) -> Check:
-    """Every invariant of the suite, for one run over one batch: each broken one is a line in `problems`."""
+    """Every invariant of the suite, for one run over one batch: each broken one is a `Problem`."""
     c = Check()
     p = c.problems
     if run.status is None:
-        p.append(f"{label}: killed at the time limit after {run.wall_s:.0f} s")
+        p.append(Problem(label, "killed at the time limit", f"after {run.wall_s:.0f} s"))
     elif run.status not in (0, 1):
-        p.append(f"{label}: exit status {run.status}")
-    if "Traceback" in run.stderr:
-        at = run.stderr.index("Traceback")
-        p.append(f"{label}: traceback: {run.stderr[at:at + 4000]}")
+        p.append(Problem(label, "exit status", str(run.status)))
+    for tb in tracebacks(run.stderr):
+        p.append(Problem(label, "traceback", tb))
     for line in run.stderr.splitlines():
         if STAGE_FAILURE.search(line):
-            p.append(f"{label}: stage failure on stderr: {line[:300]}")
+            p.append(Problem(label, "stage failure", f"on stderr: {line[:300]}"))
     if out.is_dir():
-        seen, problems = accounting(out)
-        p += [f"{label}: {x}" for x in problems]
+        seen, problems = accounting(out, label)
+        p += problems
     else:
         seen = {}
-        p.append(f"{label}: no output folder")
+        p.append(Problem(label, "report", "no output folder"))
     for m in manifest:
         key = os.path.realpath(batch / f"m{m.index:05d}" / m.log)
         outcomes = seen.get(key, [])
         c.outcomes[m.index] = outcomes
         if not outcomes:
-            p.append(f"{label}: not accounted for in any report: {describe(m)}")
+            p.append(Problem(label, "not accounted for", describe(m), m.index))
         elif len(outcomes) > 1:
-            p.append(f"{label}: accounted for {len(outcomes)} times ({[o.state for o in outcomes]}): {describe(m)}")
+            p.append(Problem(label, "accounted for more than once",
+                             f"{[(o.state, o.deployment) for o in outcomes]}: {describe(m)}", m.index))
     after = digest_tree(batch)
     if after != inputs_before:
         changed = sorted(k for k in set(after) | set(inputs_before) if after.get(k) != inputs_before.get(k))
-        p.append(f"{label}: the inputs changed: {changed[:10]}")
+        p.append(Problem(label, "inputs changed", str(changed[:10])))
     outside = digest_tree(sandbox, skip=out)
     if outside != sandbox_before:
         changed = sorted(k for k in set(outside) | set(sandbox_before) if outside.get(k) != sandbox_before.get(k))
-        p.append(f"{label}: written outside --out: {changed[:10]}")
+        p.append(Problem(label, "written outside --out", f"{len(changed)} paths: {changed[:6]}"))
     return c
 
 
@@ -941,7 +998,19 @@ def describe(m: Mutant) -> str:
             f"{' retagged' if m.retagged else ''}]")
 
 
-def mutant_of(problem: str, manifest: list[Mutant]) -> Mutant | None:
-    """The mutant a problem line names (by its subfolder), if any."""
-    hit = re.search(r"m(\d{5})", problem)
+def mutant_in(detail: str, manifest: list[Mutant]) -> Mutant | None:
+    """The mutant a problem's text names by its subfolder (a deployment's report, a path), if any."""
+    hit = re.search(r"/m(\d{5})/", detail)
     return None if not hit else next((m for m in manifest if m.index == int(hit[1])), None)
+
+
+def summarise(problems: list[Problem], manifest: list[Mutant], limit: int = 40) -> str:
+    """Counts per run and category, then the first `limit` problems with the mutant each concerns."""
+    counts = collections.Counter((p.run, p.category) for p in problems)
+    lines = [f"{n:4d} x {run}: {cat}" for (run, cat), n in sorted(counts.items())]
+    for p in problems[:limit]:
+        m = next((m for m in manifest if m.index == p.mutant), None) if p.mutant is not None else mutant_in(p.detail, manifest)
+        lines.append(f"  {str(p)[:1200]}" + (f"\n      mutant: {describe(m)}" if m and p.mutant is None else ""))
+    if len(problems) > limit:
+        lines.append(f"  ... and {len(problems) - limit} more")
+    return "\n".join(lines)

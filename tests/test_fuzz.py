@@ -38,7 +38,6 @@ from pathlib import Path
 
 import pytest
 
-from gliderlog.cli import main
 from tests import fuzzing as fz
 
 PER_BATCH = 130
@@ -52,18 +51,7 @@ assert len(BATCHES) * PER_BATCH >= 1000
 @pytest.fixture(scope="session")
 def sim_roots(tmp_path_factory) -> list[Path]:
     """Simulator output, small: factored binaries + DBA + CSV, LZ4 binaries, binaries with inline sensor lists."""
-    base = tmp_path_factory.mktemp("fuzz_sim")
-    variants = {
-        "plain": ["--format", "dbd,dba,csv"],
-        "lz4": ["--format", "dbd", "--compress", "--byte-order", "big"],
-        "inline": ["--format", "dbd", "--inline-sensor-list"],
-    }
-    roots = []
-    for i, (name, extra) in enumerate(variants.items()):
-        assert main(["simulate", "--out", str(base / name), "--days", "0.25", "--seed", str(40 + i), *extra,
-                     "--quiet"]) == 0
-        roots.append(base / name)
-    return roots
+    return fz.simulate(tmp_path_factory.mktemp("fuzz_sim"))
 
 
 @pytest.fixture(scope="session")
@@ -78,18 +66,6 @@ def real_sources(real_logs) -> list[fz.Source]:
     sources = fz.collect_sources([real_logs])
     assert {s.kind for s in sources} == set(fz.LOG_KINDS)
     return sources
-
-
-def summarise(problems: list[str], manifest: list[fz.Mutant], limit: int = 40) -> str:
-    """Counts per kind of problem, then the first `limit` problems with the mutant each concerns."""
-    kinds = collections.Counter(p.split(": ", 2)[1].split(" (")[0][:60] for p in problems)
-    lines = [f"{n} x {k}" for k, n in kinds.most_common()]
-    for p in problems[:limit]:
-        m = fz.mutant_of(p, manifest)
-        lines.append(p[:1500] + (f"\n      mutant: {fz.describe(m)}" if m and fz.describe(m) not in p else ""))
-    if len(problems) > limit:
-        lines.append(f"... and {len(problems) - limit} more")
-    return "\n".join(lines)
 
 
 def sandbox_for(tmp_path: Path) -> tuple[Path, Path, Path]:
@@ -120,7 +96,7 @@ def test_process_and_watch_survive_a_batch_of_mutants(origin, seed, request, tmp
         run = fz.run_gliderlog(args, TIME_LIMIT_S, cwd=sandbox)
         problems += fz.check_run(run, manifest, batch, out, inputs, sandbox, before, label).problems
     assert not problems, (f"batch {origin} seed {seed} ({PER_BATCH} mutants, manifest {tmp_path / 'manifest.json'}): "
-                          f"{len(problems)} problems\n" + summarise(problems, manifest))
+                          f"{len(problems)} problems\n" + fz.summarise(problems, manifest))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -181,15 +157,14 @@ def test_a_damaged_copy_leaves_a_processed_deployment_unchanged(target, sim_root
     problems = []
     if second.status not in (0, 1):
         problems.append(f"exit status {second.status}")
-    if "Traceback" in second.stderr:
-        problems.append("traceback: " + second.stderr[second.stderr.index("Traceback"):][:3000])
+    problems += [f"traceback: {tb}" for tb in fz.tracebacks(second.stderr)]
     problems += [f"stage failure: {l}" for l in second.stderr.splitlines() if fz.STAGE_FAILURE.search(l)]
     if fz.digest_tree(inbox) != inputs:
         problems.append("the inbox changed")
     if fz.digest_tree(sandbox, skip=out) != outside:
         problems.append("written outside --out")
     seen, report_problems = fz.accounting(out)
-    problems += report_problems
+    problems += [str(p) for p in report_problems]
     for path, what in copies.items():
         if len(seen.get(path, [])) != 1:
             problems.append(f"damaged copy accounted for {len(seen.get(path, []))} times: {what}")
