@@ -941,15 +941,15 @@ TB_FRAME = re.compile(r'File "(?P<file>[^"]*gliderlog/[^"]+)", line (?P<line>\d+
 
 
 def tracebacks(stderr: str) -> list[str]:
-    """Each Python traceback on stderr as `Type: message (at the innermost gliderlog frame)`."""
+    """Each Python traceback on stderr as `at <innermost gliderlog frame>: Type: message`."""
     out = []
     for block in stderr.split("Traceback (most recent call last):")[1:]:
         lines = [l for l in block.splitlines() if l.strip()]
         last = next((l for l in lines if re.match(r"^[A-Za-z_.]+(Error|Exception|Exit|Interrupt)\b", l)),
                     lines[-1] if lines else "?")
         frames = TB_FRAME.findall(block)
-        where = f" (at {Path(frames[-1][0]).name}:{frames[-1][1]} in {frames[-1][2]})" if frames else ""
-        out.append(last.strip()[:400] + where)
+        where = f"at {Path(frames[-1][0]).name}:{frames[-1][1]} in {frames[-1][2]}: " if frames else ""
+        out.append(where + last.strip()[:400])
     return out
 
 

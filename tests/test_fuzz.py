@@ -217,3 +217,25 @@ def unchanged_problems(dep: Path, before: dict, report_before: dict, topics_befo
                 if expected.get(t, 0) != topics_after.get(t, 0)}
         problems.append(f"MCAP messages per topic changed (expected, got): {diff}")
     return problems
+
+
+def test_a_damaged_cache_in_one_folder_does_not_decide_for_a_clean_one(sim_roots, tmp_path):
+    """Batches mix damaged and clean caches of one CRC in different folders; each log must be read with its own.
+
+    Two copies of one factored log (gliders of their own), each beside a cache folder: the first's cache
+    truncated to 5 of its sensor lines, the second's whole. The second must be ingested, whatever the first.
+    """
+    [log] = sorted((sim_roots[0] / "dbd").glob("*-0-0.dbd"))
+    crc = fz.header_value(log.read_bytes()[:4096], "sensor_list_crc")
+    cache = (sim_roots[0] / "cache" / f"{crc}.cac").read_bytes()
+    inputs = tmp_path / "in"
+    for name, body in (("a", b"\n".join(cache.split(b"\n")[:5])), ("b", cache)):
+        (inputs / name / "cache").mkdir(parents=True)
+        (inputs / name / log.name).write_bytes(fz.retag(log.read_bytes(), "binary", ord(name)))
+        (inputs / name / "cache" / f"{crc}.cac").write_bytes(body)
+    out = tmp_path / "out"
+    run = fz.run_gliderlog(["process", str(inputs), "--out", str(out), "--workers", "1", "--quiet"], TIME_LIMIT_S)
+    assert run.status in (0, 1) and not fz.tracebacks(run.stderr), run.stderr
+    seen, _ = fz.accounting(out)
+    [good] = seen[os.path.realpath(inputs / "b" / log.name)]
+    assert good.state == "ingested", f"the log beside the whole cache was {good.state}: {good.detail}"
