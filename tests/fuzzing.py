@@ -814,7 +814,11 @@ def digest_tree(root: Path, skip: Path | None = None) -> dict[str, str]:
     return out
 
 
-MEMORY_LIMIT = 8 << 30  # address space per gliderlog process: an absurd count must not take the machine down
+# Address space per gliderlog process (a clean batch needs well under 1 GiB resident): a damaged count must
+# not take the machine down. Without it, one cache line whose in-file index reads 99999999 made xarray-dbd
+# grow to 22 GiB here; under it, the allocation fails and the run says so, which `check_run` counts.
+MEMORY_LIMIT = 4 << 30
+OUT_OF_MEMORY = re.compile(r"bad_alloc|MemoryError|Cannot allocate memory|out of memory", re.I)
 
 
 def _limit_memory():
@@ -869,7 +873,7 @@ class Problem:
 
 
 CATEGORIES = ("killed at the time limit", "exit status", "traceback", "stage failure", "report", "not accounted for",
-              "accounted for more than once", "insane time", "deployment name", "inputs changed",
+              "accounted for more than once", "memory limit", "insane time", "deployment name", "inputs changed",
               "written outside --out")
 
 
@@ -967,6 +971,8 @@ def check_run(run: RunResult, manifest: list[Mutant], batch: Path, out: Path, in
     for line in run.stderr.splitlines():
         if STAGE_FAILURE.search(line):
             p.append(Problem(label, "stage failure", f"on stderr: {line[:300]}"))
+        if OUT_OF_MEMORY.search(line):
+            p.append(Problem(label, "memory limit", f"{MEMORY_LIMIT >> 30} GiB reached: {line[:300]}"))
     if out.is_dir():
         seen, problems = accounting(out, label)
         p += problems

@@ -10,7 +10,8 @@ real_logs, skipped when absent), each in a sandbox:
 For each batch, `gliderlog process BATCH --out OUT` and `gliderlog watch BATCH --out OUT2 --once --settle 0`
 run as subprocesses with a time limit (TIME_LIMIT_S each) and an address-space limit, and must:
 
-* exit 0 or 1 (not killed at the limit, not 2, not a signal), with no Python traceback on stderr;
+* exit 0 or 1 (not killed at the limit, not 2, not a signal), with no Python traceback on stderr, and
+  within fuzzing.MEMORY_LIMIT of address space (no bad_alloc / MemoryError: memory stays bounded);
 * have no stage failure: no "navigation failed" / "replay failed" on stderr or in any report.json;
 * account for every mutant's log exactly once in the reports: a `files` entry (ingested, or flagged)
   of a deployment's report.json, or a `rejects` entry with a reason there or in OUT/report.json;
