@@ -90,9 +90,13 @@ class BinaryAdapter:
         cache_dir = ctx.scratch_cache  # an inline list: the decoder writes its cache here, never in the inputs
         if factored:
             cache_dir = cache.materialise(crc, cache.find_cache(crc, path, ctx.cache_dirs), ctx.scratch_cache)
+            listing, where = (cache_dir / f"{crc.lower()}.cac").read_bytes(), f"its cache {crc.lower()}.cac"
+        else:
+            listing, where = plain[end:self._data_offset(plain, end, total) - KNOWN_BYTES_LEN], "its inline sensor list"
+        cache.check_sensor_list(listing, total, per_cycle, where)  # the decoder sizes buffers from it
         try:
             result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(cache_dir), skip_first_record=False)
-        except RuntimeError as exc:
+        except (RuntimeError, ValueError, UnicodeDecodeError) as exc:  # its words for data it cannot read
             raise RejectedFile(f"xarray-dbd could not decode it: {str(exc).replace(str(path) + ': ', '')}") from None
 
         names = list(result["sensor_names"])

@@ -83,3 +83,33 @@ def materialise(crc: str, source: Path, scratch: Path) -> Path:
         tmp.write_bytes(raw)
         os.replace(tmp, target)
     return folder
+
+
+SENSOR_SIZES = {1, 2, 4, 8}
+
+
+def check_sensor_list(listing: bytes, total: int, per_cycle: int, where: str) -> None:
+    """RejectedFile unless `listing` (the `s: T i j size name units` lines of a cache or an inline
+    list) is a list a glider could write for a header of `total` sensors, `per_cycle` in the file:
+    a line per sensor (or, as some decoders write caches, per sensor in the file), numbered in
+    increasing order below total, in-file indices 0..per_cycle-1 once each (-1: not in the file),
+    sizes of 1, 2, 4 or 8 bytes. The decoder sizes its buffers from these numbers: a garbled line
+    reading index 99999999 had it allocate 22 GiB."""
+    lines = [line.split() for line in listing.decode("latin-1").splitlines() if line.startswith("s:")]
+    if len(lines) not in (total, per_cycle):
+        raise RejectedFile(f"{where} has {len(lines)} sensor lines but the header says total_num_sensors {total} "
+                           f"(sensors_per_cycle {per_cycle}): a damaged or foreign cache")
+    try:
+        numbers = [(int(f[2]), int(f[3]), int(f[4])) for f in lines if len(f) >= 6]
+    except ValueError:
+        numbers = []
+    if len(numbers) != len(lines):
+        raise RejectedFile(f"{where} has malformed sensor lines (a damaged cache)")
+    index, in_file, size = (list(x) for x in zip(*numbers)) if numbers else ([], [], [])
+    if any(b <= a for a, b in zip(index, index[1:])) or (index and not 0 <= index[0] <= index[-1] < total):
+        raise RejectedFile(f"{where} numbers its sensors out of order or beyond total_num_sensors {total} (a damaged cache)")
+    used = [j for j in in_file if j >= 0]
+    if any(j < -1 for j in in_file) or used != list(range(per_cycle)):
+        raise RejectedFile(f"{where} has in-file indices that do not fit sensors_per_cycle {per_cycle} (a damaged cache)")
+    if not set(size) <= SENSOR_SIZES:
+        raise RejectedFile(f"{where} has sensor sizes {sorted(set(size) - SENSOR_SIZES)} (only 1, 2, 4, 8 bytes exist)")

@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
@@ -103,11 +104,17 @@ class CsvAdapter:
             table = pacsv.read_csv(pa.py_buffer(data), read_options=pacsv.ReadOptions(use_threads=True))
         except pa.ArrowInvalid as exc:
             raise RejectedFile(f"unreadable CSV: {exc}") from None
-        arrays = []
+        arrays, garbled = [], {}
         for name in table.column_names:
             col = table.column(name).combine_chunks()
             if pa.types.is_null(col.type):
                 col = pa.array(np.full(len(col), np.nan))
+            elif pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
+                # a column of numbers with text in it (a modem's garbage): the numbers kept, the rest
+                # not updated, and the file flagged; nothing downstream ever sees a string sensor
+                values = pd.to_numeric(pd.Series(col.to_numpy(zero_copy_only=False)), errors="coerce").to_numpy("float64")
+                garbled[name] = int(np.sum(~np.isfinite(values) & col.is_valid().to_numpy(zero_copy_only=False)))
+                col = pa.array(values)
             elif pa.types.is_floating(col.type):
                 col = pc.fill_null(col, np.nan)
             arrays.append(col)
@@ -124,6 +131,10 @@ class CsvAdapter:
             metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
         out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
         flags = clock_flags(seconds)
+        garbled = {k: v for k, v in garbled.items() if v}
+        if garbled:
+            flags.append("values that are not numbers, kept as not updated: "
+                         + ", ".join(f"{n} in {c}" for c, n in sorted(garbled.items())))
         sizes = {pa.int8(): 1, pa.int16(): 2, pa.float32(): 4}
         sensors = [(c, units.get(c, ""), sizes.get(table.column(c).type, 8)) for c in table.column_names]
         return DecodedLog(table=out, sensors=sensors, header=ident.header, flags=flags, metadata=metadata)

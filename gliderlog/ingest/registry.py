@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import calendar
 import dataclasses
+import time
 from pathlib import Path
 
 from gliderlog.ingest.base import Adapter, LogIdentity, RejectedFile, check_identity
@@ -42,6 +43,10 @@ def trusted_fileopen(ident: LogIdentity) -> LogIdentity:
     ok = plausible_epoch(t)
     if ok and len(ident.order_key) == 4:
         year, doy = ident.order_key[:2]
-        day = calendar.timegm((year, 1, 1, 0, 0, 0)) + (doy - 1) * 86400.0
-        ok = day - BEFORE_OPEN_S <= t <= day + AFTER_OPEN_S
+        first_day = time.gmtime(t).tm_year - 1  # a long name's mission day may be in the year before
+        if first_day <= year <= first_day + 1 and 1 <= doy <= 366:
+            day = calendar.timegm((year, 1, 1, 0, 0, 0)) + (doy - 1) * 86400.0
+            ok = day - BEFORE_OPEN_S <= t <= day + AFTER_OPEN_S
+        else:
+            ok = False
     return ident if ok else dataclasses.replace(ident, fileopen_s=None)

@@ -127,9 +127,22 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
     return result
 
 
+def placed_logs(dep: Deployment, results: dict[Path, FileResult]) -> list[LogIdentity]:
+    """The logs of `dep` that `place_files` will place: decoded, and the first of any that share an
+    output name (in letter case or not). The deployment is named from these alone, so a rejected
+    duplicate with a damaged clock cannot rename it."""
+    taken, out = set(), []
+    for log in dep.logs:
+        key = log.output_name.casefold()
+        if results[log.path].reason is None and key not in taken:
+            taken.add(key)
+            out.append(log)
+    return out
+
+
 def deployment_name(dep: Deployment, results: dict[Path, FileResult]) -> str:
     """`<glider>-<YYYYMMDDTHHMM>` of the deployment's first record (UTC), as the IOOS DAC names them."""
-    firsts = [results[log.path].t_first for log in dep.logs if results[log.path].t_first is not None]
+    firsts = [results[log.path].t_first for log in placed_logs(dep, results) if results[log.path].t_first is not None]
     t0 = min(firsts) if firsts else next((log.fileopen_s for log in dep.logs if log.fileopen_s is not None), None)
     stamp = "undated" if t0 is None else datetime.fromtimestamp(t0, timezone.utc).strftime("%Y%m%dT%H%M")
     return f"{dep.glider}-{stamp}"
@@ -139,7 +152,8 @@ def pairs(dep: Deployment) -> dict[Path, list[str]]:
     out = {}
     for logs in dep.segments().values():
         for log in logs:
-            out[log.path] = [o.output_name for o in logs if o is not log and o.kind != log.kind]
+            # each partner output once: a damaged second copy of a partner is the same output name
+            out[log.path] = sorted({o.output_name for o in logs if o is not log and o.kind != log.kind})
     return out
 
 
