@@ -1,9 +1,10 @@
 """Navigation of one deployment: flight records -> fixes, trajectory, currents and a report.
 
-    result = navigate(records, NavParams())          # method "surface" (default) or "linear"
+    result = navigate(records, NavParams())          # method "surface" (default), "linear" or "smoother"
 
 Steps: dives/surfacings (`dives`), GPS QC (`fixes`), true-heading dead reckoning (`deadreckon`),
-anchors and linear spreading (`correct`), per-dive currents (`currents`). Positions are reckoned
+anchors and linear spreading (`correct`), per-dive currents (`currents`); or, with method
+"smoother", the deployment-wide estimate of `smoother` in place of anchors and spreading. Positions are reckoned
 per span in the tangent plane of its starting anchor, converted to lat/lon, and only then to the
 deployment frame (origin: the first valid fix). Frames carry times as datetime64[ns, UTC].
 """
@@ -20,7 +21,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from gliderlog.nav import correct
+from gliderlog.nav import correct, smoother
 from gliderlog.nav.arrays import ffill
 from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, running_field, to_datetime
 from gliderlog.nav.deadreckon import (
@@ -34,19 +35,21 @@ from gliderlog.nav.deadreckon import (
 )
 from gliderlog.nav.dives import Phases, detect_phases, fix_nav_record, fix_surfacing
 from gliderlog.nav.fixes import extract_fixes
+from gliderlog.nav.geodesy import enu_m_to_geodetic_runs, geodetic_to_enu_m
 from gliderlog.nav.records import FlightRecords
 
 __all__ = ["NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
 
 TRAJECTORY_COLUMNS = ["time", "segment", "dive", "phase", "lat", "lon", "north_m", "east_m", "depth_m",
-                      "dr_north_m", "dr_east_m", "source"]
+                      "dr_north_m", "dr_east_m", "source", "pos_err_m"]
 
 
 @dataclass(frozen=True)
 class NavParams:
     """Every navigation parameter, with its default.
 
-    method: "surface" (robust per-surfacing drift fits, default) or "linear" (the reference method).
+    method: "surface" (robust per-surfacing drift fits, default), "linear" (the reference method) or
+    "smoother" (the whole deployment at once with compass and speed calibration, `nav/smoother.py`).
     GPS QC: accuracy_max_m (for inputs with `gps_accuracy_m`), hdop_max (for HDOP-only inputs,
     None = no limit), max_speed_mps (implied speed between fixes), qc_neighbours (fixes per side in
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
@@ -60,6 +63,8 @@ class NavParams:
     max_unknown_dr_fraction: a dive whose underwater time without a known speed and heading
     exceeds this fraction gets no current (NaN) and an "interpolated" track.
     Surface fits: fit_window_s, fit_reject_min_m, fit_reject_k, min_fit_fixes.
+    Smoother (method "smoother"): smoother_* are the fields of `smoother.SmootherConfig` (priors and
+    observation sigmas, units in the names).
     """
 
     method: str = "surface"
@@ -83,14 +88,31 @@ class NavParams:
     fit_reject_min_m: float = 15.0
     fit_reject_k: float = 4.0
     min_fit_fixes: int = 3
+    smoother_knot_s: float = 3600.0
+    smoother_current_change_mps: float = 0.03
+    smoother_current_curvature_mps: float = 0.01
+    smoother_current_sigma_mps: float = 10.0
+    smoother_drift_sigma_mps: float = 10.0
+    smoother_drift_change_mps: float = 0.3
+    smoother_fix_sigma_m: float = 15.0
+    smoother_first_fix_sigma_m: float = 60.0
+    smoother_dr_sigma_frac: float = 0.005
+    smoother_bias_sigma_deg: float = 5.0
+    smoother_deviation_sigma_deg: float = 2.0
+    smoother_deviation_max_r2: float = 0.5
+    smoother_speed_sigma: float = 0.1
 
     def __post_init__(self):
-        if self.method not in ("surface", "linear"):
-            raise ValueError(f"method must be 'surface' or 'linear', not {self.method!r}")
+        if self.method not in ("surface", "linear", "smoother"):
+            raise ValueError(f"method must be 'surface', 'linear' or 'smoother', not {self.method!r}")
         if self.dr_step not in ("backward", "forward"):
             raise ValueError(f"dr_step must be 'backward' or 'forward', not {self.dr_step!r}")
         if self.speed_source not in ("m_speed", "pitch"):
             raise ValueError(f"speed_source must be 'm_speed' or 'pitch', not {self.speed_source!r}")
+
+    def smoother_config(self) -> smoother.SmootherConfig:
+        return smoother.SmootherConfig(**{k[len("smoother_"):]: v for k, v in asdict(self).items()
+                                          if k.startswith("smoother_")})
 
 
 @dataclass
@@ -101,6 +123,7 @@ class NavResult:
     report: dict
     origin: tuple[float, float] | None = None
     phases: Phases | None = field(default=None, repr=False)
+
 
 
 def _stats(x) -> dict:
@@ -158,6 +181,54 @@ def _labels(labels, codes):
     return np.asarray(labels, dtype=object)[codes]
 
 
+# the smoother's record kinds (`SmootherResult.kind`) as trajectory sources
+_SMOOTHER_SOURCE = np.array([correct.SURFACE_FIT, correct.INTERPOLATED, correct.CORRECTED, correct.DEAD_RECKONED,
+                             correct.INTERPOLATED], np.int8)
+
+
+def _smoother_stage(t, moving, ve, vn, heading_mag, dive_step, phases, blind, fixes, nav_rec, cum_e, cum_n, origin,
+                    params):
+    """Method "smoother": (a `correct.Spread` of its positions, one span per dive, and the
+    `SmootherResult`). Solved in the deployment frame; each dive's DR is turned by the meridian
+    convergence at its nearest valid fix (local north -> the frame's north)."""
+    n = len(t)
+    dives = phases.dives
+    nd = len(dives)
+    valid = fixes.valid.to_numpy(bool) & (fixes.surfacing.to_numpy() >= 0)
+    conv = np.zeros(nd)
+    if origin is not None and valid.any() and nd:
+        ft = t[nav_rec[valid]]
+        mid = 0.5 * (t[dives.i_start.to_numpy()] + t[dives.i_end.to_numpy()])
+        j = np.clip(np.searchsorted(ft, mid), 0, len(ft) - 1)
+        j = np.where((j > 0) & (np.abs(ft[np.maximum(j - 1, 0)] - mid) < np.abs(ft[j] - mid)), j - 1, j)
+        la, lo = fixes.lat.to_numpy()[valid][j], fixes.lon.to_numpy()[valid][j]
+        e0, n0 = geodetic_to_enu_m(la, lo, *origin)
+        e1, n1 = geodetic_to_enu_m(la + 1e-3, lo, *origin)
+        conv = np.arctan2(e1 - e0, n1 - n0)
+    if origin is None:
+        valid[:] = False
+    sm = smoother.smooth(t, moving, ve, vn, heading_mag, dive_step, dives, phases.surfacings, blind,
+                         t[nav_rec[valid]], fixes.east_m.to_numpy()[valid], fixes.north_m.to_numpy()[valid],
+                         fixes.accuracy_m.to_numpy(dtype="float64")[valid], fixes.surfacing.to_numpy()[valid], conv,
+                         step_shift=1 if params.dr_step == "forward" else 0, config=params.smoother_config())
+    if origin is None:  # no fix: nothing is placed
+        for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m):
+            a[:] = np.nan
+    nan = np.full(n, np.nan)
+    if origin is not None and n:
+        lat, lon, _, _ = enu_m_to_geodetic_runs(np.column_stack([sm.east_m, sm.dr_east_m]),
+                                                np.column_stack([sm.north_m, sm.dr_north_m]), [0],
+                                                [origin[0]], [origin[1]])
+        (lat, dlat), (lon, dlon) = lat.T, lon.T
+    else:
+        lat, lon, dlat, dlon = nan, nan.copy(), nan.copy(), nan.copy()
+    span = np.where(phases.dive >= 0, phases.dive, -1)
+    dur = sm.duration_s
+    sp = correct.Spread(lat, lon, dlat, dlon, _SMOOTHER_SOURCE[sm.kind], span, sm.df_e_m, sm.df_n_m, dur,
+                        sm.err_mps * dur, sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m)
+    return sp, sm
+
+
 def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResult:
     """Reconstruct the deployment's track and currents (see module doc)."""
     t = np.asarray(records.time_s, "float64")
@@ -208,28 +279,53 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     cum_u = underwater_time_s(t, moving)
     through_water = float(np.sum(np.where(moving, np.hypot(ve, vn) * np.diff(t, prepend=t[:1]), 0.0))) if n else 0.0
 
+    # a dive whose velocity through water is mostly unknown has no current, and no corrected track
+    dives = phases.dives
+    blind = np.zeros(len(dives), bool)
+    if len(dives):
+        i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
+        before = np.maximum(i0 - 1, 0)
+        frac = (unknown_s[i1] - unknown_s[before]) / np.maximum(cum_u[i1] - cum_u[before], 1e-9)
+        blind = frac > params.max_unknown_dr_fraction
+
     # anchors; a fix logged late, in the descent, counts as taken when the glider left the surface
     nav_rec = fix_nav_record(phases, frec, fixes.surfacing.to_numpy())
     sigma = fixes.accuracy_m.to_numpy(dtype="float64")
     valid = fixes.valid.to_numpy(bool)
     flat, flon = fixes.lat.to_numpy(), fixes.lon.to_numpy()
-    if params.method == "linear":
-        anchors = correct.linear_anchors(nav_rec, flat, flon, sigma, valid)
+    pos_err = np.full(n, np.nan)  # only the smoother has a posterior
+    calibration = None
+    if params.method == "smoother":
+        hm = moving_steps(under, ffill(g("m_heading")), ffill(g("m_heading")), params.dr_step)[1]
+        dive_step = moving_steps(under, phases.dive + 1.0, phases.dive + 1.0, params.dr_step)[1].astype(np.int64) - 1
+        sp, sm = _smoother_stage(t, moving, ve, vn, hm, dive_step, phases, blind, fixes, nav_rec, cum_e, cum_n,
+                                 origin, params)
+        pos_err, calibration = sm.pos_err_m, sm.info
+        info = {"fit_outlier_records": sorted(nav_rec[valid & (fixes.surfacing.to_numpy() >= 0)]
+                                              [sm.info.pop("downweighted_fix_index")].tolist())}
+        span_of_dive = np.arange(len(dives))
+        span_tu = sm.duration_s
     else:
-        anchors = correct.surface_anchors(t, moving, phases.surfacings, nav_rec, fixes.surfacing.to_numpy(), flat, flon,
-                                          sigma, valid, fit_window_s=params.fit_window_s,
-                                          reject_min_m=params.fit_reject_min_m, reject_k=params.fit_reject_k,
-                                          min_fit_fixes=params.min_fit_fixes)
-    dives = phases.dives
-    # the tail (after the last anchor) is dead-reckoned with the last dive's rate (the glider's practice)
-    disc = correct.span_discrepancies(t, cum_e, cum_n, anchors)
-    df_e, df_n, dur, _ = disc
-    k0 = np.searchsorted(anchors.index, dives.i_start.to_numpy(), side="right") - 1
-    k0 = k0[(k0 >= 0) & (k0 < len(df_e))]
-    tail = (float(df_e[k0[-1]] / dur[k0[-1]]), float(df_n[k0[-1]] / dur[k0[-1]])) if len(k0) else (0.0, 0.0)
-    # positions in the deployment frame come with them
-    sp = correct.spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=tail, frame_deg=origin,
-                        discrepancies=disc)
+        if params.method == "linear":
+            anchors = correct.linear_anchors(nav_rec, flat, flon, sigma, valid)
+        else:
+            anchors = correct.surface_anchors(t, moving, phases.surfacings, nav_rec, fixes.surfacing.to_numpy(), flat,
+                                              flon, sigma, valid, fit_window_s=params.fit_window_s,
+                                              reject_min_m=params.fit_reject_min_m, reject_k=params.fit_reject_k,
+                                              min_fit_fixes=params.min_fit_fixes)
+        # the tail (after the last anchor) is dead-reckoned with the last dive's rate (the glider's practice)
+        disc = correct.span_discrepancies(t, cum_e, cum_n, anchors)
+        df_e, df_n, dur, _ = disc
+        k0 = np.searchsorted(anchors.index, dives.i_start.to_numpy(), side="right") - 1
+        k0 = k0[(k0 >= 0) & (k0 < len(df_e))]
+        tail = (float(df_e[k0[-1]] / dur[k0[-1]]), float(df_n[k0[-1]] / dur[k0[-1]])) if len(k0) else (0.0, 0.0)
+        # positions in the deployment frame come with them
+        sp = correct.spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=tail,
+                            frame_deg=origin, discrepancies=disc)
+        info = anchors.info or {}
+        span_of_dive = sp.span[dives.i_start.to_numpy()] if len(dives) else np.zeros(0, np.int64)
+        A = anchors.index
+        span_tu = cum_u[A[1:]] - cum_u[A[:-1]] if len(A) > 1 else np.zeros(0)
     if origin is not None:
         east, north, dr_e, dr_n = sp.east_m, sp.north_m, sp.dr_east_m, sp.dr_north_m
     else:
@@ -245,12 +341,13 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     in_use = glider_current_in_use(dives, wvx, wvy, mag_var, params.declination_deg)
     currents = dive_currents(t, dives, sp.span, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m, sp.lat, sp.lon,
                              along, total, glider_uv)
-    # a dive whose velocity through water is mostly unknown has no current, and no corrected track
+    if calibration is not None:  # the smoother's currents: its posterior, not a span's discrepancy rate
+        currents["u_mps"], currents["v_mps"], currents["err_mps"] = sm.u_mps, sm.v_mps, sm.err_mps
+        fu, fv = running_field(sm.u_mps, sm.v_mps, total - along[dives.i_end.to_numpy()], total) \
+            if len(dives) else (np.zeros(0), np.zeros(0))
+        currents["field_u_mps"], currents["field_v_mps"] = fu, fv
     if len(dives):
-        i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
-        before = np.maximum(i0 - 1, 0)
-        frac = (unknown_s[i1] - unknown_s[before]) / np.maximum(cum_u[i1] - cum_u[before], 1e-9)
-        blind = frac > params.max_unknown_dr_fraction
+        i1 = dives.i_end.to_numpy()
         if blind.any():
             currents.loc[blind, ["u_mps", "v_mps", "err_mps"]] = np.nan
             fu, fv = running_field(currents.u_mps.to_numpy(), currents.v_mps.to_numpy(),
@@ -266,23 +363,26 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
         "dive": phases.dive, "phase": _labels(["surface", "underwater"], phases.underwater),
         "lat": sp.lat, "lon": sp.lon, "north_m": north, "east_m": east,
         "depth_m": ffill(g("m_depth")), "dr_north_m": dr_n, "dr_east_m": dr_e,
-        "source": _labels(correct.SOURCE_NAMES, sp.source),
+        "source": _labels(correct.SOURCE_NAMES, sp.source), "pos_err_m": pos_err,
     })
 
-    report = _report(params, source, t, phases, fixes, anchors, sp, currents, cum_u, through_water, along, total,
-                     xs, records, warnings, in_use)
+    report = _report(params, source, t, phases, fixes, info, span_of_dive, span_tu, sp, currents, through_water,
+                     along, total, xs, records, warnings, in_use)
+    if calibration is not None:
+        report["smoother"] = calibration
     return NavResult(fixes, trajectory, currents, report, origin, phases)
 
 
-def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u, through_water, along, total, xs,
-            records, warnings, glider_in_use) -> dict:
+def _report(params, speed_source, t, phases, fixes, info, span_of_dive, span_tu, sp, currents, through_water, along,
+            total, xs, records, warnings, glider_in_use) -> dict:
+    """The navigation section of report.json. span_of_dive: per dive, the span (of sp's per-span
+    discrepancies df_e_m/df_n_m) holding it; span_tu: per span, its underwater time (s)."""
     dives = phases.dives
     nd = len(dives)
     # DR with the previous dive's current, as the glider predicts its surfacing (m_dr_*_ini_err)
     u = currents.u_mps.to_numpy()
     v = currents.v_mps.to_numpy()
-    k0 = sp.span[dives.i_start.to_numpy()] if nd else np.zeros(0, np.int64)
-    A = anchors.index
+    k0 = np.asarray(span_of_dive, np.int64)
     mission_start = np.zeros(nd, bool)
     if xs is not None and nd:
         st = ffill(xs)
@@ -300,7 +400,7 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
     ok = (k0 >= 0) & (k0 < len(sp.df_e_m))
     if ok.any():
         kk = k0[ok]
-        tu = cum_u[A[kk + 1]] - cum_u[A[kk]]
+        tu = span_tu[kk]
         pred[ok] = np.hypot(sp.df_e_m[kk] - pu[ok] * tu, sp.df_n_m[kk] - pv[ok] * tu)
     def logged(name):
         return records.get(name) if records.has(name) else None
@@ -323,7 +423,6 @@ def _report(params, speed_source, t, phases, fixes, anchors, sp, currents, cum_u
         "closing_error_m": _num(closing[d]), "prediction_error_m": _num(pred[d]),
         "glider_ini_err_m": _num(glider_ini[d]), "shares_span": bool(shared[d]),
     } for d in range(nd)]
-    info = anchors.info or {}
     return {
         "method": params.method,
         "speed_source": speed_source,
