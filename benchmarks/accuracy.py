@@ -3,7 +3,7 @@
     python benchmarks/accuracy.py [--days 10] [--seeds 1 2 3 4 5]
 
 For each seed a mission with the default errors (stale first fixes, outliers, surface drift,
-compass bias, speed-scale error, tides and shear) is simulated and navigated with both methods.
+compass bias, speed-scale error, tides and shear) is simulated and navigated with each method.
 Printed per estimator, pooled over the seeds: RMS, p95 and max horizontal position error of
 underwater records (m), RMS error of the per-dive depth-averaged current (cm/s) against the
 time-mean current the glider felt, and the median prediction error at surfacing (m): where
@@ -52,7 +52,7 @@ def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
     pick = np.searchsorted(t_true, records.time_s)
     lat_t, lon_t = truth["lat"].to_numpy()[pick], truth["lon"].to_numpy()[pick]
     out = {}
-    for method in ("linear", "surface"):
+    for method in ("linear", "surface", "smoother"):
         res = navigate(records, NavParams(method=method))
         traj = res.trajectory
         under = (traj["phase"] == "underwater").to_numpy()
@@ -62,6 +62,20 @@ def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
             "cur": current_error(res.currents, mission.truth_currents, "u_mps", "v_mps"),
             "pred": per_dive["prediction_error_m"].to_numpy(float),
         }
+        if method == "smoother":  # its posterior: the share of records / dives within 1 sigma
+            pos_err = traj["pos_err_m"].to_numpy(float)[under]
+            c = res.currents
+            t_mid = c["time_uv"].to_numpy()
+            tc = mission.truth_currents
+            idx = np.clip(np.searchsorted(tc["t_start"].to_numpy(), t_mid, side="right") - 1, 0, None)
+            cerr = np.hypot(c["u_mps"].to_numpy(float) - tc["u_mps"].to_numpy()[idx],
+                            c["v_mps"].to_numpy(float) - tc["v_mps"].to_numpy()[idx])
+            out[method]["pos_in"] = out[method]["pos"] <= pos_err
+            out[method]["cur_in"] = (cerr <= c["err_mps"].to_numpy(float))[np.isfinite(cerr)]
+            s = res.report["smoother"]
+            out[method]["cal"] = np.array([[s["compass_bias_deg"] - np.degrees(mission.params["compass_bias_rad"]),
+                                            s["compass_bias_err_deg"],
+                                            s["speed_factor"] * mission.params["speed_scale"] - 1, s["speed_factor_err"]]])
         if method == "surface":  # raw DR and the glider's own figures do not depend on the method
             lat_dr, lon_dr = enu_m_to_geodetic(traj["dr_east_m"].to_numpy(), traj["dr_north_m"].to_numpy(), *res.origin)
             out["raw DR"] = {
@@ -91,7 +105,7 @@ def main() -> None:
                 pooled.setdefault(name, {}).setdefault(k, []).append(v)
     print(f"{len(args.seeds)} seeds x {args.days:g} days, default simulated errors")
     print(f"{'estimator':20s} {'RMS m':>8s} {'p95 m':>8s} {'max m':>8s} {'current RMS cm/s':>17s} {'prediction median m':>20s}")
-    for name in ("raw DR", "glider m_lat/m_lon", "linear", "surface"):
+    for name in ("raw DR", "glider m_lat/m_lon", "linear", "surface", "smoother"):
         pos = np.concatenate(pooled[name]["pos"])
         pos = pos[np.isfinite(pos)]
         cur = np.concatenate(pooled[name]["cur"])
@@ -99,6 +113,12 @@ def main() -> None:
         pred = pred[np.isfinite(pred)]
         print(f"{name:20s} {np.sqrt(np.mean(pos ** 2)):8.1f} {np.percentile(pos, 95):8.1f} {pos.max():8.1f} "
               f"{100 * np.sqrt(np.mean(cur ** 2)):17.2f} {np.median(pred):20.1f}")
+    sm = pooled["smoother"]
+    print(f"smoother posterior: {100 * np.mean(np.concatenate(sm['pos_in'])):.0f} % of underwater records within "
+          f"1 pos_err_m, {100 * np.mean(np.concatenate(sm['cur_in'])):.0f} % of dives within 1 err_mps")
+    for seed, (db, sb, dk, sk) in zip(args.seeds, np.concatenate(sm["cal"])):
+        print(f"  seed {seed}: compass bias error {db:+.2f} deg (posterior 1-sigma {sb:.2f}), "
+              f"speed factor x true scale - 1 {100 * dk:+.2f} % (1-sigma {100 * sk:.2f} %)")
 
 
 if __name__ == "__main__":

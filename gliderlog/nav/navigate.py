@@ -89,6 +89,7 @@ class NavParams:
     fit_reject_k: float = 4.0
     min_fit_fixes: int = 3
     smoother_knot_s: float = 3600.0
+    smoother_tide_sigma_mps: float = 0.3
     smoother_current_change_mps: float = 0.03
     smoother_current_curvature_mps: float = 0.01
     smoother_current_sigma_mps: float = 10.0
@@ -97,6 +98,8 @@ class NavParams:
     smoother_fix_sigma_m: float = 15.0
     smoother_first_fix_sigma_m: float = 60.0
     smoother_dr_sigma_frac: float = 0.005
+    smoother_unresolved_current_mps: float = 0.005
+    smoother_unresolved_tau_s: float = 1800.0
     smoother_bias_sigma_deg: float = 5.0
     smoother_deviation_sigma_deg: float = 2.0
     smoother_deviation_max_r2: float = 0.5
@@ -212,7 +215,7 @@ def _smoother_stage(t, moving, ve, vn, heading_mag, dive_step, phases, blind, fi
                          fixes.accuracy_m.to_numpy(dtype="float64")[valid], fixes.surfacing.to_numpy()[valid], conv,
                          step_shift=1 if params.dr_step == "forward" else 0, config=params.smoother_config())
     if origin is None:  # no fix: nothing is placed
-        for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m):
+        for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m, sm.u_mps, sm.v_mps, sm.err_mps):
             a[:] = np.nan
     nan = np.full(n, np.nan)
     if origin is not None and n:

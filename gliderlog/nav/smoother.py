@@ -55,6 +55,10 @@ _UNKNOWN_M = 1e5  # a posterior 1-sigma above this is the prior's: no position
 _BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
 _EVAL_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])  # of a dive's moving time, for pos_err_m
 _NG = 4  # globals: compass bias, deviation cos, deviation sin (rad), speed factor - 1
+# tidal constituents (period h) and the record length (days) from which each is told from the
+# ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
+# O1 from K1)
+TIDES = {"M2": (12.4206012, 1.0), "K1": (23.9344697, 2.0), "S2": (12.0, 15.0), "O1": (25.8193417, 15.0)}
 
 
 @dataclass(frozen=True)
@@ -62,6 +66,7 @@ class SmootherConfig:
     """The smoother's priors and settings (NavParams' smoother_* fields, units in the names)."""
 
     knot_s: float = 3600.0
+    tide_sigma_mps: float = 0.3  # prior on each tidal harmonic's amplitude (cos and sin, per axis)
     current_change_mps: float = 0.03  # random walk of the current per sqrt(hour)
     current_curvature_mps: float = 0.01  # its second difference per hour squared (an M2 tide of 4 cm/s: 1 cm/s)
     current_sigma_mps: float = 10.0  # zero-mean prior on the current: only keeps empty knots defined
@@ -70,6 +75,8 @@ class SmootherConfig:
     fix_sigma_m: float = 15.0
     first_fix_sigma_m: float = 60.0
     dr_sigma_frac: float = 0.005  # of the distance through water, per dive
+    unresolved_current_mps: float = 0.005  # current the model cannot follow (depth structure within a yo)
+    unresolved_tau_s: float = 1800.0  # its correlation time (half a yo)
     bias_sigma_deg: float = 5.0
     deviation_sigma_deg: float = 2.0
     deviation_max_r2: float = 0.5  # |mean exp(2ih)| above this: no deviation estimated
@@ -190,8 +197,19 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     kj = np.clip(np.floor(u), 0, nk - 2).astype(np.int64)
     kf = np.clip(u - kj, 0.0, 1.0)
     st = np.flatnonzero(ok_step)
-    W = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]], (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])),
-                      shape=(nd, nk))
+    # tidal harmonics of the current (cos, sin per constituent resolved by the record length): the
+    # tide is the fastest part of the current; as a free curve it would swallow the calibration
+    length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0
+    tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
+    omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
+    ph = np.outer(np.where(ok_step, tm - k_t0, 0.0), omega)
+    TB = np.concatenate([np.cos(ph), np.sin(ph)], 1) * ok_step[:, None]  # (n, 2 nq) per step
+    nb = nk + TB.shape[1]  # the current's basis: knots, then tidal columns
+    Wt = np.stack([np.bincount(dstep[st], TB[st, c] * dt[st], minlength=nd) for c in range(TB.shape[1])], 1) \
+        if TB.shape[1] else np.zeros((nd, 0))
+    W = sp.hstack([sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
+                                  (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])), shape=(nd, nk)),
+                   sp.csr_matrix(Wt)]).tocsr()
 
     # whether headings spread round the compass enough for a deviation (2nd harmonic's resultant)
     wsum = dt[st].sum()
@@ -213,11 +231,11 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     fz = np.stack([np.asarray(fix_e_m, "float64"), np.asarray(fix_n_m, "float64")], 1)
     ftau = ftime - ta[fs] if len(fs) else np.zeros(0)
 
-    # unknowns: P (ns x 2), d (ns x 2), c (nk x 2), globals
+    # unknowns: P (ns x 2), d (ns x 2), the current's basis (knots, tides; nb x 2), globals
     iP = lambda s, ax: 2 * s + ax  # noqa: E731
     iD = lambda s, ax: 2 * ns + 2 * s + ax  # noqa: E731
     iC = lambda j, ax: 4 * ns + 2 * j + ax  # noqa: E731
-    iG = 4 * ns + 2 * nk
+    iG = 4 * ns + 2 * nb
     nx = iG + _NG
     closed = (sb >= 0) & (sa >= 0)
     live = closed & ~blind & (T > 0)
@@ -289,6 +307,9 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
                 R.add(rows, iC(np.arange(nk - 2), ax), wa)
             rows = R.new(nk)
             R.add(rows, iC(np.arange(nk), ax), 1.0 / cfg.current_sigma_mps)
+            if nb > nk:
+                rows = R.new(nb - nk)
+                R.add(rows, iC(np.arange(nk, nb), ax), 1.0 / cfg.tide_sigma_mps)
             rows = R.new(ns)
             R.add(rows, iP(np.arange(ns), ax), 1.0 / _P_PRIOR_M)
         rows = R.new(_NG)
@@ -314,8 +335,8 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     # the solution per record
     P = x[:2 * ns].reshape(ns, 2)
     d = x[2 * ns:4 * ns].reshape(ns, 2)
-    C = x[4 * ns:iG].reshape(nk, 2)
-    ck = C[kj] * (1 - kf)[:, None] + C[np.minimum(kj + 1, nk - 1)] * kf[:, None]
+    C = x[4 * ns:iG].reshape(nb, 2)
+    ck = C[kj] * (1 - kf)[:, None] + C[np.minimum(kj + 1, nk - 1)] * kf[:, None] + TB @ C[nk:]
     cum_c = np.cumsum(np.where(ok_step[:, None], ck * dt[:, None], 0.0), 0)
     cum_d = np.cumsum(np.stack(steps["v"], 1), 0)
     B = np.where((sb >= 0)[:, None], P[np.maximum(sb, 0)] + d[np.maximum(sb, 0)] * tau[np.maximum(sb, 0)][:, None]
@@ -372,14 +393,16 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     df = np.where(closed[:, None], disc - raw_k, np.nan) if nd else np.zeros((0, 2))
 
     # the posterior: exact variances of linear functionals of x
-    L = _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed, cu, start, end, t, ta, td,
-                     kj, kf, dt, ok_step, dstep, steps, i0, i1, lo, hi)
-    ut = np.r_[ta, ta, k_t0 + cfg.knot_s * np.arange(nk)]
-    var = _quadratic_forms(H, L["matrix"], np.r_[np.repeat(ut[:ns], 2), np.repeat(ut[ns:2 * ns], 2),
-                                                  np.repeat(ut[2 * ns:], 2)])
+    L = _functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta,
+                     td, kj, kf, dt, ok_step, dstep, steps)
+    ut = np.r_[ta, ta, k_t0 + cfg.knot_s * np.arange(nk)]  # banded part: ordered by time
+    var = _quadratic_forms(H, L["matrix"], np.repeat(ut, 2), ng=_NG + 2 * (nb - nk))
     cvar = var[L["cur"]].reshape(-1, 2).sum(1) if nd else np.zeros(0)
     err = np.where(live, np.sqrt(cvar) / Tsafe, np.nan)
     pv = var[L["pos"]].reshape(-1, 2).sum(1)
+    # what the smooth current cannot follow inside a dive (the current's depth structure as the glider
+    # yos through it) wanders mid-dive and is pinned at both ends: a Brownian bridge, both axes
+    pv = pv + L["bridge"] * 2 * (2 * cfg.unresolved_current_mps ** 2 * cfg.unresolved_tau_s)
     pos_err = np.full(n, np.nan)
     if len(pv):
         o = np.argsort(L["pos_t"], kind="stable")
@@ -396,7 +419,9 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         "deviation_cos_deg": deg(g[1]), "deviation_cos_err_deg": deg(math.sqrt(gvar[1])),
         "deviation_sin_deg": deg(g[2]), "deviation_sin_err_deg": deg(math.sqrt(gvar[2])),
         "speed_factor": 1.0 + g[3], "speed_factor_err": math.sqrt(gvar[3]),
-        "iterations": iters, "knots": nk, "unknowns": nx,
+        "iterations": iters, "knots": nk, "unknowns": nx, "tides": tides,
+        "tide_amplitude_mps": {q: float(np.hypot(*C[nk + i]) + np.hypot(*C[nk + len(tides) + i])) / np.sqrt(2)
+                               for i, q in enumerate(tides)},
         "fixes": int(len(fs)), "fixes_downweighted": int(np.sum(wfix < 0.2)),
         "downweighted_fix_index": np.flatnonzero(wfix < 0.2).tolist(),
         "surface_drift_mps": np.hypot(d[:, 0], d[:, 1]).tolist() if ns else [],
@@ -422,8 +447,8 @@ def surfacings_of(records, lo, hi):
     return np.where(ok, j, -1)
 
 
-def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed, cu, start, end, t, ta, td,
-                 kj, kf, dt, ok_step, dstep, steps, i0, i1, lo, hi):
+def _functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta, td,
+                 kj, kf, dt, ok_step, dstep, steps):
     """Rows of a sparse matrix, each a linear functional of the unknowns whose posterior variance
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
     the position (east, north), the globals."""
@@ -442,7 +467,7 @@ def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed,
         R.add(rows[kk][:, None], iG + np.arange(_NG)[None, :], -J[kk, ax, :])
     out["cur"] = np.stack(rows_cur, 1).ravel()
     # positions at the surfacings: arrival, middle, departure
-    pos_rows, pos_t = [], []
+    pos_rows, pos_t, bridge = [], [], []
     if ns:
         for frac in (0.0, 0.5, 1.0):
             tt = ta + frac * (td - ta)
@@ -454,6 +479,7 @@ def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed,
                 pair.append(rows)
             pos_rows.append(np.stack(pair, 1))
             pos_t.append(tt)
+            bridge.append(np.zeros(ns))
     # positions inside the dives, at fractions of their moving time
     if nd:
         nf = len(_EVAL_FRACTIONS)
@@ -471,7 +497,7 @@ def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed,
         q = (st[:, None] > rec[kd]).sum(1)  # evaluation points before the step: it counts for those after
         Wint = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
                               (np.r_[kd * (nf + 1) + q, kd * (nf + 1) + q], np.r_[kj[st], kj[st] + 1])),
-                             shape=(nd * (nf + 1), nk))
+                             shape=(nd * (nf + 1), nb))
         # point m of dive k sums intervals 0..m
         pm, pq = np.array([(m, q) for m in range(nf) for q in range(m + 1)]).T
         ko = np.repeat(np.arange(nd), len(pm))
@@ -479,6 +505,8 @@ def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed,
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
+        cumT = np.cumsum(TB * dt[:, None], 0)
+        Tp = cumT[rec] - cumT[start][:, None]  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))
@@ -497,16 +525,27 @@ def _functionals(ns, nk, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, live, closed,
             # knots: the partial weights minus phi x the whole dive's
             R.add(rows.ravel()[Wp.row], iC(Wp.col, ax), Wp.data * lv[Wp.row // nf])
             R.add(rows[kr, mm], iC(np.repeat(Wk.col, nf), ax), -np.repeat(Wk.data, nf) * phi[kr, mm] * lv[kr])
+            if nb > nk:  # tides: their partial integrals (the whole dive's is in W)
+                R.add(rows[:, :, None], iC(np.arange(nk, nb), ax)[None, None, :], Tp * lv[:, None, None])
             pair.append(rows.ravel())
         pos_rows.append(np.stack(pair, 1))
         pos_t.append(t[rec].ravel())
+        bridge.append((np.where(closed[:, None], f * (1 - f), np.where(closed[:, None] | blind_none(sb, sa), 0.0,
+                                                                        np.where((sb < 0)[:, None], 1 - f, f)))
+                       * np.where(live, T, 0.0)[:, None]).ravel())
     glob = R.new(_NG)
     R.add(glob, iG + np.arange(_NG), 1.0)
     out["glob"] = glob
     out["pos"] = np.concatenate([p.reshape(-1, 2) for p in pos_rows]).ravel() if pos_rows else np.zeros(0, np.int64)
     out["pos_t"] = np.concatenate(pos_t) if pos_t else np.zeros(0)
+    out["bridge"] = np.concatenate(bridge) if bridge else np.zeros(0)  # per point: (bridge fraction) x T, s
     out["matrix"] = R.matrix(nx)[0]
     return out
+
+
+def blind_none(sb, sa):
+    """Per dive (as a column): no surfacing on either side."""
+    return ((sb < 0) & (sa < 0))[:, None]
 
 
 def _quadratic_forms(H, L, unknown_time, ng: int = _NG, chunk: int = 1024) -> np.ndarray:

@@ -1,0 +1,183 @@
+"""Method "smoother" (gliderlog.nav.smoother): exactness, calibration recovery, robustness, contracts."""
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import scipy.sparse as sp
+
+from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
+from gliderlog.nav.records import concat_segments
+from gliderlog.nav.smoother import _quadratic_forms
+from gliderlog.schemas import arrow_schema
+from gliderlog.simulate.mission import simulate_mission
+from tests.test_nav_navigate import current_errors, records_of, truth_enu
+
+SMOOTHER = NavParams(method="smoother")
+MERIDIAN = ((36.70, -122.40), (36.88, -122.40))
+
+
+def track_errors(res, m):
+    te, tn = truth_enu(m, res.origin)
+    return np.hypot(res.trajectory.east_m - te, res.trajectory.north_m - tn).to_numpy()
+
+
+def with_errors(m, bias_deg=0.0, speed_scale=1.0, edit=None):
+    """The mission's flight records with a compass bias (m_heading reads true + bias) and a speed
+    scale (m_speed = true x scale) laid on; the truth is unchanged. edit(columns) may change more."""
+    parts = []
+    for s in m.segments:
+        c = dict(s.flight.columns)
+        c["m_heading"] = np.mod(c["m_heading"] + np.radians(bias_deg), 2 * np.pi)
+        c["m_speed"] = c["m_speed"] * speed_scale
+        parts.append((s.name, c["m_present_time"], c))
+    r = concat_segments(parts)
+    if edit is not None:
+        edit(r)
+    return r
+
+
+@pytest.fixture(scope="module")
+def meridian():
+    return simulate_mission(2, 11, ideal=True, ideal_current=(0.0, 0.1), waypoints=MERIDIAN)
+
+
+def test_ideal_mission_is_recovered_exactly(meridian):
+    res = navigate(records_of(meridian), SMOOTHER)
+    assert current_errors(res, meridian).max() < 1e-4
+    assert np.nanmax(track_errors(res, meridian)) < 0.5
+    assert res.trajectory.pos_err_m.notna().all() and (res.trajectory.pos_err_m > 0).all()
+
+
+def test_ideal_default_geometry_within_1mm_per_s():
+    """The default box (20 km east): the smoother turns each dive's DR by the meridian convergence
+    at its position (true headings are from the local north), which the simulator's single-plane
+    truth with grid headings does not have (up to 2.3 mrad); the one compass bias absorbs its mean
+    (measured -0.11 deg), the rest costs < 1 mm/s and 2.3 m (9 mm with the rotation left out)."""
+    m = simulate_mission(2, 1, ideal=True)
+    res = navigate(records_of(m), SMOOTHER)
+    assert current_errors(res, m).max() < 1e-3
+    assert np.nanmax(track_errors(res, m)) < 3.0
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    """10 days in the default box, no error but a 2 deg compass bias and a 5 % fast m_speed."""
+    m = simulate_mission(10, 2, ideal=True, ideal_current=(0.10, 0.05))
+    return m, navigate(with_errors(m, 2.0, 1.05), SMOOTHER)
+
+
+def test_known_compass_bias_and_speed_scale_are_recovered(calibration):
+    m, res = calibration
+    s = res.report["smoother"]
+    assert s["compass_bias_deg"] == pytest.approx(2.0, abs=0.2), s
+    assert s["speed_factor"] * 1.05 == pytest.approx(1.0, abs=0.002), s
+    assert abs(s["compass_bias_deg"] - 2.0) < 3 * s["compass_bias_err_deg"]
+    # with the calibration the currents and the track are nearly exact again; linear cannot do it
+    lin = navigate(with_errors(m, 2.0, 1.05), NavParams(method="linear"))
+    err, err_lin = current_errors(res, m), current_errors(lin, m)
+    assert np.sqrt(np.mean(err**2)) < 0.002 < np.sqrt(np.mean(err_lin**2))
+    assert np.nanmax(track_errors(res, m)[m.aux.underwater.to_numpy()]) < 15.0
+
+
+def test_the_report_carries_the_calibration(calibration):
+    _, res = calibration
+    rep = json.loads(json.dumps(res.report))
+    s = rep["smoother"]
+    for k in ("compass_bias_deg", "compass_bias_err_deg", "deviation_cos_deg", "deviation_sin_deg",
+              "deviation_cos_err_deg", "deviation_sin_err_deg", "speed_factor", "speed_factor_err"):
+        assert np.isfinite(s[k]), k
+    assert s["deviation_estimated"] and s["heading_r2"] < 0.5  # the box spreads headings round the compass
+    assert rep["method"] == "smoother" and rep["parameters"]["smoother_knot_s"] == 3600.0
+
+
+def test_no_deviation_on_a_back_and_forth_line(meridian):
+    """On one line a one-cycle deviation looks like a constant current: it is held at 0."""
+    s = navigate(records_of(meridian), SMOOTHER).report["smoother"]
+    assert not s["deviation_estimated"] and s["heading_r2"] > 0.9
+    assert s["deviation_cos_deg"] == 0.0 or abs(s["deviation_cos_deg"]) < 1e-6
+
+
+def _bad_fixes(r, m, stale_m=150.0, outlier_m=120.0):
+    """The first fix of every surfacing (after the first) moved stale_m east, and the middle fix of
+    every third surfacing outlier_m north: within the fix QC's speed limit, so both reach navigation."""
+    lat = r.sensors["m_gps_lat"]
+    rec = np.flatnonzero(np.isfinite(lat))
+    under = m.aux.underwater.to_numpy()
+    group = np.cumsum(np.r_[True, under[rec[1:] - 1].astype(bool) | (np.diff(rec) > 50)])
+    for g in np.unique(group)[1:]:
+        sel = rec[group == g]
+        if len(sel) < 3:
+            continue
+        # NMEA minutes: 1' of latitude is 1852 m
+        r.sensors["m_gps_lon"][sel[0]] -= stale_m / (1852.0 * np.cos(np.radians(36.8)))
+        if g % 3 == 0:
+            r.sensors["m_gps_lat"][sel[len(sel) // 2]] += outlier_m / 1852.0
+
+
+def test_stale_first_fixes_and_outliers_are_outvoted(meridian):
+    m = meridian
+    clean = navigate(records_of(m), SMOOTHER)
+    r = records_of(m)
+    _bad_fixes(r, m)
+    res = navigate(r, SMOOTHER)
+    assert res.fixes.valid.sum() == clean.fixes.valid.sum()  # QC lets them through
+    err = current_errors(res, m)
+    assert err.max() < 0.002, err.max()
+    assert np.nanmax(track_errors(res, m)) < 10.0
+    assert res.report["surface_fit_outliers"] > 0  # the outliers are down-weighted and said so
+    lin = navigate(r, NavParams(method="linear"))
+    assert np.sqrt(np.mean(current_errors(lin, m) ** 2)) > 5 * np.sqrt(np.mean(err**2))
+
+
+def test_one_surfacing_no_fixes_no_heading_are_graceful():
+    m = simulate_mission(1, 3)
+    # one surfacing: the opening surface interval and the first dive only
+    s0 = m.segments[0]
+    cols = s0.flight.columns
+    res = navigate(concat_segments([(s0.name, cols["m_present_time"], cols)]), SMOOTHER)
+    tr = res.trajectory
+    assert tr.east_m.notna().all() and np.isfinite(res.currents.u_mps).all()
+    assert (tr.pos_err_m[tr.phase == "underwater"] > tr.pos_err_m[tr.phase == "surface"].max()).any()
+    json.dumps(res.report)
+    # no fixes: nothing placed, no current, no crash
+    res = navigate(records_of(m, drop=("m_gps_lat", "m_gps_lon")), SMOOTHER)
+    assert res.trajectory.lat.isna().all() and res.currents.u_mps.isna().all()
+    assert res.trajectory.pos_err_m.isna().all()
+    json.dumps(res.report)
+    # no compass: no current, the track interpolated between surfacings
+    res = navigate(records_of(m, drop=("m_heading",)), SMOOTHER)
+    assert res.currents.u_mps.isna().all() and res.trajectory.lat.notna().all()
+    under = res.trajectory[res.trajectory.phase == "underwater"]
+    assert set(under.source) == {"interpolated"}
+    # nothing at all
+    res = navigate(concat_segments([]), SMOOTHER)
+    assert len(res.trajectory) == 0 and len(res.currents) == 0
+
+
+def test_outputs_follow_the_contracts():
+    m = simulate_mission(2, 5)
+    res = navigate(records_of(m), SMOOTHER)
+    assert list(res.trajectory.columns) == TRAJECTORY_COLUMNS
+    for name, df in (("fixes", res.fixes), ("trajectory", res.trajectory), ("currents", res.currents)):
+        schema = arrow_schema(name)
+        assert list(df.columns) == schema.names
+        pa.Table.from_pandas(df, schema=schema, preserve_index=False)
+    tr, c = res.trajectory, res.currents
+    assert set(tr.source) <= {"surface_fit", "corrected", "dead_reckoned", "interpolated"}
+    assert (c.err_mps > 0).all() and (c.err_mps < 0.05).all() and (tr.pos_err_m > 0).all()
+    # the other methods have no posterior: NaN, not a made-up figure
+    assert navigate(records_of(m), NavParams(method="surface")).trajectory.pos_err_m.isna().all()
+
+
+def test_posterior_variances_equal_a_dense_inverse():
+    rng = np.random.default_rng(0)
+    n = 60
+    a = sp.vstack([sp.random(200, n, density=0.05, random_state=1) + sp.eye(200, n),
+                   sp.csr_matrix(rng.standard_normal((10, n)))])
+    h = (a.T @ a).tocsc()
+    lin = sp.random(30, n, density=0.2, random_state=2).tocsr()
+    got = _quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
+    want = np.einsum("ij,ji->i", lin.toarray(), np.linalg.solve(h.toarray(), lin.toarray().T))
+    np.testing.assert_allclose(got, want, rtol=1e-9)
