@@ -39,7 +39,7 @@ def main() -> None:
     n = len(records)
     print(f"{n} flight records, {len(records.segment_names)} segments; ingest {ingest_s:.2f} s; reading them back {read_s:.2f} s")
     print(f"{'method':8s} {'navigate s':>10s} {'records/s':>12s} {'(read+navigate)/ingest':>24s}")
-    for method in ("linear", "surface"):
+    for method in ("linear", "surface", "smoother"):
         best = min(_timed(navigate, records, NavParams(method=method)) for _ in range(args.rounds))
         print(f"{method:8s} {best:10.3f} {n / best:12.3g} {(read_s + best) / ingest_s:24.3f}")
 

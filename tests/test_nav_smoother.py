@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
-from gliderlog.nav.smoother import _quadratic_forms
+from gliderlog.nav.smoother import quadratic_forms
 from gliderlog.schemas import arrow_schema
 from gliderlog.simulate.mission import simulate_mission
 from tests.test_nav_navigate import current_errors, records_of, truth_enu
@@ -178,6 +178,6 @@ def test_posterior_variances_equal_a_dense_inverse():
                    sp.csr_matrix(rng.standard_normal((10, n)))])
     h = (a.T @ a).tocsc()
     lin = sp.random(30, n, density=0.2, random_state=2).tocsr()
-    got = _quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
+    got = quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
     want = np.einsum("ij,ji->i", lin.toarray(), np.linalg.solve(h.toarray(), lin.toarray().T))
     np.testing.assert_allclose(got, want, rtol=1e-9)

@@ -49,7 +49,7 @@ class NavParams:
     """Every navigation parameter, with its default.
 
     method: "surface" (robust per-surfacing drift fits, default), "linear" (the reference method) or
-    "smoother" (the whole deployment at once with compass and speed calibration, `nav/smoother.py`).
+    "smoother" (the whole deployment at once with compass and speed calibration, `nav/smoother/`).
     GPS QC: accuracy_max_m (for inputs with `gps_accuracy_m`), hdop_max (for HDOP-only inputs,
     None = no limit), max_speed_mps (implied speed between fixes), qc_neighbours (fixes per side in
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).

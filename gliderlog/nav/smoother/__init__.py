@@ -45,16 +45,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.sparse.linalg import splu
 
-__all__ = ["SmootherConfig", "SmootherResult", "smooth"]
+from gliderlog.nav.smoother.posterior import functionals, quadratic_forms
+from gliderlog.nav.smoother.rows import NG as _NG, Rows as _Rows, rot as _rot
+
+__all__ = ["SmootherConfig", "SmootherResult", "smooth", "quadratic_forms"]
 
 _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
 _UNKNOWN_M = 1e5  # a posterior 1-sigma above this is the prior's: no position
 _BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
-_EVAL_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])  # of a dive's moving time, for pos_err_m
-_NG = 4  # globals: compass bias, deviation cos, deviation sin (rad), speed factor - 1
 # tidal constituents (period h) and the record length (days) from which each is told from the
 # ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
 # O1 from K1)
@@ -105,42 +105,6 @@ class SmootherResult:
     df_n_m: np.ndarray
     duration_s: np.ndarray
     info: dict = field(default_factory=dict)
-
-
-class _Rows:
-    """COO triplets and right-hand sides of whitened residual rows, added in vectorised blocks."""
-
-    def __init__(self):
-        self.r, self.c, self.v, self.b = [], [], [], []
-        self.m = 0
-
-    def new(self, k: int) -> np.ndarray:
-        rows = np.arange(self.m, self.m + k)
-        self.m += k
-        self.b.append(np.zeros(k))
-        return rows
-
-    def add(self, rows, cols, vals):
-        rows, cols, vals = np.broadcast_arrays(np.asarray(rows), np.asarray(cols), np.asarray(vals, "float64"))
-        self.r.append(rows.ravel())
-        self.c.append(cols.ravel())
-        self.v.append(vals.ravel())
-
-    def rhs(self, rows, vals):
-        b = np.concatenate(self.b) if len(self.b) > 1 else self.b[0]
-        self.b = [b]
-        b[rows] += vals
-
-    def matrix(self, n):
-        a = sp.csr_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
-                          shape=(self.m, n))
-        return a, np.concatenate(self.b)
-
-
-def _rot(e, n, ang):
-    """(e, n) turned counter-clockwise by ang (rad): the heading reduced by ang."""
-    c, s = np.cos(ang), np.sin(ang)
-    return e * c - n * s, e * s + n * c
 
 
 def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
@@ -393,10 +357,10 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     df = np.where(closed[:, None], disc - raw_k, np.nan) if nd else np.zeros((0, 2))
 
     # the posterior: exact variances of linear functionals of x
-    L = _functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta,
+    L = functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta,
                      td, kj, kf, dt, ok_step, dstep, steps)
     ut = np.r_[ta, ta, k_t0 + cfg.knot_s * np.arange(nk)]  # banded part: ordered by time
-    var = _quadratic_forms(H, L["matrix"], np.repeat(ut, 2), ng=_NG + 2 * (nb - nk))
+    var = quadratic_forms(H, L["matrix"], np.repeat(ut, 2), ng=_NG + 2 * (nb - nk))
     cvar = var[L["cur"]].reshape(-1, 2).sum(1) if nd else np.zeros(0)
     err = np.where(live, np.sqrt(cvar) / Tsafe, np.nan)
     pv = var[L["pos"]].reshape(-1, 2).sum(1)
@@ -445,134 +409,3 @@ def surfacings_of(records, lo, hi):
     j = np.searchsorted(lo, records, side="right") - 1
     ok = (j >= 0) & (records <= hi[np.maximum(j, 0)])
     return np.where(ok, j, -1)
-
-
-def _functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta, td,
-                 kj, kf, dt, ok_step, dstep, steps):
-    """Rows of a sparse matrix, each a linear functional of the unknowns whose posterior variance
-    the outputs need: per dive its mean current x duration (east, north), per evaluation point
-    the position (east, north), the globals."""
-    R = _Rows()
-    nx = iG + _NG
-    out = {}
-    # dive currents: (P_sa - B - D(g)) per axis
-    rows_cur = []
-    kk = np.flatnonzero(closed)
-    for ax in (0, 1):
-        rows = R.new(nd)
-        rows_cur.append(rows)
-        R.add(rows[kk], iP(sa[kk], ax), 1.0)
-        R.add(rows[kk], iP(sb[kk], ax), -1.0)
-        R.add(rows[kk], iD(sb[kk], ax), -tau[sb[kk]])
-        R.add(rows[kk][:, None], iG + np.arange(_NG)[None, :], -J[kk, ax, :])
-    out["cur"] = np.stack(rows_cur, 1).ravel()
-    # positions at the surfacings: arrival, middle, departure
-    pos_rows, pos_t, bridge = [], [], []
-    if ns:
-        for frac in (0.0, 0.5, 1.0):
-            tt = ta + frac * (td - ta)
-            pair = []
-            for ax in (0, 1):
-                rows = R.new(ns)
-                R.add(rows, iP(np.arange(ns), ax), 1.0)
-                R.add(rows, iD(np.arange(ns), ax), tt - ta)
-                pair.append(rows)
-            pos_rows.append(np.stack(pair, 1))
-            pos_t.append(tt)
-            bridge.append(np.zeros(ns))
-    # positions inside the dives, at fractions of their moving time
-    if nd:
-        nf = len(_EVAL_FRACTIONS)
-        target = cu[start][:, None] + _EVAL_FRACTIONS[None, :] * T[:, None]  # (nd, nf) moving time
-        rec = np.searchsorted(cu, target.ravel(), side="left").reshape(nd, nf)
-        rec = np.clip(rec, start[:, None], end[:, None])
-        f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
-        phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
-        # the partial DR derivative and the partial knot weights up to each evaluation record
-        cumJ = {q: np.cumsum(np.stack(steps[q], 1), 0) for q in "basl"}
-        Jp = np.stack([cumJ[q][rec] - cumJ[q][start][:, None] for q in "basl"], -1)  # (nd, nf, 2, 4)
-        # partial knot weights: each dive step to the evaluation intervals it precedes
-        st = np.flatnonzero(ok_step)
-        kd = dstep[st]
-        q = (st[:, None] > rec[kd]).sum(1)  # evaluation points before the step: it counts for those after
-        Wint = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
-                              (np.r_[kd * (nf + 1) + q, kd * (nf + 1) + q], np.r_[kj[st], kj[st] + 1])),
-                             shape=(nd * (nf + 1), nb))
-        # point m of dive k sums intervals 0..m
-        pm, pq = np.array([(m, q) for m in range(nf) for q in range(m + 1)]).T
-        ko = np.repeat(np.arange(nd), len(pm))
-        Tm = sp.csr_matrix((np.ones(len(ko)), (ko * nf + np.tile(pm, nd), ko * (nf + 1) + np.tile(pq, nd))),
-                           shape=(nd * nf, nd * (nf + 1)))
-        Wp = (Tm @ Wint).tocoo()
-        Wk = W.tocoo()
-        cumT = np.cumsum(TB * dt[:, None], 0)
-        Tp = cumT[rec] - cumT[start][:, None]  # (nd, nf, 2 nq)
-        lv = live.astype(float)
-        kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
-        ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))
-        kr = np.repeat(Wk.row, nf)
-        mm = np.tile(np.arange(nf), len(Wk.row))
-        pair = []
-        for ax in (0, 1):
-            rows = R.new(nd * nf).reshape(nd, nf)
-            # the start (the surfacing before, at its departure) and the end (the one after)
-            R.add(rows[kb, mb], iP(sb[kb], ax), 1 - phi[kb, mb])
-            R.add(rows[kb, mb], iD(sb[kb], ax), (1 - phi[kb, mb]) * tau[sb[kb]])
-            R.add(rows[ka, ma], iP(sa[ka], ax), phi[ka, ma])
-            # globals: the partial DR's derivative minus phi x the whole dive's
-            Jx = (Jp[:, :, ax, :] - phi[:, :, None] * J[:, None, ax, :]) * lv[:, None, None]
-            R.add(rows[:, :, None], iG + np.arange(_NG)[None, None, :], Jx)
-            # knots: the partial weights minus phi x the whole dive's
-            R.add(rows.ravel()[Wp.row], iC(Wp.col, ax), Wp.data * lv[Wp.row // nf])
-            R.add(rows[kr, mm], iC(np.repeat(Wk.col, nf), ax), -np.repeat(Wk.data, nf) * phi[kr, mm] * lv[kr])
-            if nb > nk:  # tides: their partial integrals (the whole dive's is in W)
-                R.add(rows[:, :, None], iC(np.arange(nk, nb), ax)[None, None, :], Tp * lv[:, None, None])
-            pair.append(rows.ravel())
-        pos_rows.append(np.stack(pair, 1))
-        pos_t.append(t[rec].ravel())
-        bridge.append((np.where(closed[:, None], f * (1 - f), np.where(closed[:, None] | blind_none(sb, sa), 0.0,
-                                                                        np.where((sb < 0)[:, None], 1 - f, f)))
-                       * np.where(live, T, 0.0)[:, None]).ravel())
-    glob = R.new(_NG)
-    R.add(glob, iG + np.arange(_NG), 1.0)
-    out["glob"] = glob
-    out["pos"] = np.concatenate([p.reshape(-1, 2) for p in pos_rows]).ravel() if pos_rows else np.zeros(0, np.int64)
-    out["pos_t"] = np.concatenate(pos_t) if pos_t else np.zeros(0)
-    out["bridge"] = np.concatenate(bridge) if bridge else np.zeros(0)  # per point: (bridge fraction) x T, s
-    out["matrix"] = R.matrix(nx)[0]
-    return out
-
-
-def blind_none(sb, sa):
-    """Per dive (as a column): no surfacing on either side."""
-    return ((sb < 0) & (sa < 0))[:, None]
-
-
-def _quadratic_forms(H, L, unknown_time, ng: int = _NG, chunk: int = 1024) -> np.ndarray:
-    """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
-
-    Ordered by the time of each unknown, H without its last `ng` rows/columns (the globals, which
-    touch everything) is banded: a banded Cholesky (LAPACK) solves many right-hand sides at once
-    (SuperLU solves them one by one, ~100x slower here), and the globals enter by their Schur
-    complement: var = lb' Hb^-1 lb + z' S^-1 z, z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg."""
-    nb = H.shape[0] - ng
-    perm = np.argsort(unknown_time, kind="stable")
-    Hc = H.tocsr()
-    Hb = Hc[perm][:, perm].tocoo()
-    bw = int(np.max(np.abs(Hb.row - Hb.col), initial=0))
-    ab = np.zeros((bw + 1, nb))
-    low = Hb.row >= Hb.col
-    ab[Hb.row[low] - Hb.col[low], Hb.col[low]] = Hb.data[low]
-    cb = cholesky_banded(ab, lower=True)
-    Hbg = Hc[perm][:, nb:].toarray()
-    Y = cho_solve_banded((cb, True), Hbg)
-    S = Hc[nb:, nb:].toarray() - Hbg.T @ Y
-    Lb = L[:, perm].T.tocsc() if nb else None
-    Lg = L[:, nb:].toarray()
-    out = np.empty(L.shape[0])
-    for a in range(0, L.shape[0], chunk):
-        blk = Lb[:, a:a + chunk].toarray()
-        X = cho_solve_banded((cb, True), blk)
-        z = Lg[a:a + chunk].T - Hbg.T @ X
-        out[a:a + chunk] = np.einsum("ij,ij->j", blk, X) + np.einsum("ij,ij->j", z, np.linalg.solve(S, z))
-    return out
