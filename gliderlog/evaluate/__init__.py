@@ -13,9 +13,7 @@ every figure, the rotations and the methods' parameters.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
-import re
 import sys
 import tempfile
 import time
@@ -41,7 +39,7 @@ from gliderlog.evaluate.withhold import (
 )
 from gliderlog.ingest.run import IngestResult, internal_error, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
-from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.nav.navigate import METHODS, NavParams, navigate
 
 __all__ = ["EvaluateError", "Evaluation", "evaluate", "known_methods", "method_params", "DEFAULT_EVERY",
            "DEFAULT_MIN_SURFACINGS"]
@@ -63,28 +61,14 @@ class Evaluation:
     failed: list[str] = field(default_factory=list)  # deployments whose evaluation raised (a bug of ours)
 
 
-def known_methods() -> list[str] | None:
-    """The navigation methods `navigate` offers, so that a new method needs no change here: from a
-    registry (`METHODS` in nav/navigate.py or nav/methods) when there is one, else from the message
-    NavParams's validation gives for a method it does not know. None when neither says."""
-    for module in ("gliderlog.nav.navigate", "gliderlog.nav.methods"):
-        try:
-            registry = getattr(importlib.import_module(module), "METHODS", None)
-        except ImportError:
-            continue
-        if registry:
-            return list(registry)
-    try:
-        NavParams(method="\0")
-    except ValueError as exc:  # e.g. "method must be 'surface' or 'linear', not '\x00'"
-        names = re.findall(r"'([A-Za-z0-9_.-]+)'", str(exc))
-        return names or None
-    return None
+def known_methods() -> list[str]:
+    """The navigation methods `navigate` offers (its METHODS): a new method needs no change here."""
+    return list(METHODS)
 
 
 def default_methods(base: NavParams) -> list[str]:
     """Every known method, the reference `linear` first (the others are compared with it)."""
-    names = list(dict.fromkeys([*(known_methods() or []), base.method]))
+    names = list(dict.fromkeys([*known_methods(), base.method]))
     return sorted(names, key=lambda m: m != "linear")  # stable: the others keep the registry's order
 
 
@@ -98,10 +82,8 @@ def method_params(methods: list[str], base: NavParams) -> dict[str, NavParams]:
         except ValueError as exc:
             unknown.append((m, exc))
     if unknown:
-        known = known_methods()
         names = ", ".join(m for m, _ in unknown)
-        raise EvaluateError(f"unknown method(s) {names}; known: {', '.join(known)}" if known
-                            else f"unknown method(s) {names}: {unknown[0][1]}")
+        raise EvaluateError(f"unknown method(s) {names}; known: {', '.join(known_methods())}")
     return params
 
 

@@ -109,10 +109,12 @@ class CsvAdapter:
             col = table.column(name).combine_chunks()
             if pa.types.is_null(col.type):
                 col = pa.array(np.full(len(col), np.nan))
-            elif pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
-                # a column of numbers with text in it (a modem's garbage): the numbers kept, the rest
-                # not updated, and the file flagged; nothing downstream ever sees a string sensor
-                values = pd.to_numeric(pd.Series(col.to_numpy(zero_copy_only=False)), errors="coerce").to_numpy("float64")
+            elif pa.types.is_string(col.type) or pa.types.is_large_string(col.type) or pa.types.is_binary(col.type) \
+                    or pa.types.is_large_binary(col.type):
+                # a column of numbers with text in it (a modem's garbage, not even UTF-8): the numbers
+                # kept, the rest not updated, and the file flagged; no string sensor goes downstream
+                raw = col.cast(pa.large_binary()).to_numpy(zero_copy_only=False).astype("S")
+                values = pd.to_numeric(pd.Series(np.char.decode(raw, "latin-1")), errors="coerce").to_numpy("float64")
                 garbled[name] = int(np.sum(~np.isfinite(values) & col.is_valid().to_numpy(zero_copy_only=False)))
                 col = pa.array(values)
             elif pa.types.is_floating(col.type):

@@ -38,10 +38,14 @@ from gliderlog.nav.fixes import extract_fixes
 from gliderlog.nav.geodesy import enu_m_to_geodetic_runs, geodetic_to_enu_m
 from gliderlog.nav.records import FlightRecords
 
-__all__ = ["NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
+__all__ = ["METHODS", "NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
 
 TRAJECTORY_COLUMNS = ["time", "segment", "dive", "phase", "lat", "lon", "north_m", "east_m", "depth_m",
                       "dr_north_m", "dr_east_m", "source", "pos_err_m"]
+
+
+# the navigation methods, in the order evaluate lists them (the reference first)
+METHODS = ("linear", "surface", "smoother")
 
 
 @dataclass(frozen=True)
@@ -106,8 +110,8 @@ class NavParams:
     smoother_speed_sigma: float = 0.1
 
     def __post_init__(self):
-        if self.method not in ("surface", "linear", "smoother"):
-            raise ValueError(f"method must be 'surface', 'linear' or 'smoother', not {self.method!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         if self.dr_step not in ("backward", "forward"):
             raise ValueError(f"dr_step must be 'backward' or 'forward', not {self.dr_step!r}")
         if self.speed_source not in ("m_speed", "pitch"):
