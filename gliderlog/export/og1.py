@@ -1,0 +1,4 @@
+"""Placeholder replaced below."""
+class Og1Exporter:
+    name = "og1"
+    required = {}
