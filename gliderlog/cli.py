@@ -70,6 +70,33 @@ def _watch(args) -> int:
         return LOCK_BUSY
 
 
+def _export(args) -> int:
+    from gliderlog.export.metadata import MetadataError
+    from gliderlog.export.registry import checked_metadata, export_deployment, profile_params
+    from gliderlog.pipeline import PipelineError, load_pipeline
+
+    formats = [f.strip() for spec in args.format for f in spec.split(",") if f.strip()]
+    try:
+        section = load_pipeline(args.pipeline)["export"]
+        meta = checked_metadata(formats, args.metadata or section.get("metadata") or None)
+    except (PipelineError, MetadataError) as exc:
+        print(f"gliderlog export: {exc}", file=sys.stderr)
+        return USAGE
+    if not (args.deployment / "navigation" / "trajectory.parquet").exists():
+        print(f"gliderlog export: {args.deployment} is not a processed deployment (no navigation/; run process first)", file=sys.stderr)
+        return USAGE
+    result = export_deployment(args.deployment, formats, meta, params=profile_params(section), workers=args.workers)
+    skipped = False
+    for fmt, summary in result.items():
+        if "skipped" in summary:
+            skipped = True
+            print(f"gliderlog export: {fmt}: not written: {summary['skipped']}", file=sys.stderr)
+        elif not args.quiet:
+            print(f"{args.deployment / summary['folder']}: {summary['written']} written, "
+                  f"{summary['unchanged']} unchanged, {summary['removed']} removed")
+    return REJECTED if skipped else OK
+
+
 def _simulate(args) -> int:
     from gliderlog.simulate.files import simulate_to_folder
 
@@ -145,6 +172,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of sensor-list caches (.cac/.ccc); may repeat")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_watch)
+
+    p = sub.add_parser("export", help="write a processed deployment's files for the data centres (IOOS glider DAC, OG1)")
+    p.add_argument("deployment", type=Path, metavar="DEPLOYMENT", help="a processed deployment folder (OUT/<deployment>)")
+    p.add_argument("--format", action="append", required=True, metavar="FORMAT",
+                   help="ngdac (one NGDAC v2 file per profile) or og1 (one OG1 trajectory file); may repeat or be comma-separated")
+    p.add_argument("--metadata", type=Path, default=None, metavar="FILE",
+                   help="deployment metadata, TOML or JSON (pipelines/metadata.example.toml); default: the pipeline's [export] metadata")
+    p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML whose [export] section sets the profile splitting")
+    p.add_argument("--workers", type=int, default=None, help="processes writing profile files (default: one per core)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_export)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)

@@ -45,7 +45,25 @@ def load_pipeline(path: Path | None = None) -> dict:
         if unknown:
             raise PipelineError(f"{path}: unknown key(s) {', '.join(sorted(unknown))} in [{section}]")
         config[section] = {**config[section], **values}
+    meta = config["export"].get("metadata", "")
+    if meta and not Path(meta).is_absolute():  # relative to the pipeline file, wherever the run starts
+        config["export"]["metadata"] = str(Path(path).resolve().parent / meta)
+    check_export(config, path)
     return config
+
+
+def check_export(config: dict, path: Path | None = None) -> None:
+    """The [export] formats are known and the metadata file gives all they require: checked before
+    any log is read, so that a run does not fail at its end for a missing attribute."""
+    from gliderlog.export.metadata import MetadataError
+    from gliderlog.export.registry import checked_metadata, profile_params
+
+    section = config["export"]
+    try:
+        checked_metadata(list(section["formats"]), section.get("metadata") or None)
+        profile_params(section)
+    except (MetadataError, TypeError) as exc:
+        raise PipelineError(f"{path or DEFAULT_PIPELINE}: [export] {exc}") from None
 
 
 def nav_params(config: dict) -> NavParams:
@@ -97,11 +115,20 @@ def process(
     return ingest, failed
 
 
+def export_stage(folder: Path, section: dict) -> dict:
+    from gliderlog.export.registry import checked_metadata, export_deployment, profile_params
+
+    formats = list(section["formats"])
+    meta = checked_metadata(formats, section.get("metadata") or None)
+    return export_deployment(folder, formats, meta, params=profile_params(section))
+
+
 def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None) -> str | None:
-    """A deployment's ingest report (over all its files) -> navigation/, replay/ and the full report.json.
+    """A deployment's ingest report (over all its files) -> navigation/, replay/, export/ (the
+    pipeline's [export] formats, if any) and the full report.json.
 
     Every output is written under a temporary name and renamed into place. Returns None, or the reason
-    navigation or replay failed (named on stderr and in the report; the report is still written).
+    navigation, replay or export failed (named on stderr and in the report; the report is still written).
     """
     params = params or nav_params(config)
     report = dict(report)
@@ -111,6 +138,10 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
         stage = "replay"
         mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}
+        formats = list(config.get("export", {}).get("formats", []))
+        if formats:  # watch re-derives only dirty deployments, so it re-exports only what changed
+            stage = "export"
+            report["export"] = export_stage(folder, config["export"])
     except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
         why, trace = internal_error(exc)
         reason = f"{stage} failed: {why}"
