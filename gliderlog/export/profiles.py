@@ -3,9 +3,11 @@
 A turning point is a local extreme of the smoothed depth that stands out from its surroundings
 by at least `prominence_m` (scipy's peak prominence): a stall (the glider levelling off, then going
 on the same way) or small wiggles while hovering are not turning points, so they do not split a
-cast. Each cast is then trimmed at both ends to where the depth rate has the cast's sign and at
-least `min_rate_mps`: the time at the surface, at the bottom inflexion and hovering before or after
-is not part of the profile, while stalls inside it are kept. Casts spanning less than
+cast. Each cast is then trimmed at both ends: it starts where the depth leaves the band of half a
+prominence around its first turning point for the last time, and ends where it first reaches the
+band around its last, each end then widened over the records on either side where the depth rate
+has the cast's sign and at least `min_rate_mps`. The time at the surface, at the bottom inflexion
+and hovering (in waves, or wobbling at depth) is not part of the profile; stalls inside it are. Casts spanning less than
 `min_span_m`, or of fewer than `min_points` records, are dropped; a gap in the records longer than
 `max_gap_s` ends a cast.
 """
@@ -89,10 +91,18 @@ def split_profiles(t: np.ndarray, depth: np.ndarray, params: ProfileParams = Pro
         turns = _turning_points(zs, params.prominence_m)
         for p, q in zip(turns[:-1], turns[1:]):  # one pass per cast
             sign = 1 if zs[q] > zs[p] else -1
-            moving = np.flatnonzero(sign * rate[p:q + 1] >= params.min_rate_mps)
-            if len(moving) == 0:
+            seg, slow = sign * zs[p:q + 1], sign * rate[p:q + 1] < params.min_rate_mps
+            # leave the start's depth band for the last time, reach the end's for the first time...
+            band = params.prominence_m / 2
+            left, arrived = np.flatnonzero(seg - seg[0] <= band), np.flatnonzero(seg[-1] - seg <= band)
+            j0, j1 = left[-1], arrived[0]
+            if j1 <= j0:
                 continue
-            i0, i1 = p + moving[0], p + moving[-1]
+            # ...then widen to the moving records on either side: a clean departure from the
+            # surface is kept, waves or hovering (slow, or moving the wrong way) are not
+            before, after = np.flatnonzero(slow[:j0 + 1]), np.flatnonzero(slow[j1:])
+            i0 = p + (before[-1] + 1 if len(before) else 0)
+            i1 = p + (j1 + after[0] - 1 if len(after) else len(seg) - 1)
             if i1 - i0 + 1 < params.min_points or np.ptp(zz[a + i0:a + i1 + 1]) < params.min_span_m:
                 continue
             starts.append(have[a + i0])

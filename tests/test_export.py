@@ -1,0 +1,185 @@
+"""`gliderlog export` and process's [export]: NGDAC profile files and the OG1 file, checked with
+the data centres' own checkers (tests/ccheck.py says what they cannot check offline), read back
+with xarray and compared with the Parquet tables they come from."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import stat
+from pathlib import Path
+
+import gsw
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from gliderlog.cli import main
+from tests import ccheck
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "sample_logs"
+EXAMPLE = REPO / "pipelines" / "metadata.example.toml"
+DEPLOYMENT = "sim_unit_01-20250501T0000"
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory):
+    """sample_logs processed with a pipeline that exports both formats."""
+    root = tmp_path_factory.mktemp("export")
+    pipeline = root / "pipeline.toml"
+    pipeline.write_text(f'[export]\nformats = ["ngdac", "og1"]\nmetadata = "{EXAMPLE}"\n')
+    assert main(["process", str(SAMPLE), "--out", str(root / "out"), "--pipeline", str(pipeline), "--quiet"]) == 0
+    return root / "out" / DEPLOYMENT
+
+
+def _ctd(folder: Path) -> pd.DataFrame:
+    frames = [pd.read_parquet(p, columns=["time", "sci_water_pressure", "sci_water_temp", "sci_water_cond"])
+              for p in sorted((folder / "raw").glob("*.ebd.parquet"))]
+    ctd = pd.concat(frames).dropna(subset=["sci_water_pressure"]).sort_values("time")
+    return ctd.set_index(ctd["time"].astype("int64") / 1e9)
+
+
+def _ngdac_files(folder: Path) -> list[Path]:
+    return sorted((folder / "export" / "ngdac").glob("*.nc"))
+
+
+def test_process_writes_both_formats_and_reports_them(processed):
+    report = json.loads((processed / "report.json").read_text())
+    files = _ngdac_files(processed)
+    assert report["export"]["ngdac"]["written"] == len(files) >= 10
+    assert report["export"]["og1"]["written"] == 1
+    assert (processed / "export" / "og1" / f"{DEPLOYMENT}.nc").is_file()
+    assert not [p for p in (processed / "export" / "ngdac").iterdir() if p.suffix != ".nc"]  # only files to submit
+    mask = os.umask(0)
+    os.umask(mask)
+    for path in files + [processed / "export" / "og1" / f"{DEPLOYMENT}.nc"]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+
+
+def test_every_ngdac_file_passes_the_gliderdac_check(processed):
+    files = _ngdac_files(processed)
+    assert files
+    for path in files:
+        groups, high, score, skipped = ccheck.run(path, "gliderdac")
+        assert high == [], f"{path.name}: {high}"
+        assert skipped == [] and score[0] >= score[1] - 3  # the 3: NCEI tables do not hold the example's names
+
+
+def test_ngdac_values_are_the_parquet_tables(processed):
+    ctd = _ctd(processed)
+    traj = pd.read_parquet(processed / "navigation" / "trajectory.parquet")
+    tt = traj["time"].astype("int64").to_numpy() / 1e9
+    cur = pd.read_parquet(processed / "navigation" / "currents.parquet")
+    directions = set()
+    ids = []
+    for path in _ngdac_files(processed):
+        with xr.open_dataset(path, decode_times=False) as ds:
+            t = ds["time"].values
+            assert re.fullmatch(r"sim_unit_01-\d{8}T\d{6}\.nc", path.name)
+            assert path.name == "sim_unit_01-" + pd.Timestamp(t[0], unit="s").strftime("%Y%m%dT%H%M%S") + ".nc"
+            assert (np.diff(t) > 0).all()
+            rows = ctd.loc[t]
+            np.testing.assert_array_equal(ds["temperature"].values, rows["sci_water_temp"].to_numpy(float))
+            np.testing.assert_array_equal(ds["conductivity"].values, rows["sci_water_cond"].to_numpy(float))
+            np.testing.assert_allclose(ds["pressure"].values, 10 * rows["sci_water_pressure"].to_numpy(float), rtol=1e-15)
+            np.testing.assert_allclose(ds["lat"].values, np.interp(t, tt, traj["lat"]), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(ds["lon"].values, np.interp(t, tt, traj["lon"]), rtol=0, atol=1e-12)
+            p = ds["pressure"].values
+            sp = gsw.SP_from_C(10 * ds["conductivity"].values, ds["temperature"].values, p)
+            np.testing.assert_allclose(ds["salinity"].values, sp, rtol=1e-12)
+            np.testing.assert_allclose(ds["depth"].values, -gsw.z_from_p(p, ds["lat"].values), rtol=1e-12)
+            assert (ds["density"].values > 1020).all() and (ds["density"].values < 1030).all()
+            assert float(ds["profile_time"]) == pytest.approx((t[0] + t[-1]) / 2)
+            dive = cur[(cur["t_start"].astype("int64") / 1e9 <= float(ds["profile_time"]))
+                       & (cur["t_end"].astype("int64") / 1e9 >= float(ds["profile_time"]))]
+            if len(dive):  # our current of the dive that holds the profile, not the next surfacing's
+                assert float(ds["u"]) == dive["u_mps"].iloc[0] and float(ds["v"]) == dive["v_mps"].iloc[0]
+                assert float(ds["time_uv"]) == pytest.approx(dive["time_uv"].astype("int64").iloc[0] / 1e9)
+                assert float(ds["lat_uv"]) == dive["lat_uv"].iloc[0] and float(ds["lon_uv"]) == dive["lon_uv"].iloc[0]
+            z = ds["depth"].values
+            directions.add(int(np.sign(z[-1] - z[0])))
+            assert np.ptp(z) >= 3.0
+            ids.append(int(ds["profile_id"]))
+            assert ds["trajectory"].values.item().decode() == DEPLOYMENT
+            assert ds["platform"].attrs["wmo_id"] == "4800000" and ds.attrs["institution"] == "Example Oceanographic Institution"
+    assert directions == {1, -1}
+    assert ids == list(range(1, len(ids) + 1))
+
+
+def test_og1_file_passes_the_og_check_and_holds_the_tables(processed):
+    path = processed / "export" / "og1" / f"{DEPLOYMENT}.nc"
+    groups, high, score, skipped = ccheck.run(path, "og")
+    assert high == [] and score[0] == score[1]
+    assert skipped == ["check_variables_og1_url"]
+    ctd = _ctd(processed)
+    fixes = pd.read_parquet(processed / "navigation" / "fixes.parquet")
+    with xr.open_dataset(path, decode_times=False) as ds:
+        assert list(ds.sizes) == ["N_MEASUREMENTS"] + [d for d in ds.sizes if d.startswith("STRING")]
+        t = ds["TIME"].values
+        at_ctd = np.isfinite(ds["PRES"].values)
+        np.testing.assert_array_equal(t[at_ctd], ctd.index.to_numpy())
+        np.testing.assert_array_equal(ds["TEMP"].values[at_ctd], ctd["sci_water_temp"].to_numpy(float))
+        gps = np.isfinite(ds["LATITUDE_GPS"].values)
+        valid = fixes[fixes["valid"]]
+        np.testing.assert_array_equal(ds["LATITUDE_GPS"].values[gps], valid["lat"].to_numpy())
+        assert float(ds["DEPLOYMENT_LATITUDE"]) == valid["lat"].iloc[0]
+        for name in ("TIME", "LATITUDE", "LONGITUDE", "DEPTH", "PRES", "TEMP", "CNDC", "PSAL", "DENSITY", "PROFILE_NUMBER"):
+            assert ds[name].attrs["vocabulary"].startswith("http://vocab.nerc.ac.uk/collection/OG1/current/")
+        assert ds["TEMP"].attrs["sensor"] in ds.variables
+        n_profiles = len(_ngdac_files(processed))
+        assert np.nanmax(ds["PROFILE_NUMBER"].values) == n_profiles
+
+
+def test_reexport_rewrites_only_what_changed(processed, tmp_path):
+    files = _ngdac_files(processed)
+    before = {p.name: p.stat().st_mtime_ns for p in files}
+    files[3].unlink()
+    args = ["export", str(processed), "--format", "ngdac,og1", "--metadata", str(EXAMPLE), "--quiet"]
+    assert main(args) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in _ngdac_files(processed)}
+    assert set(after) == set(before)
+    assert [n for n in after if after[n] != before[n]] == [files[3].name]
+    # metadata is content: a changed attribute rewrites every file
+    changed = tmp_path / "meta.json"
+    from gliderlog.export.metadata import load_metadata
+    m = load_metadata(EXAMPLE)
+    changed.write_text(json.dumps({"deployment": {**m.deployment, "title": "another title"},
+                                   "platform": m.platform, "ctd": m.ctd}))
+    assert main(["export", str(processed), "--format", "ngdac", "--metadata", str(changed), "--quiet"]) == 0
+    with xr.open_dataset(_ngdac_files(processed)[0]) as ds:
+        assert ds.attrs["title"] == "another title"
+    assert all(p.stat().st_mtime_ns != before.get(p.name) for p in _ngdac_files(processed))
+
+
+def test_a_missing_required_attribute_is_named_and_nothing_is_written(processed, tmp_path, capsys):
+    text = EXAMPLE.read_text()
+    bad = tmp_path / "meta.toml"
+    bad.write_text(re.sub(r"(?m)^(wmo_id|serial_number) = .*\n", "", text))
+    out = tmp_path / "copy"
+    for sub in ("raw", "navigation"):
+        (out / sub).mkdir(parents=True)
+        for f in (processed / sub).iterdir():
+            (out / sub / f.name).write_bytes(f.read_bytes())
+    assert main(["export", str(out), "--format", "ngdac", "--metadata", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "deployment.wmo_id" in err and "ctd.serial_number" in err
+    assert not (out / "export").exists()
+    assert main(["export", str(out), "--format", "og1", "--metadata", str(bad)]) == 2
+    assert "platform.serial_number" in capsys.readouterr().err
+
+
+def test_default_pipeline_exports_nothing_and_needs_no_metadata(tmp_path):
+    assert main(["process", str(SAMPLE), "--out", str(tmp_path), "--quiet"]) == 0
+    assert not (tmp_path / DEPLOYMENT / "export").exists()
+    assert "export" not in json.loads((tmp_path / DEPLOYMENT / "report.json").read_text())
+
+
+def test_a_pipeline_asking_for_exports_without_metadata_is_refused_before_reading_logs(tmp_path, capsys):
+    pipeline = tmp_path / "p.toml"
+    pipeline.write_text('[export]\nformats = ["ngdac"]\n')
+    assert main(["process", str(SAMPLE), "--out", str(tmp_path / "out"), "--pipeline", str(pipeline), "--quiet"]) == 2
+    assert "metadata" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
