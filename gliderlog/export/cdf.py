@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gliderlog.atomic import temp_path_beside
+from gliderlog.atomic import temp_file
 
 NC_BYTE, NC_CHAR, NC_SHORT, NC_INT, NC_FLOAT, NC_DOUBLE = 1, 2, 3, 4, 5, 6
 _TAG_DIM, _TAG_VAR, _TAG_ATT = 10, 11, 12
@@ -87,6 +87,7 @@ class VarSpec:
     dims: tuple[str, ...]
     dtype: np.dtype
     attrs: bytes
+    head: bytes = b""  # name, rank and attributes encoded once; dimension ids are added per file
 
     @property
     def nc_type(self) -> int:
@@ -100,7 +101,8 @@ def variable(name: str, dims: tuple[str, ...], dtype, attrs: dict) -> VarSpec:
     fill = attrs.get("_FillValue")
     if fill is not None:  # the fill value must have the variable's own type
         attrs = {**attrs, "_FillValue": np.asarray(fill, dtype)}
-    return VarSpec(name, tuple(dims), dtype, attributes(attrs))
+    encoded = attributes(attrs)
+    return VarSpec(name, tuple(dims), dtype, encoded, _name(name) + struct.pack(">i", len(dims)))
 
 
 def encode(dims: dict[str, int], global_attrs: bytes, specs: list[VarSpec], data: list) -> bytes:
@@ -114,7 +116,9 @@ def encode(dims: dict[str, int], global_attrs: bytes, specs: list[VarSpec], data
             raw = (arr.item().encode() if arr.dtype.kind == "U" else arr.tobytes())
         else:
             raw = arr.astype(_BIG[t], copy=False).tobytes()
-        expected = _SIZE[t] * int(np.prod([dims[d] for d in spec.dims], dtype=np.int64))
+        expected = _SIZE[t]
+        for d in spec.dims:
+            expected *= dims[d]
         if len(raw) != expected:
             raise ValueError(f"{spec.name}: {len(raw)} bytes of data for {expected} bytes of variable")
         payloads.append(raw)
@@ -133,9 +137,8 @@ def encode(dims: dict[str, int], global_attrs: bytes, specs: list[VarSpec], data
     fixed = []  # each variable's header up to (not including) its begin offset
     for spec, raw in zip(specs, payloads):
         vsize = min(len(raw) + _pad(len(raw)), 2**32 - 4)
-        fixed.append(b"".join([_name(spec.name), struct.pack(">i", len(spec.dims)),
-                               b"".join(struct.pack(">i", dim_ids[d]) for d in spec.dims),
-                               spec.attrs, struct.pack(">ii", spec.nc_type, vsize)]))
+        fixed.append(b"".join([spec.head, b"".join(struct.pack(">i", dim_ids[d]) for d in spec.dims),
+                               spec.attrs, struct.pack(">ii", _TYPES[spec.dtype], vsize)]))
     header_len = sum(map(len, head)) + sum(map(len, fixed)) + struct.calcsize(off_fmt) * len(specs)
     begin = header_len
     for i, raw in enumerate(payloads):
@@ -148,9 +151,10 @@ def encode(dims: dict[str, int], global_attrs: bytes, specs: list[VarSpec], data
 
 
 def write(path: Path, dims: dict[str, int], global_attrs: bytes, specs: list[VarSpec], data: list) -> None:
-    """Encode, write under a temporary name beside `path` (mode from the umask), rename into place."""
+    """Encode, write under a temporary name beside `path` (atomic.temp_file: the mode the umask
+    gives), rename into place. `path`'s folder must exist."""
     blob = encode(dims, global_attrs, specs, data)
-    tmp = temp_path_beside(path)
+    tmp = temp_file(path.parent, f".{path.name}.")  # the caller made the folder
     try:
         with open(tmp, "wb") as f:
             f.write(blob)
