@@ -74,7 +74,8 @@ def _watch(args) -> int:
 
 def _export(args) -> int:
     from gliderlog.export.metadata import MetadataError
-    from gliderlog.export.registry import checked_metadata, export_deployment, profile_params
+    from gliderlog.executors import make_executor
+    from gliderlog.export.registry import checked_metadata, export_unit, profile_params
     from gliderlog.pipeline import PipelineError, load_pipeline
 
     formats = [f.strip() for spec in args.format for f in spec.split(",") if f.strip()]
@@ -84,18 +85,23 @@ def _export(args) -> int:
     except (PipelineError, MetadataError) as exc:
         print(f"gliderlog export: {exc}", file=sys.stderr)
         return USAGE
-    if not (args.deployment / "navigation" / "trajectory.parquet").exists():
-        print(f"gliderlog export: {args.deployment} is not a processed deployment (no navigation/; run process first)", file=sys.stderr)
+    unprocessed = [d for d in args.deployments if not (d / "navigation" / "trajectory.parquet").exists()]
+    if unprocessed:
+        print(f"gliderlog export: not processed deployment(s) (no navigation/; run process first): "
+              f"{', '.join(map(str, unprocessed))}", file=sys.stderr)
         return USAGE
-    result = export_deployment(args.deployment, formats, meta, params=profile_params(section), workers=args.workers)
+    inner = args.workers if args.executor == "local" and len(args.deployments) == 1 else 1  # one pool level
+    units = [(d, formats, meta, profile_params(section), inner) for d in args.deployments]
     skipped = False
-    for fmt, summary in result.items():
-        if "skipped" in summary:
-            skipped = True
-            print(f"gliderlog export: {fmt}: not written: {summary['skipped']}", file=sys.stderr)
-        elif not args.quiet:
-            print(f"{args.deployment / summary['folder']}: {summary['written']} written, "
-                  f"{summary['unchanged']} unchanged, {summary['removed']} removed")
+    with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet) as run:
+        for folder, result in run.map_unordered(export_unit, units):
+            for fmt, summary in result.items():
+                if "skipped" in summary:
+                    skipped = True
+                    print(f"gliderlog export: {folder}: {fmt}: not written: {summary['skipped']}", file=sys.stderr)
+                elif not args.quiet:
+                    print(f"{folder / summary['folder']}: {summary['written']} written, "
+                          f"{summary['unchanged']} unchanged, {summary['removed']} removed")
     return REJECTED if skipped else OK
 
 
@@ -210,14 +216,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_watch)
 
     p = sub.add_parser("export", help="write a processed deployment's files for the data centres (IOOS glider DAC, OG1)")
-    p.add_argument("deployment", type=Path, metavar="DEPLOYMENT", help="a processed deployment folder (OUT/<deployment>)")
+    p.add_argument("deployments", nargs="+", type=Path, metavar="DEPLOYMENT",
+                   help="processed deployment folders (OUT/<deployment>), one unit of work each")
     p.add_argument("--format", action="append", required=True, metavar="FORMAT",
                    help="ngdac (one NGDAC v2 file per profile) or og1 (one OG1 trajectory file); may repeat or be comma-separated")
     p.add_argument("--metadata", type=Path, default=None, metavar="FILE",
                    help="deployment metadata, TOML or JSON (pipelines/metadata.example.toml); default: the pipeline's [export] metadata")
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML whose [export] section sets the profile splitting")
-    p.add_argument("--workers", type=int, default=None, help="processes writing profile files (default: one per core)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes (default: one per core): writing one deployment's profile files, or one deployment each")
     p.add_argument("--quiet", action="store_true")
+    _executor_options(p)
     p.set_defaults(func=_export)
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")

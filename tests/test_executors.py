@@ -94,3 +94,25 @@ def test_bad_input_is_a_reject_with_dask_exactly_as_locally(real_logs, cluster, 
     assert main(["process", *args, "--out", str(dask), "--executor", "dask", "--scheduler", cluster.scheduler_address,
                  "--quiet"]) == 1
     assert_same_outputs(dask, local)
+
+
+def test_export_on_dask_writes_the_files_local_writes(cluster, tmp_path):
+    """`export --executor dask`: one unit per deployment, the same files with the same values."""
+    import xarray as xr
+
+    out = tmp_path / "out"
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    (deployment,) = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    copy = tmp_path / "copy" / deployment.name
+    import shutil
+    shutil.copytree(deployment, copy)
+    example = REPO / "pipelines" / "metadata.example.toml"
+    assert main(["export", str(deployment), "--format", "ngdac,og1", "--metadata", str(example), "--quiet"]) == 0
+    assert main(["export", str(copy), "--format", "ngdac,og1", "--metadata", str(example), "--quiet",
+                 "--executor", "dask", "--scheduler", cluster.scheduler_address]) == 0
+    local = sorted(p.relative_to(deployment) for p in (deployment / "export").rglob("*.nc"))
+    assert local and sorted(p.relative_to(copy) for p in (copy / "export").rglob("*.nc")) == local
+    for rel in local:
+        with xr.open_dataset(deployment / rel) as a, xr.open_dataset(copy / rel) as b:
+            xr.testing.assert_identical(a.drop_attrs(deep=False) if hasattr(a, "drop_attrs") else a,
+                                        b.drop_attrs(deep=False) if hasattr(b, "drop_attrs") else b)

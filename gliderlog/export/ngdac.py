@@ -270,7 +270,8 @@ class NgdacExporter:
         manifest = Manifest(job.out)
         n = len(profiles)
         workers = min(workers or os.cpu_count() or 1, max(n // 32, 1))  # a pool pays for itself past a few dozen
-        if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
+        # a daemonic process (a Dask worker) may have no children: its deployment is the unit then
+        if workers > 1 and "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon:
             _ACTIVE = job
             try:
                 # contiguous chunks, a few per worker, so the slower one is not left with the tail

@@ -60,3 +60,8 @@ def export_deployment(folder: Path, formats, meta: Metadata, *, params: ProfileP
         except ExportError as exc:
             section[exporter.name] = {"skipped": str(exc)}
     return section
+
+
+def export_unit(folder: Path, formats, meta: Metadata, params: ProfileParams, workers: int | None) -> tuple[Path, dict]:
+    """One deployment's export as a unit of work for an executor: (folder, its report section)."""
+    return folder, export_deployment(folder, formats, meta, params=params, workers=workers)
