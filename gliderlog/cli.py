@@ -110,6 +110,28 @@ def _view(args) -> int:
     return 0
 
 
+def _plan(args) -> int:
+    from gliderlog.plan.commands import PlanError, parse_position, run_plan
+
+    try:
+        summary = run_plan(args.currents, parse_position(args.from_), parse_position(args.to), args.speed, args.out,
+                           waypoints=args.waypoints, checkpoints=args.checkpoints, uncertainty_m=args.uncertainty_m,
+                           runs=args.runs, start_time=args.start, method=args.method, seed=args.seed,
+                           wpt_dist_m=args.wpt_dist)
+    except PlanError as exc:
+        print(f"gliderlog plan: {exc}", file=sys.stderr)
+        return USAGE
+    straight = summary["straight_line"]["time_s"]
+    if not summary["feasible"]:
+        print(f"gliderlog plan: the glider cannot make {args.to} at {args.speed} m/s against these currents "
+              f"(legs marked infeasible in {args.out / 'plan.json'})", file=sys.stderr)
+        return REJECTED
+    if not args.quiet:
+        print(f"{args.out}: {summary['time_s'] / 3600:.2f} h over {summary['distance_m'] / 1000:.1f} km with "
+              f"{summary['waypoints']} waypoints (straight line {straight / 3600:.2f} h)")
+    return OK
+
+
 def _log_inputs(p: argparse.ArgumentParser) -> None:
     """The arguments every command that reads Slocum logs takes."""
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
@@ -165,6 +187,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", type=Path, default=None, metavar="FILE.rrd",
                    help="write the recording and layout to FILE.rrd instead of opening a viewer")
     p.set_defaults(func=_view)
+
+    p = sub.add_parser("plan", help="the fastest waypoints from A to B through estimated or analytic currents")
+    p.add_argument("--currents", required=True, type=Path, metavar="SOURCE",
+                   help="a processed deployment OUT/<deployment> (its navigation/currents.parquet) or a TOML/JSON current field")
+    p.add_argument("--from", dest="from_", required=True, metavar="LAT,LON", help="start, decimal degrees")
+    p.add_argument("--to", required=True, metavar="LAT,LON", help="destination, decimal degrees")
+    p.add_argument("--speed", required=True, type=float, metavar="MPS", help="the glider's horizontal speed through water, m/s")
+    p.add_argument("--waypoints", type=int, default=5, metavar="N", help="free waypoints between start and destination (default 5)")
+    p.add_argument("--checkpoints", type=int, default=0, metavar="K", help="checkpoints for the arrival-time uncertainty (default none)")
+    p.add_argument("--uncertainty-m", type=float, default=500.0, metavar="R", help="radius of the arrival error at a checkpoint (default 500 m)")
+    p.add_argument("--runs", type=int, default=20, metavar="M", help="Monte Carlo runs of the checkpoint experiment (default 20)")
+    p.add_argument("--start", default=None, metavar="UTC", help="departure time, ISO 8601 (default: the last dive's, or now for a field file)")
+    p.add_argument("--method", choices=["SLSQP", "trust-constr"], default="SLSQP")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the Monte Carlo runs")
+    p.add_argument("--wpt-dist", type=float, default=100.0, metavar="M", help="list_when_wpt_dist of the goto_list (default 100 m)")
+    p.add_argument("--out", required=True, type=Path, help="output folder: plan.geojson, plan.json, goto_l10.ma, plan.mcap")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_plan)
     return parser
 
 

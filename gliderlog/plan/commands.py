@@ -1,0 +1,112 @@
+"""`gliderlog plan`: from a current field and two positions to the written plan (the CLI parses only)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gliderlog.plan.field import Frame, load_currents, load_field_file
+from gliderlog.plan.outputs import Layer, Plan, write_plan
+from gliderlog.plan.route import plan_route
+from gliderlog.plan.uncertainty import monte_carlo
+
+__all__ = ["PlanError", "parse_position", "parse_time", "open_field", "run_plan"]
+
+
+class PlanError(ValueError):
+    """Arguments or inputs a plan cannot be made from (said to the user, exit status 2)."""
+
+
+def parse_position(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(x) for x in text.split(","))
+    except ValueError:
+        raise PlanError(f"{text!r}: a position is LAT,LON in decimal degrees, e.g. 41.5,-70.7") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        raise PlanError(f"{text!r}: latitude beyond ±90 or longitude beyond ±180")
+    return lat, lon
+
+
+def parse_time(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(np.datetime64(text.rstrip("Z"), "ns").astype("int64")) / 1e9
+    except ValueError:
+        raise PlanError(f"{text!r}: a start time is ISO 8601 UTC, e.g. 2025-05-02T06:00") from None
+
+
+def open_field(source: Path, start: tuple[float, float], start_epoch_s: float | None):
+    """(field, frame, start epoch, description) for a deployment folder, a currents.parquet or a
+    TOML/JSON field file. The frame's origin is the plan's start, or the field file's own origin."""
+    source = Path(source)
+    if source.is_dir() or source.suffix == ".parquet":
+        frame = Frame(*start)
+        try:
+            fld, t0 = load_currents(source, frame, start_epoch_s)
+        except (OSError, ValueError, KeyError) as exc:
+            raise PlanError(f"{source}: no usable currents ({exc})") from exc
+        return fld, frame, t0, {"kind": "deployment currents", "source": str(source), "dives": int(len(fld.u_mps)),
+                                "kernel_length_m": fld.length_m, "kernel_time_s": fld.time_s,
+                                "prior_u_mps": fld.prior_u, "prior_v_mps": fld.prior_v, "prior_sigma_mps": fld.prior_sigma}
+    try:
+        fld, origin = load_field_file(source)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PlanError(f"{source}: not a current field ({exc})") from exc
+    t0 = start_epoch_s if start_epoch_s is not None else float(int(time.time() // 60 * 60))
+    return fld, Frame(*(origin or start)), t0, {"kind": "analytic", "source": str(source), "components": fld.components,
+                                                 "sigma_mps": fld.sigma_mps}
+
+
+def _leg_table(frame, ev):
+    lat, lon = frame.to_geodetic(ev.points_m[:, 0], ev.points_m[:, 1])
+    return [{"from": [float(lat[i]), float(lon[i])], "to": [float(lat[i + 1]), float(lon[i + 1])],
+             "distance_m": float(ev.leg_distance_m[i]), "time_s": float(ev.leg_time_s[i]),
+             "heading_deg": float(ev.heading_deg[i]), "feasible": bool(ev.leg_feasible[i])}
+            for i in range(len(ev.leg_distance_m))]
+
+
+def run_plan(currents: Path, start: tuple[float, float], end: tuple[float, float], speed_mps: float, out: Path, *,
+             waypoints: int = 5, checkpoints: int = 0, uncertainty_m: float = 0.0, runs: int = 20,
+             start_time: str | None = None, method: str = "SLSQP", seed: int = 0, wpt_dist_m: float = 100.0) -> dict:
+    """Plan, write the outputs to `out`, return the summary (`plan.json`)."""
+    if speed_mps <= 0:
+        raise PlanError("--speed must be positive (m/s through water)")
+    if waypoints < 0 or checkpoints < 0 or runs < 1 or uncertainty_m < 0:
+        raise PlanError("--waypoints and --checkpoints must not be negative, --runs at least 1, --uncertainty-m >= 0")
+    fld, frame, t0, described = open_field(currents, start, parse_time(start_time))
+    a = np.array(frame.to_enu(*start), "float64")
+    b = np.array(frame.to_enu(*end), "float64")
+    route = plan_route(a, b, fld, speed_mps, waypoints, method=method)
+    best, straight = route.best, route.straight
+    cum = np.r_[0.0, np.cumsum(best.leg_time_s)]
+    summary = {
+        "command": "plan", "from": list(start), "to": list(end), "speed_mps": speed_mps, "waypoints": route.waypoints,
+        "method": method, "feasible": best.feasible, "time_s": best.time_s, "time_h": best.time_s / 3600,
+        "distance_m": best.distance_m, "time_sigma_s": best.sigma_time_s,
+        "straight_line": {"time_s": straight.time_s, "distance_m": straight.distance_m, "feasible": straight.feasible},
+        "saving_s": straight.time_s - best.time_s if straight.feasible else None,
+        "legs": _leg_table(frame, best), "starts": route.starts, "field": described,
+    }
+    layers = [Layer("straight_line", "line", straight.points_m, {"time_s": straight.time_s}),
+              Layer("start", "points", a[None], {"name": "start"})]
+    if checkpoints:
+        if not best.feasible:
+            raise PlanError("the route cannot be made against the current: no checkpoints to plan around")
+        mc = monte_carlo(best, b, fld, speed_mps, waypoints, checkpoints, uncertainty_m, runs, seed=seed, method=method)
+        cps = mc.pop("checkpoints_m")
+        lat, lon = frame.to_geodetic(cps[:, 0], cps[:, 1])
+        mc["checkpoints"] = [{"lat": float(la), "lon": float(lo), "eta_s": float(t)}
+                             for la, lo, t in zip(lat, lon, mc["checkpoint_time_s"])]
+        mc.pop("displacements_m")
+        summary["uncertainty"] = mc
+        layers.append(Layer("checkpoints", "points", cps, [{"index": i + 1, "eta_s": float(t), "radius_m": uncertainty_m}
+                                                          for i, t in enumerate(mc["checkpoint_time_s"])]))
+    plan = Plan(frame=frame, route_m=best.sample_m, route_t_s=best.sample_t_s, waypoints_m=best.points_m[1:],
+                waypoint_t_s=cum[1:], start_epoch_s=t0, summary=summary, layers=layers, field=fld, wpt_dist_m=wpt_dist_m)
+    comment = (f"plan from {start[0]:.5f},{start[1]:.5f} to {end[0]:.5f},{end[1]:.5f} at {speed_mps:g} m/s: "
+               f"{best.time_s / 3600:.2f} h (straight line {straight.time_s / 3600:.2f} h)")
+    summary["paths"] = {k: str(p) for k, p in write_plan(out, plan, comment=comment).items()}
+    return summary

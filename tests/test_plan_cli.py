@@ -1,0 +1,161 @@
+"""`gliderlog plan` end to end on real files: a processed deployment's currents and field files in,
+GeoJSON, plan.json, a Slocum goto_list and MCAP out, each read back (issue 15)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.plan.waypoints import read_goto_list
+
+from .mcap_check import load
+
+REPO = Path(__file__).resolve().parents[1]
+
+BAND = """
+[[component]]
+kind = "band"
+direction_deg = 90
+speed_mps = -0.08
+width_m = 1500
+
+[[component]]
+kind = "band"
+direction_deg = 90
+speed_mps = 0.12
+width_m = 1500
+north_m = 3500
+"""
+
+
+@pytest.fixture(scope="module")
+def deployment(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("processed")
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    (dep,) = [p for p in out.iterdir() if (p / "navigation" / "currents.parquet").is_file()]
+    return dep
+
+
+@pytest.fixture(scope="module")
+def deployment_plan(deployment, tmp_path_factory):
+    cur = pd.read_parquet(deployment / "navigation" / "currents.parquet")
+    lat, lon = float(cur["lat_uv"].iloc[-1]), float(cur["lon_uv"].iloc[-1])
+    out = tmp_path_factory.mktemp("plan")
+    start, end = (lat, lon), (lat - 0.12, lon + 0.05)  # 14 km south-south-east, with the current
+    status = main(["plan", "--currents", str(deployment), "--from", f"{start[0]},{start[1]}", "--to", f"{end[0]},{end[1]}",
+                   "--speed", "0.3", "--waypoints", "4", "--checkpoints", "2", "--uncertainty-m", "300", "--runs", "3",
+                   "--out", str(out), "--quiet"])
+    return status, out, start, end
+
+
+def test_plan_from_deployment_currents_writes_every_output(deployment_plan):
+    status, out, start, end = deployment_plan
+    assert status == 0
+    summary = json.loads((out / "plan.json").read_text())
+    assert summary["feasible"] and summary["field"]["kind"] == "deployment currents" and summary["field"]["dives"] == 6
+    # the sample deployment's current runs south at ~0.12 m/s: going south-south-east is faster than still water
+    assert summary["time_s"] < summary["distance_m"] / 0.3
+    assert summary["time_s"] <= summary["straight_line"]["time_s"] * (1 + 1e-6)
+    assert sum(leg["time_s"] for leg in summary["legs"]) == pytest.approx(summary["time_s"])
+    assert sum(leg["distance_m"] for leg in summary["legs"]) == pytest.approx(summary["distance_m"])
+    u = summary["uncertainty"]
+    assert len(u["checkpoints"]) == 2 and set(u["modes"]) == {"blind", "replan", "replan_updated"}
+    assert all(len(m["arrival_s"]) == 3 for m in u["modes"].values())
+
+
+def test_plan_geojson_reads_back(deployment_plan):
+    _, out, start, end = deployment_plan
+    gj = json.loads((out / "plan.geojson").read_text())
+    assert gj["type"] == "FeatureCollection"
+    by_role = {}
+    for f in gj["features"]:
+        by_role.setdefault(f["properties"]["role"], []).append(f)
+    (route,) = by_role["route"]
+    coords = np.array(route["geometry"]["coordinates"])
+    assert route["geometry"]["type"] == "LineString"
+    assert coords[0] == pytest.approx([start[1], start[0]], abs=1e-6)  # RFC 7946: longitude first
+    assert coords[-1] == pytest.approx([end[1], end[0]], abs=1e-6)
+    assert len(by_role["waypoint"]) == 5 and len(by_role["checkpoints"]) == 2
+    etas = [f["properties"]["eta_s"] for f in by_role["waypoint"]]
+    assert np.all(np.diff(etas) > 0)
+
+
+WAYPOINT_LINE = re.compile(r"^\s*(-?\d{3,5}\.\d{4})\s+(-?\d{3,4}\.\d{4})\s*(#.*)?$")
+
+
+def test_plan_goto_list_is_what_a_slocum_reads(deployment_plan):
+    _, out, start, end = deployment_plan
+    text = (out / "goto_l10.ma").read_text()
+    lines = text.splitlines()
+    assert lines[0] == "behavior_name=goto_list"
+    b_args = text[text.index("<start:b_arg>"):text.index("<end:b_arg>")]
+    for arg in ("num_legs_to_run(nodim) -2", "start_when(enum) 0", "list_stop_when(enum) 7", "num_waypoints(nodim) 5",
+                "list_when_wpt_dist(m) 100", "initial_wpt(enum) 0"):
+        assert re.search(r"b_arg: " + re.escape(arg).replace(r"\ ", r"\s+") + r"(\s|$)", b_args), arg
+    block = text[text.index("<start:waypoints>") + len("<start:waypoints>"):text.index("<end:waypoints>")]
+    rows = [ln for ln in block.splitlines() if ln.strip() and not ln.strip().startswith("#")]
+    assert len(rows) == 5 and all(WAYPOINT_LINE.match(r) for r in rows), rows
+    # longitude first, NMEA DDMM.MMMM: the last row is the destination
+    lon_nmea, lat_nmea = (float(x) for x in WAYPOINT_LINE.match(rows[-1]).groups()[:2])
+    deg = lambda x: np.sign(x) * (np.trunc(abs(x) / 100) + (abs(x) % 100) / 60)  # noqa: E731
+    assert deg(lat_nmea) == pytest.approx(end[0], abs=2e-6) and deg(lon_nmea) == pytest.approx(end[1], abs=2e-6)
+    parsed = read_goto_list(out / "goto_l10.ma")
+    gj = json.loads((out / "plan.geojson").read_text())
+    wp = np.array([f["geometry"]["coordinates"] for f in gj["features"] if f["properties"]["role"] == "waypoint"])
+    assert parsed["b_args"]["num_waypoints(nodim)"] == len(parsed["lat_deg"]) == 5
+    assert np.allclose(parsed["lon_deg"], wp[:, 0], atol=2e-6) and np.allclose(parsed["lat_deg"], wp[:, 1], atol=2e-6)
+
+
+def test_plan_mcap_loads_in_rerun_with_route_over_current_arrows(deployment_plan, tmp_path):
+    _, out, _, _ = deployment_plan
+    archetypes, rows, times = load(out / "plan.mcap")
+    for entity in ("/track/reconstructed", "/plan/waypoints", "/plan/checkpoints", "/currents/location"):
+        assert "GeoPoints" in archetypes[entity], entity
+    assert rows["/plan/waypoints"] == 5 and rows["/currents/location"] == 144
+    t = times["/track/reconstructed"]
+    summary = json.loads((out / "plan.json").read_text())
+    assert (t[-1] - t[0]) / 1e9 == pytest.approx(summary["time_s"], abs=1e-3)  # the route at its planned times
+    from gliderlog.replay.view import mcap_to_recording
+
+    result = mcap_to_recording(out / "plan.mcap", save=tmp_path / "plan.rrd")
+    assert {"/track/reconstructed", "/currents/arrows_geo"} <= set(result.entities)  # route and arrows on one map
+
+
+def test_plan_field_file_head_tail_currents(tmp_path):
+    field = tmp_path / "band.toml"
+    field.write_text(BAND)
+    out = tmp_path / "out"
+    # 11 km east at 41 N, the field's origin at the start
+    assert main(["plan", "--currents", str(field), "--from", "41.0,-70.0", "--to", "41.0,-69.869", "--speed", "0.35",
+                 "--start", "2025-06-01T00:00", "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "plan.json").read_text())
+    assert s["start_utc"].startswith("2025-06-01T00:00")
+    assert s["time_s"] < 0.9 * s["straight_line"]["time_s"] and s["saving_s"] > 3600
+
+
+def test_plan_infeasible_is_exit_1_with_the_legs_said(tmp_path, capsys):
+    field = tmp_path / "head.json"
+    field.write_text(json.dumps({"kind": "uniform", "u_mps": -0.6}))
+    out = tmp_path / "out"
+    assert main(["plan", "--currents", str(field), "--from", "41.0,-70.0", "--to", "41.0,-69.9", "--speed", "0.3",
+                 "--waypoints", "2", "--out", str(out)]) == 1
+    assert "cannot make" in capsys.readouterr().err
+    s = json.loads((out / "plan.json").read_text())  # valid JSON: no Infinity
+    assert s["feasible"] is False and s["straight_line"]["time_s"] is None
+    assert any(not leg["feasible"] for leg in s["legs"])
+
+
+@pytest.mark.parametrize("args", [["--from", "91,0"], ["--from", "north"], ["--speed", "0"]])
+def test_plan_bad_arguments_are_usage_errors(tmp_path, args, capsys):
+    field = tmp_path / "f.json"
+    field.write_text('{"kind": "uniform"}')
+    base = {"--currents": str(field), "--from": "41,-70", "--to": "41.1,-70", "--speed": "0.3", "--out": str(tmp_path / "o")}
+    base.update(dict(zip(args[::2], args[1::2])))
+    assert main(["plan", *[x for kv in base.items() for x in kv]]) == 2
+    assert "gliderlog plan:" in capsys.readouterr().err
