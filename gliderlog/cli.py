@@ -132,6 +132,23 @@ def _plan(args) -> int:
     return OK
 
 
+def _scan_plan(args) -> int:
+    from gliderlog.plan.commands import PlanError
+    from gliderlog.plan.scan_command import run_scan
+
+    try:
+        summary = run_scan(args.points, args.out, threshold=args.threshold, threshold_m=args.threshold_m,
+                           method=args.method, speed_mps=args.speed, start_time=args.start)
+    except PlanError as exc:
+        print(f"gliderlog scan-plan: {exc}", file=sys.stderr)
+        return USAGE
+    if not args.quiet:
+        print(f"{args.out}: {summary['method']} route {summary['length_m'] / 1000:.1f} km, "
+              f"{summary['waypoints']} waypoints, every point within {summary['max_distance_m']:.0f} m "
+              f"(threshold {summary['threshold_m']:.0f} m)")
+    return OK
+
+
 def _log_inputs(p: argparse.ArgumentParser) -> None:
     """The arguments every command that reads Slocum logs takes."""
     p.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="log files or folders (searched recursively)")
@@ -205,6 +222,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder: plan.geojson, plan.json, goto_l10.ma, plan.mcap")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_plan)
+
+    p = sub.add_parser("scan-plan", help="a short route passing within a threshold of every point of a survey")
+    p.add_argument("points", type=Path, metavar="POINTS.csv", help="points of interest: columns lat, lon (decimal degrees)")
+    p.add_argument("--threshold", type=float, default=0.1, metavar="D",
+                   help="pass within D x the larger side of the points' bounding box (default 0.1)")
+    p.add_argument("--threshold-m", type=float, default=None, metavar="M", help="the threshold in metres instead")
+    p.add_argument("--method", default="furthest-line",
+                   choices=["furthest-point", "between-furthest", "furthest-line", "step", "lawnmower", "tsp"])
+    p.add_argument("--speed", type=float, default=0.3, metavar="MPS", help="for the planned times (default 0.3 m/s)")
+    p.add_argument("--start", default=None, metavar="UTC", help="departure time, ISO 8601 (default now)")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_scan_plan)
     return parser
 
 

@@ -50,7 +50,7 @@ def goto_list_text(lat_deg, lon_deg, *, names=None, wpt_dist_m: float = 100.0, l
         f"    b_arg: num_legs_to_run(nodim) {-1 if loop else -2:<6d} # {'-1 loop forever' if loop else '-2 traverse list once (stop at last in list)'}",
         "    b_arg: start_when(enum) 0         # BAW_IMMEDIATELY",
         "    b_arg: list_stop_when(enum) 7     # BAW_WHEN_WPT_DIST",
-        "    b_arg: initial_wpt(enum) 0        # the first in the list (the start itself is not in it)",
+        "    b_arg: initial_wpt(enum) 0        # the first in the list",
         f"    b_arg: num_waypoints(nodim) {lat.size}",
         f"    b_arg: list_when_wpt_dist(m) {wpt_dist_m:g}  # a waypoint is reached within this distance",
         "<end:b_arg>",

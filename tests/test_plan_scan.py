@@ -1,0 +1,80 @@
+"""Area-scan planning: every chapter-5 method covers every point within the threshold, and the
+comparison with a lawnmower and a TSP tour holds on random and clustered sets (issue 15)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gliderlog.cli import main
+from gliderlog.plan.scan import METHODS, point_route_distance, scale_m, scan_route
+from gliderlog.plan.waypoints import read_goto_list
+
+from .mcap_check import load
+
+
+def _sets():
+    rng = np.random.default_rng(7)
+    rand = rng.uniform(0, 30e3, (80, 2))
+    centres = rng.uniform(4e3, 26e3, (4, 2))
+    clus = np.vstack([c + rng.normal(0, 1200, (20, 2)) for c in centres])
+    return {"random": rand, "clustered": clus}
+
+
+@pytest.mark.parametrize("name", ["random", "clustered"])
+@pytest.mark.parametrize("fraction", [0.1, 0.2])
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_passes_within_the_threshold_of_every_point(name, fraction, method):
+    p = _sets()[name]
+    d = fraction * scale_m(p)
+    r = scan_route(p, d, method)
+    assert np.all(point_route_distance(p, r.route_m) <= d * (1 + 1e-9))
+    assert r.max_distance_m <= d * (1 + 1e-9)
+    lawn = scan_route(p, d, "lawnmower")
+    assert lawn.max_distance_m <= d * (1 + 1e-9)
+    # a partition fitted to the points is never much longer than sweeping the whole box
+    assert r.length_m < 1.3 * lawn.length_m
+
+
+def test_clustered_points_beat_the_lawnmower_and_the_tsp_tour():
+    p = _sets()["clustered"]
+    d = 0.1 * scale_m(p)
+    lawn, tsp = scan_route(p, d, "lawnmower"), scan_route(p, d, "tsp")
+    assert tsp.max_distance_m == pytest.approx(0.0, abs=1e-6)  # the tour visits every point
+    best = min(scan_route(p, d, m).length_m for m in METHODS)
+    assert best < lawn.length_m and best < tsp.length_m
+
+
+def test_distance_to_route_is_to_segments_not_vertices():
+    route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    pts = np.array([[5.0, 3.0], [12.0, 5.0], [-4.0, -3.0]])
+    assert point_route_distance(pts, route) == pytest.approx([3.0, 2.0, 5.0])
+
+
+def test_scan_plan_cli_writes_the_outputs(tmp_path):
+    rng = np.random.default_rng(2)
+    lat, lon = 36.7 + rng.uniform(0, 0.25, 40), -122.2 + rng.uniform(0, 0.3, 40)
+    csv = tmp_path / "stations.csv"
+    csv.write_text("Name,Latitude,Longitude\n" + "".join(f"s{i},{a},{b}\n" for i, (a, b) in enumerate(zip(lat, lon))))
+    out = tmp_path / "scan"
+    assert main(["scan-plan", str(csv), "--threshold", "0.2", "--method", "between-furthest", "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "plan.json").read_text())
+    assert s["points"] == 40 and s["max_distance_m"] <= s["threshold_m"] * (1 + 1e-9)
+    assert s["threshold_m"] == pytest.approx(0.2 * s["scale_m"])
+    assert set(s["comparison"]) == set(METHODS) | {"lawnmower"}
+    gj = json.loads((out / "plan.geojson").read_text())
+    pois = [f for f in gj["features"] if f["properties"]["role"] == "points_of_interest"]
+    assert len(pois) == 40 and max(f["properties"]["distance_m"] for f in pois) == pytest.approx(s["max_distance_m"])
+    wl = read_goto_list(out / "goto_l10.ma")
+    assert wl["b_args"]["num_waypoints(nodim)"] == s["waypoints"] == len(wl["lat_deg"])
+    archetypes, rows, _ = load(out / "plan.mcap")
+    assert rows["/plan/points_of_interest"] == 40 and "GeoPoints" in archetypes["/track/reconstructed"]
+
+
+def test_scan_plan_rejects_a_csv_without_positions(tmp_path, capsys):
+    csv = tmp_path / "bad.csv"
+    csv.write_text("x,y\n1,2\n")
+    assert main(["scan-plan", str(csv), "--out", str(tmp_path / "o")]) == 2
+    assert "lat and a lon column" in capsys.readouterr().err
