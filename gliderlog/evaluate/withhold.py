@@ -113,10 +113,12 @@ def errors_at(trajectory: pd.DataFrame, nav_record: np.ndarray, lat, lon) -> np.
 
 
 def sigma_at(trajectory: pd.DataFrame, nav_record: np.ndarray) -> np.ndarray | None:
-    """The method's own 1-sigma position error at each record, None when it gives none."""
+    """The method's own 1-sigma position error at each record, None when it gives none (no column,
+    or NaN throughout: methods without a posterior write the column empty)."""
     if SIGMA_COLUMN not in trajectory.columns:
         return None
-    return trajectory[SIGMA_COLUMN].to_numpy(float)[nav_record]
+    sigma = trajectory[SIGMA_COLUMN].to_numpy(float)[nav_record]
+    return sigma if np.isfinite(sigma).any() else None
 
 
 def _num(x) -> float | None:
