@@ -123,10 +123,36 @@ def _simulate(args) -> int:
         compress=args.compress,
         ideal=args.ideal,
         extra_sensors=args.extra_sensors,
+        **_simulate_knobs(args),
     )
     if not args.quiet:
         print(f"{args.out}: {written} files")
     return 0
+
+
+def _simulate_knobs(args) -> dict:
+    """The SimKnobs the simulate flags set (only those given: the rest keep the simulator's defaults)."""
+    knobs = {}
+    if args.no_x_dr_state:
+        knobs["log_x_dr_state"] = False
+    if args.surface_depth_offset is not None:
+        knobs["surface_depth_offset_m"] = args.surface_depth_offset
+    if args.surface_minutes is not None:
+        knobs["surface_minutes"] = args.surface_minutes
+    if args.descent_fixes is not None:
+        knobs["p_descent_fix"] = args.descent_fixes
+    if args.gps_interval is not None:
+        knobs["gps_interval_s"] = args.gps_interval
+    return knobs
+
+
+def _minutes_range(text: str) -> tuple[float, float]:
+    parts = [float(p) for p in text.split(",")]
+    if len(parts) == 1:
+        parts *= 2
+    if len(parts) != 2 or not 0 < parts[0] <= parts[1]:
+        raise argparse.ArgumentTypeError(f"expected MIN[,MAX] minutes with 0 < MIN <= MAX, not {text!r}")
+    return (parts[0], parts[1])
 
 
 def _view(args) -> int:
@@ -277,6 +303,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ideal", action="store_true", help="no sensor or GPS errors and a constant current (exactness tests)")
     p.add_argument("--extra-sensors", type=int, default=0, metavar="N",
                    help="pad flight logs with N rarely updated sensors, to the width of a real full-resolution .dbd (~1700)")
+    p.add_argument("--no-x-dr-state", action="store_true", help="leave x_dr_state out of the flight logs (as many exports do)")
+    p.add_argument("--surface-depth-offset", type=float, default=None, metavar="M",
+                   help="each surface record's m_depth reads up to M metres deep (uniform 0..M), as real pressure sensors do")
+    p.add_argument("--surface-minutes", type=_minutes_range, default=None, metavar="MIN[,MAX]",
+                   help="length of each surface interval after a dive, minutes (default 10,20)")
+    p.add_argument("--descent-fixes", type=float, default=None, metavar="P",
+                   help="probability per dive of a good fix logged a few seconds into the descent (default 0)")
+    p.add_argument("--gps-interval", type=float, default=None, metavar="S", help="seconds between surface fixes (default 60)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
 

@@ -203,6 +203,12 @@ class SimKnobs:
     # science
     sci_record_s: float = 2.0
     sci_lag_s: float = 2.5
+    # what dive detection without the glider's own state must survive (issue 11); applied in
+    # ideal mode too, since a test asks for them explicitly
+    log_x_dr_state: bool = True  # False: x_dr_state left out of the flight files (as many exports do)
+    surface_depth_offset_m: float = 0.0  # each surface record's m_depth reads + U(0, this): 0.05 m in some, 2-3 m in others
+    p_descent_fix: float = 0.0  # per dive: a good fix logged on an underwater record early in the descent
+    descent_fix_s: tuple[float, float] = (2.0, 12.0)  # how far into the descent (s after the last surface record)
 
 
 @dataclass
@@ -287,8 +293,11 @@ class _Chunk:
 
 
 class _Sim:
-    def __init__(self, days, rng, k: SimKnobs, glider, t0, lat0, lon0, record_s):
-        self.rng, self.k, self.glider = rng, k, glider
+    def __init__(self, days, rng, k: SimKnobs, glider, t0, lat0, lon0, record_s, seed=0):
+        self.rng, self.k, self.glider, self.seed = rng, k, glider, seed
+        # the issue-11 options draw from their own generators, so that a mission with them is the
+        # default mission plus exactly that difference
+        self.descent_rng = np.random.default_rng([seed, 12])
         self.t0, self.lat0, self.lon0, self.rs = t0, float(lat0), float(lon0), float(record_s)
         self.t_end = t0 + days * 86400.0
         ideal = k.ideal
@@ -476,6 +485,8 @@ class _Sim:
         c.core.update(dive=np.full(n, dive_no, np.int32), under=np.ones(n, bool), depth=depth,
                       pitch=pitch, heading=heading, speed=speed)
         self._advect(c, dt, speed * np.sin(heading), speed * np.cos(heading), depth, surface=False)
+        if k.p_descent_fix > 0:
+            self._descent_fix(c, td[0] - dt[0])
         self.heading = float(heading[-1])
         w = dt / dt.sum()
         self.dives.append(dict(dive=dive_no, t_start=td[0], t_end=td[-1],
@@ -484,6 +495,30 @@ class _Sim:
         self.chunks.append(c)
         self.t_last = float(td[-1])
         return ts
+
+    def _descent_fix(self, c: _Chunk, t_left: float):
+        """With probability p_descent_fix, a good fix logged on an underwater record
+        `descent_fix_s` after the last surface record (t_left): the antenna is still out for a
+        few seconds of the descent. The firmware restarts its DR there (m_x_lmc = m_gps_x_lmc,
+        as on osu684); the glider steered from its DR before the restart (metres apart)."""
+        k, r = self.k, self.descent_rng
+        if r.uniform() >= k.p_descent_fix or self.origin is None:
+            return
+        i = min(int(np.searchsorted(c.t, t_left + r.uniform(*k.descent_fix_s))), c.n - 1)
+        hdop = 0.9 if k.ideal else float(r.uniform(0.7, 2.2))
+        noise = (0.0, 0.0) if k.ideal else tuple(r.standard_normal(2) * hdop * k.gps_noise_m)
+        lat, lon = enu_to_geodetic(c.core["e"][i] + noise[0], c.core["n"][i] + noise[1], self.lat0, self.lon0)
+        glat, glon = deg_to_nmea(lat), deg_to_nmea(lon)
+        if not k.ideal:
+            glat, glon = quantize_nmea(glat), quantize_nmea(glon)
+        for nm, v in (("m_gps_lat", glat), ("m_gps_lon", glon), ("m_gps_status", 0.0), ("m_gps_uncertainty", _f32s(hdop)),
+                      ("m_gps_num_satellites", 9.0), ("m_gps_mag_var", _f32s(self.var))):
+            c.col(nm)[i] = v
+        gx, gy = self._to_lmc(glat, glon)
+        c.col("m_gps_x_lmc")[i], c.col("m_gps_y_lmc")[i] = float(gx), float(gy)
+        for nm, g in (("m_x_lmc", float(gx)), ("m_y_lmc", float(gy))):
+            x = c.col(nm)
+            x[i:] = _f32(x[i:] + (g - x[i]))
 
     def _surface(self, ts: np.ndarray, seg: int, mission: int, kind: str):
         """A surface interval: drift, GPS, the glider's fix bookkeeping. kind: 'start' | 'dive'."""
@@ -510,6 +545,7 @@ class _Sim:
         # --- GPS fixes -----------------------------------------------------------------
         t0s = ts[0]
         acq = 30.0 if ideal else rng.uniform(*k.gps_acquire_s)
+        acq = min(acq, 0.5 * (ts[-1] - t0s))  # a short (1-minute) surfacing still gets its fixes
         nf = int((ts[-1] - t0s) / k.gps_interval_s) + 2
         jit = np.zeros(nf) if ideal else rng.uniform(-8.0, 8.0, nf)
         jit[0] = 0.0
@@ -689,6 +725,9 @@ class _Sim:
         depth = core["depth"]
         cols["m_present_time"] = t
         mdepth = depth if ideal else np.clip(depth + k.depth_noise_m * rng.standard_normal(N), 0.0, None)
+        if k.surface_depth_offset_m > 0:  # own generator: the other draws stay those of the default run
+            off_rng = np.random.default_rng([self.seed, 11])
+            mdepth = mdepth + np.where(under, 0.0, off_rng.uniform(0.0, k.surface_depth_offset_m, N))
         cols["m_depth"] = _f32(mdepth)
         cols["m_depth_rate"] = _f32(np.gradient(cols["m_depth"], t))
         pn = 0.0 if ideal else math.radians(k.pitch_noise_deg)
@@ -806,12 +845,13 @@ class _Sim:
         }
         sseg = np.clip(np.searchsorted(t[starts], tau, side="right") - 1, 0, len(starts) - 1)
         sb = np.searchsorted(sseg, np.arange(len(starts) + 1))
+        flight_sensors = [s for s in FLIGHT_SENSORS if k.log_x_dr_state or s.name != "x_dr_state"]
         out = []
         for i, (a, b) in enumerate(zip(starts, ends)):
             meta = self.segs[int(seg[a])]
             header = dict(the8x3_filename=meta["eight3"], full_filename=meta["name"], filename_extension="dbd",
                           mission_name=k.mission_name, fileopen_time=fileopen_time(float(t[a])))
-            flight = SensorTable(list(FLIGHT_SENSORS), {s.name: cols[s.name][a:b] for s in FLIGHT_SENSORS}, header)
+            flight = SensorTable(list(flight_sensors), {s.name: cols[s.name][a:b] for s in flight_sensors}, header)
             sa, sbnd = sb[i], sb[i + 1]
             sh = dict(header, filename_extension="ebd")
             if sbnd > sa:
@@ -842,5 +882,5 @@ def simulate_mission(days: float, seed: int, *, glider: str = "sim_unit_01", sta
         raise ValueError("days must be positive")
     k = SimKnobs(**knobs)
     rng = np.random.default_rng(seed)
-    sim = _Sim(float(days), rng, k, glider, _parse_time(start), start_lat, start_lon, record_s)
+    sim = _Sim(float(days), rng, k, glider, _parse_time(start), start_lat, start_lon, record_s, seed)
     return sim.run()
