@@ -116,3 +116,47 @@ def test_export_on_dask_writes_the_files_local_writes(cluster, tmp_path):
         with xr.open_dataset(deployment / rel) as a, xr.open_dataset(copy / rel) as b:
             xr.testing.assert_identical(a.drop_attrs(deep=False) if hasattr(a, "drop_attrs") else a,
                                         b.drop_attrs(deep=False) if hasattr(b, "drop_attrs") else b)
+
+
+def _double_or_die(x: int) -> int:
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGKILL)  # as a decoder crashing in C++ on a damaged file would
+    return 2 * x
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_unit_that_kills_its_process_is_handed_to_on_crash_and_the_rest_go_on(workers):
+    from gliderlog.executors.local import LocalExecutor
+
+    with LocalExecutor(workers) as run:
+        got = sorted(run.map_unordered(_double_or_die, [(x,) for x in range(8)],
+                                       on_crash=lambda task, why: ("crashed", task[0])), key=str)
+    assert got == sorted([2 * x for x in range(8) if x != 3] + [("crashed", 3)], key=str)
+
+
+_CRASH_ON: list[Path] = []  # set by the test before the pool forks
+
+
+def _decoder_that_dies_on_one_file(ident, *rest):
+    from gliderlog.ingest.run import FileResult  # noqa: F401 (the real decoder below returns one)
+    from gliderlog.ingest import run as ingest_run
+
+    if ident.path in _CRASH_ON:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return ingest_run.__dict__["_real_ingest_one"](ident, *rest)
+
+
+def test_a_decoder_crash_is_a_reject_naming_the_file(tmp_path, monkeypatch):
+    """Through the real decode path: one file's decoder dies (as xarray-dbd's C++ parser may on a
+    damaged file), that file is rejected with the reason, the others are decoded and placed."""
+    from gliderlog.ingest import run as ingest_run
+
+    target = sorted((REPO / "sample_logs" / "dbd").glob("*.dbd"))[2]
+    monkeypatch.setattr(ingest_run, "_real_ingest_one", ingest_run.ingest_one, raising=False)
+    monkeypatch.setattr(ingest_run, "ingest_one", _decoder_that_dies_on_one_file)
+    monkeypatch.setattr(sys.modules[__name__], "_CRASH_ON", [target])
+    out = tmp_path / "out"
+    result = ingest_run.logs_to_raw_parquet([REPO / "sample_logs"], out, workers=2, quiet=True)
+    (reject,) = result.rejects
+    assert reject.path == target and "the decoder crashed on it" in reject.reason and not reject.traceback
+    assert len(list(out.glob("*/raw/*.parquet"))) == len(list((REPO / "sample_logs" / "dbd").iterdir())) - 1

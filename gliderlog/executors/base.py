@@ -10,8 +10,10 @@ class Executor(Protocol):
     name: str
     workers: int  # processes that run units at once
 
-    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple]) -> Iterator[Any]:
-        """fn(*task) for every task, yielded as each finishes (the caller keys results itself)."""
+    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple],
+                      on_crash: Callable[[tuple, str], Any] | None = None) -> Iterator[Any]:
+        """fn(*task) for every task, yielded as each finishes (the caller keys results itself);
+        on_crash(task, why) stands for the result of a task whose process keeps dying on it."""
         ...
 
     def close(self) -> None: ...

@@ -34,16 +34,25 @@ class DaskExecutor:
             print(f"gliderlog: dask: {self.workers} worker(s) at {where}; dashboard {self._client.dashboard_link}",
                   file=sys.stderr)
 
-    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple]) -> Iterator[Any]:
+    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple],
+                      on_crash: Callable[[tuple, str], Any] | None = None) -> Iterator[Any]:
         from distributed import as_completed
+        from distributed.scheduler import KilledWorker
 
         tasks = list(tasks)
         if not tasks:
             return
         # pure=False: the same arguments twice (a re-run) must run again, not be answered from memory
         futures = self._client.map(lambda args: fn(*args), tasks, pure=False)
+        task_of = {f.key: t for f, t in zip(futures, tasks)}
         for future in as_completed(futures):
-            yield future.result()
+            try:
+                result = future.result()
+            except KilledWorker as exc:  # Dask gave up after the task killed several workers
+                if on_crash is None:
+                    raise
+                result = on_crash(task_of[future.key], f"every worker running it died ({exc})")
+            yield result
             future.release()
 
     def close(self) -> None:

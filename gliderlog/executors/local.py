@@ -6,6 +6,7 @@ import multiprocessing
 import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 
@@ -23,27 +24,41 @@ class LocalExecutor:
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
         return self._pool
 
-    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple]) -> Iterator[Any]:
+    def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple],
+                      on_crash: Callable[[tuple, str], Any] | None = None) -> Iterator[Any]:
+        """on_crash(task, why): the result for a task whose process dies running it (a decoder
+        crashing on a damaged file), so the other units go on; without it the run fails."""
         tasks = list(tasks)
-        if self.workers <= 1 or len(tasks) <= 1:
+        if on_crash is None and (self.workers <= 1 or len(tasks) <= 1):
             for t in tasks:
                 yield fn(*t)
             return
-        pool = self._started()
-        # no more tasks in flight than workers (plus one each): memory stays bounded by the largest
-        # unit, and tasks go out in the order given (largest first keeps every worker busy)
-        pending, todo = set(), iter(tasks)
-        for t in todo:
-            pending.add(pool.submit(fn, *t))
-            if len(pending) >= 2 * self.workers:
-                break
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                nxt = next(todo, None)
-                if nxt is not None:
-                    pending.add(pool.submit(fn, *nxt))
-                yield future.result()
+        todo = tasks[::-1]  # a stack: pop() gives the tasks in the order given (largest first)
+        while todo:
+            pool, inflight = self._started(), {}
+            try:
+                while todo or inflight:
+                    # no more in flight than twice the workers: memory stays bounded by the largest units
+                    while todo and len(inflight) < 2 * self.workers:
+                        t = todo.pop()
+                        try:
+                            inflight[pool.submit(fn, *t)] = t
+                        except BrokenProcessPool:
+                            todo.append(t)  # never ran: not a suspect
+                            raise
+                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        result = future.result()
+                        del inflight[future]
+                        yield result
+            except BrokenProcessPool:
+                self.close()
+                if on_crash is None:
+                    raise
+                # every unit in flight is suspect: each runs again alone, and the one that kills its
+                # process again goes to on_crash; the rest go on in a fresh pool
+                for suspect in inflight.values():
+                    yield from _alone(fn, suspect, on_crash)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -55,3 +70,13 @@ class LocalExecutor:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _alone(fn, task: tuple, on_crash):
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
+        try:
+            yield solo.submit(fn, *task).result()
+        except BrokenProcessPool as exc:
+            yield on_crash(task, f"the process running it died ({exc.__class__.__name__})")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, pars
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
 KNOWN_BYTES_LEN = 16
+CRC = re.compile(r"[0-9A-Fa-f]{8}")
 MAX_SENSORS = 65535  # a full-resolution log lists ~2000; a header claiming more is damage, not a glider
 
 
@@ -59,6 +61,8 @@ class BinaryAdapter:
         for key in ("full_filename", "sensor_list_crc"):
             if key not in fields:
                 raise RejectedFile(f"malformed header: no {key} line")
+        if not CRC.fullmatch(fields["sensor_list_crc"]):  # it names a cache file: never a path
+            raise RejectedFile(f"malformed header: sensor_list_crc is {fields['sensor_list_crc'][:40]!r}, not 8 hex digits")
         header_counts(fields)
         return fields, end, plain
 

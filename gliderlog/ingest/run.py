@@ -157,6 +157,13 @@ def pairs(dep: Deployment) -> dict[Path, list[str]]:
     return out
 
 
+def _decoder_crashed(task: tuple, why: str) -> FileResult:
+    """A file whose decoder kills its process (a crash in the C++ parser on damaged bytes): rejected
+    with that reason, the other files decoded as usual."""
+    ident = task[0]
+    return FileResult(ident, reason=f"the decoder crashed on it ({why}): damaged beyond reading")
+
+
 def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *, cache_dirs: tuple[Path, ...] = (),
                 executor: Executor | None = None, workers: int | None = None, quiet: bool = False,
                 desc: str = "ingest") -> tuple[dict[Path, FileResult], Path]:
@@ -172,7 +179,7 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
         with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress, \
                 (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
             results = {}
-            for r in run.map_unordered(ingest_one, tasks):
+            for r in run.map_unordered(ingest_one, tasks, on_crash=_decoder_crashed):
                 results[r.ident.path] = r
                 progress.update()
     except BaseException:
