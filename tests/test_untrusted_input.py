@@ -111,16 +111,19 @@ def test_csv_names_come_from_the_file_name_made_safe(sim, tmp_path):
         ("unknown-20250501T0000", "my_export_2_.csv.parquet")]
 
 
-def test_names_differing_only_in_case_never_share_an_output(sim, tmp_path):
-    source = sorted((sim / "dba").glob("*.dba"))[0]
-    shouted = with_header(source.read_bytes(), "filename", source.stem.upper())
-    inbox = _inbox(sim, tmp_path, {source.name: shouted}, "dba")
+@pytest.mark.parametrize("fmt", ["dbd", "dba"])
+@pytest.mark.parametrize("command", ["process", "watch"])
+def test_names_differing_only_in_case_never_share_an_output(sim, tmp_path, fmt, command):
+    source = sorted((sim / fmt).glob(f"*.{fmt}"))[0]
+    shouted = with_header(source.read_bytes(), NAME_FIELD[fmt], source.stem.upper())
+    inbox = _inbox(sim, tmp_path, {source.name: shouted}, fmt)
     out = tmp_path / "out"
-    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
+    args = ["process", str(inbox)] if command == "process" else ["watch", str(inbox), "--once", "--settle", "0"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 1
     (deployment,) = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
     assert deployment.name.startswith("sim_unit_01-")  # the spelling most files use
     raw = sorted(p.name.casefold() for p in (deployment / "raw").glob("*.parquet"))
-    assert len(raw) == len(set(raw)) == len(list((sim / "dba").glob("*.dba")))
+    assert len(raw) == len(set(raw)) == len([p for p in (sim / fmt).iterdir() if p.suffix[1:] in ("dbd", "ebd", "dba")])
     (reason,) = _rejects(out).values()
     assert "differs only in letter case" in reason
 
