@@ -10,6 +10,7 @@ import dataclasses
 import json
 import sys
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 
 from gliderlog.atomic import write_json
@@ -116,20 +117,21 @@ def process(
     catalog = build_catalog(inputs, gap_s=gap_s)
     with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
         ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog)
-        failed = derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
+        failed = sorted(folder.name for folder, reason in
+                        derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
+                        if reason)
     return ingest, failed
 
 
-def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, params: NavParams, executor: Executor) -> list[str]:
-    """`derive_deployment` for each (folder, ingest report), one unit each on the executor; the
-    names of those that failed, each named on stderr."""
+def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, params: NavParams,
+                       executor: Executor) -> Iterator[tuple[Path, str | None]]:
+    """`derive_deployment` for each (folder, ingest report), one unit each on the executor:
+    (folder, None or why it failed) as each finishes, a failure named on stderr."""
     units = [(folder, report, config, params) for folder, report in deployments]
-    failed = []
     for folder, reason in executor.map_unordered(derive_unit, units):
         if reason:
             print(f"gliderlog: {folder.name}: {reason} (traceback in its report.json)", file=sys.stderr)
-            failed.append(folder.name)
-    return sorted(failed)
+        yield folder, reason
 
 
 def derive_unit(folder: Path, report: dict, config: dict, params: NavParams) -> tuple[Path, str | None]:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
@@ -36,7 +35,7 @@ from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment
                                   ingest_report, pairs, place_files)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
-from gliderlog.pipeline import derive_unit, nav_params
+from gliderlog.pipeline import derive_deployments, nav_params
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -283,12 +282,11 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         shutil.rmtree(inside(out, name), ignore_errors=True)  # all its files now belong to another deployment
         result.removed.append(name)
         ledger.clear_dirty(name)
-    units = [(inside(out, name), ingest_report(name, named[name], *lists[name]), config, params)
-             for name in sorted(d for d in dirty if d in named)]
-    for folder, reason in executor.map_unordered(derive_unit, units):
+    todo = [(inside(out, name), ingest_report(name, named[name], *lists[name]))
+            for name in sorted(d for d in dirty if d in named)]
+    for folder, reason in derive_deployments(todo, config, params, executor):
         name = folder.name
         if reason:
-            print(f"gliderlog: {name}: {reason} (traceback in its report.json)", file=sys.stderr)
             result.failed.append(name)
         for mcap in (folder / "replay").glob("*.mcap"):
             if mcap.name != f"{name}.mcap":
