@@ -207,21 +207,25 @@ def usf_sam():
 
 
 def test_real_usf_sam(usf_sam, tmp_path):
-    """usf-sam, 9-11 Sep 2019 (decimated .sbd/.tbd, 1-2 fixes per surfacing): 34 surfacings, all
-    with a valid fix, 22 fixes scorable (measured when this test was written); every rotation's
-    denied run has fewer fixes, and a method erred by a few hundred metres at withheld fixes
-    (linear 293 m RMS)."""
+    """usf-sam, 9-11 Sep 2019 (decimated .sbd/.tbd, 2-4 fixes per surfacing): 19 surfacings of
+    1.5-33 minutes, all with a valid fix; the fix its .sbd logs about 10 minutes into each descent
+    (at 13-17 m, on a record without depth) is a late fix of the surfacing before, not a surfacing
+    of its own (which had made 34, 15 of them one record long and gone when denied their fix).
+    So every denied run finds every surfacing; 36 fixes are scorable (measured when this test was
+    written), and a method errs by a few hundred metres at withheld fixes (linear 500 m RMS)."""
     status = main(["evaluate", str(usf_sam), "--every", "4", "--methods", "linear,surface", "--out", str(tmp_path),
                    "--quiet"])
     assert status == 0
     report = json.loads((tmp_path / "evaluation.json").read_text())
     [dep] = report["deployments"]
-    assert dep["eligible_surfacings"] == 34 and dep["scored_fixes"] == 22
+    assert dep["surfacings"] == dep["eligible_surfacings"] == 19 and dep["scored_fixes"] == 36
+    assert not dep["warnings"]
     for rot in dep["rotations"]:
         for m in ("linear", "surface"):
             assert rot["methods"][m]["fixes_in_run"] == dep["fixes"] - rot["withheld_fixes"]
+            assert rot["methods"][m]["surfacings_detected"] == 19
     for m in ("linear", "surface"):
         w = dep["methods"][m]["withheld"]
-        assert w["n"] == 22 and 50 < w["rms_m"] < 2000
+        assert w["n"] == 36 and 50 < w["rms_m"] < 2000
         assert dep["methods"][m]["full_run"]["rms_m"] < w["rms_m"]
         assert "truth" not in dep["methods"][m]

@@ -71,3 +71,28 @@ def test_forward_rule_holds_each_velocity_over_the_following_step():
     e, _ = cumulative_displacement_m(t, fe, fn, moving)
     np.testing.assert_allclose(e, [0, 0, 20, 80, 200])  # 1 x 20 + 2 x 30 + 3 x 40
     np.testing.assert_allclose(underwater_time_s(t, moving), [0, 0, 20, 50, 90])
+
+
+def test_speed_from_pitch_takes_the_pitch_of_the_direction_of_travel():
+    """Decimated files log pitch once in a few minutes: a climb's +25 deg carried into the next
+    descent (flown at -16 deg) would make its speed 0.1/tan(25) instead of 0.1/tan(16). Each
+    record takes the last pitch logged while moving the same way."""
+    t = np.arange(0.0, 3600.0, 4.0)
+    leg = 240.0
+    down = (t // leg) % 2 == 0
+    w = 0.1
+    z = np.cumsum(np.where(down, w, -w) * 4.0)
+    truth = np.where(down, math.radians(-16.0), math.radians(25.0))
+    logged = np.full(len(t), np.nan)
+    # one pitch a leg, logged 3 minutes into it
+    at = np.flatnonzero(((t % leg) == 180.0))
+    logged[at] = truth[at]
+    u = speed_from_pitch(t, z, logged)
+    legs_after_first_two = t >= 2 * leg
+    inner = legs_after_first_two & (np.abs((t % leg) - leg / 2) < leg / 2 - 12)  # away from the turns
+    want = w / np.tan(np.abs(truth))
+    np.testing.assert_allclose(u[inner], want[inner], rtol=1e-6)
+    # the old rule, the last pitch logged whatever the direction, is wrong by up to half
+    from gliderlog.nav.arrays import ffill_bfill
+    stale = w / np.tan(np.abs(ffill_bfill(logged)))
+    assert np.max(np.abs(stale[inner] / want[inner] - 1)) > 0.4

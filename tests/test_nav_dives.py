@@ -98,6 +98,29 @@ def test_fix_without_its_own_depth_is_at_the_surface():
     assert not ph.underwater[fix].any()
 
 
+def test_a_fix_logged_without_depth_deep_in_the_descent_does_not_make_a_surfacing():
+    """usf-sam .sbd logs a fix 10 minutes into the descent on a record without depth, 17 s from
+    logged depths of 16.8 and 13.0 m: no glider reaches the surface and back in that time, so it
+    is underwater (a late fix of the surfacing before), not a one-record surfacing splitting the
+    dive. A fix far in time from any logged depth stays at the surface."""
+    from gliderlog.nav.dives import fix_surfacing
+
+    t, z, fix, dive1, dive2 = _profile()
+    z = z.copy()
+    deep = np.flatnonzero(dive1)[140]  # 560 s into the first dive
+    z[deep] = np.nan
+    fix[deep] = True
+    ph = detect_phases(t, z, fix_record=fix)
+    assert len(ph.dives) == 2 and len(ph.surfacings) == 3
+    assert ph.underwater[deep]
+    assert fix_surfacing(ph, t, latency_s=600.0)[deep] == 0
+    # the same fix with the depths around it unlogged for minutes: it may be a surfacing
+    gap = np.flatnonzero(dive1)[100:180]
+    z[gap] = np.nan
+    ph = detect_phases(t, z, fix_record=fix)
+    assert not ph.underwater[deep]
+
+
 def _glider_day(offsets: bool, surface_s: float = 180.0, fix_every_s: float = 15.0, seed: int = 3):
     """Two-hour dives to 150 m at 0.15 m/s and short surfacings with fixes every fix_every_s;
     with `offsets`, the depth sensor reads 0.05 m at some surface records and 2-3 m at others

@@ -57,14 +57,22 @@ def speed_from_pitch(time_s, depth_m, pitch_rad, *, angle_of_attack_deg: float =
                      min_pitch_deg: float = 5.0, max_speed_mps: float = 1.0) -> np.ndarray:
     """Horizontal speed through water (m/s) from the vertical speed and the glide angle:
     |dz/dt| / tan(|pitch| + angle_of_attack) (the glide path is steeper than the body by the angle
-    of attack). Depth rate: central differences of the carried-forward depth. Records pitched less
-    than `min_pitch_deg` (inflections, surface) get 0; results are capped at `max_speed_mps`."""
+    of attack). Depth rate: central differences of the carried-forward depth. The pitch of a record
+    is the last one logged in its direction of travel (nose down while the depth grows, up while it
+    shrinks): decimated files log pitch once in a few minutes, and a climb's pitch carried into the
+    next descent (typically 25 deg against 16 deg) makes that descent's speed wrong by half.
+    Records pitched less than `min_pitch_deg` (inflections, surface) get 0; results are capped at
+    `max_speed_mps`."""
     t = np.asarray(time_s, "float64")
     z = ffill_bfill(depth_m)
-    p = np.abs(ffill_bfill(pitch_rad))
     if len(t) < 2 or not np.isfinite(z).any():
         return np.zeros(len(t))
     w = np.gradient(z, t)
+    raw = np.asarray(pitch_rad, "float64")
+    down = ffill_bfill(np.where(raw < 0, raw, np.nan))
+    up = ffill_bfill(np.where(raw > 0, raw, np.nan))
+    p = np.abs(np.where(w >= 0, down, up))
+    p = np.where(np.isfinite(p), p, np.abs(ffill_bfill(raw)))  # one direction never logged
     glide = p + math.radians(angle_of_attack_deg)
     with np.errstate(all="ignore"):
         u = np.abs(w) / np.tan(glide)

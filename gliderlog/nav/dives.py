@@ -31,6 +31,7 @@ from gliderlog.nav.arrays import ffill, ffill_bfill, runs
 __all__ = ["Phases", "detect_phases", "fix_surfacing", "fix_nav_record"]
 
 FIX_RUN_GAP_S = 300.0  # fixes further apart than this are not one surfacing's (a dive lasts far longer)
+MAX_VERTICAL_MPS = 0.5  # no glider climbs or dives faster: bounds how shallow an unlogged moment can be
 
 
 @dataclass
@@ -64,8 +65,11 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
     if not np.isfinite(d).any():
         return np.zeros(len(time_s), bool)
     under = d > surface_depth_m
-    # a fix where depth was not logged (decimated files) is at the surface, whatever depth was last
-    under &= ~(fix_record & ~np.isfinite(np.asarray(depth_m, "float64")))
+    # a fix where depth was not logged (decimated files) is at the surface, whatever depth was last,
+    # unless the logged depths either side are too deep to have reached it in the time between
+    # (usf-sam .sbd logs a fix 10 minutes into the descent, at 15 m, 17 s from both neighbours)
+    unlogged_fix = fix_record & ~np.isfinite(np.asarray(depth_m, "float64"))
+    under &= ~(unlogged_fix & (_shallowest_reachable_m(time_s, depth_m) <= surface_depth_m))
     for a, b in _fix_runs(time_s, d, fix_record, surface_depth_m, min_dive_depth_m):
         under[a:b + 1] = False
     # underwater excursions that never reach a dive's depth are surface bobbing
@@ -83,6 +87,27 @@ def _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, 
         if time_s[b - 1] - time_s[a] < min_surface_s and not fix_record[a:b].any():
             under[a:b] = True
     return under
+
+
+def _shallowest_reachable_m(time_s, depth_m) -> np.ndarray:
+    """Per record, the shallowest depth (m) the glider can have been at, given the logged depths
+    before and after it and MAX_VERTICAL_MPS (-inf where one side logs none)."""
+    t = np.asarray(time_s, "float64")
+    z = np.asarray(depth_m, "float64")
+    ok = np.isfinite(z)
+    out = np.full(len(t), -np.inf)
+    if not ok.any():
+        return out
+    idx = np.flatnonzero(ok)
+    j = np.searchsorted(idx, np.arange(len(t)), side="right") - 1  # last logged at or before
+    has_prev = j >= 0
+    prev = np.where(has_prev, z[idx[np.maximum(j, 0)]] - MAX_VERTICAL_MPS * (t - t[idx[np.maximum(j, 0)]]), -np.inf)
+    k = np.searchsorted(idx, np.arange(len(t)), side="left")  # first logged at or after
+    has_next = k < len(idx)
+    kk = np.minimum(k, len(idx) - 1)
+    nxt = np.where(has_next, z[idx[kk]] - MAX_VERTICAL_MPS * (t[idx[kk]] - t), -np.inf)
+    out = np.maximum(prev, nxt)
+    return out
 
 
 def _fix_runs(time_s, d, fix_record, surface_depth_m, min_dive_depth_m) -> list[tuple[int, int]]:
