@@ -181,3 +181,28 @@ def test_posterior_variances_equal_a_dense_inverse():
     got = quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
     want = np.einsum("ij,ji->i", lin.toarray(), np.linalg.solve(h.toarray(), lin.toarray().T))
     np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_the_deployment_sets_its_own_dead_reckoning_noise(calibration):
+    """Empirical Bayes: a clean mission keeps the priors' noise (factors 1); the same mission with
+    each segment's speed off by a random 10 % (1 sigma; a pitch-derived speed, a fouled hull) has
+    its DR noise raised by the marginal likelihood (measured x8), and its pos_err_m still covers
+    the truth (86 % of underwater records within 1 sigma, the track erring 30 m RMS)."""
+    m, res = calibration
+    s = res.report["smoother"]
+    assert (s["current_noise_factor"], s["dr_noise_factor"]) == (1.0, 1.0)
+    rng = np.random.default_rng(7)
+    scale = 1.0 + rng.normal(0.0, 0.10, len(m.segments))
+
+    def noisy(r):
+        r.sensors["m_speed"] *= scale[r.segment]
+
+    r = with_errors(m, 0.0, 1.0, edit=noisy)
+    noisy_res = navigate(r, SMOOTHER)
+    s = noisy_res.report["smoother"]
+    assert s["dr_noise_factor"] >= 4.0, s
+    under = m.aux.underwater.to_numpy()
+    err = track_errors(noisy_res, m)[under]
+    sig = noisy_res.trajectory.pos_err_m.to_numpy()[under]
+    share = np.mean(err <= sig)
+    assert 0.6 <= share <= 0.9, share

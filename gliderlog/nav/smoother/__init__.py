@@ -31,6 +31,15 @@ Observations and priors (each a weighted residual of one sparse least-squares pr
 * a dive without a usable compass or speed (`blind`) only ties its two surfacings loosely
   (1 m/s x its duration): its track is interpolated between them and it has no current.
 
+How noisy the deployment is, is estimated from it (empirical Bayes): after the calibration has
+converged, the marginal likelihood of the data (misfit + log det of the normal matrix - log det
+of the noise and prior covariances) chooses a factor on the current's random walk and one on the
+dives' DR sigma, by coordinate search in factors of 2 between 1 (the priors are the least noise
+we believe in) and 16 (DR missing 8 % of its distance is a failed dive, not noise), and the
+problem is solved again with them. Real decimated files choose 8-16 for DR (usf-sam, usf-bass,
+speed from pitch), a clean simulator 1; without it pos_err_m covered 36-38 % of withheld real
+fixes.
+
 The posterior covariance (the inverse of the normal matrix, by sparse LU) gives `err_mps` per
 dive (root-sum-square of the east and north 1-sigma of its mean current) and `pos_err_m` per
 record (the same for position, evaluated exactly at points along each dive and surfacing and
@@ -82,6 +91,9 @@ class SmootherConfig:
     deviation_max_r2: float = 0.5  # |mean exp(2ih)| above this: no deviation estimated
     speed_sigma: float = 0.1
     max_iter: int = 30
+    noise_passes: int = 2  # re-solves with the current's and DR's noise scaled by their marginal likelihood
+    noise_scale_min: float = 1.0  # the priors are the least noise believed in
+    noise_scale_max: float = 16.0  # DR missing 8 % of its distance is a failed dive, not noise
 
 
 @dataclass
@@ -222,13 +234,12 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         J = np.stack([np.stack([bc(steps[q][ax]) for q in "basl"], 1) for ax in (0, 1)], 1)
         return D, J, steps
 
-    g = np.zeros(_NG)
-    wfix = np.ones(len(fs))
-    x = np.zeros(nx)
-    iters = 0
-    D, J, steps = dr_sums(g)
-    for iters in range(1, cfg.max_iter + 1):
+    def assemble(g, wfix, D, J, noise):
+        """The whitened rows at the globals g and fix weights wfix: (A, b, the sum over rows of the
+        log of the weights that `noise` = (current, dr) scales, for the evidence)."""
+        q_scale, r_scale = noise
         R = _Rows()
+        logw = 0.0
         # fixes
         if len(fs):
             sw = np.sqrt(wfix) / fsig
@@ -241,17 +252,21 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         kc = np.flatnonzero(closed)
         if len(kc):
             Wc = W[kc].tocoo()
+            lv = live[kc]
+            w = 1.0 / (np.where(lv, r_scale, 1.0) * csig[kc])
+            logw += 2 * float(np.sum(np.log(w[lv])))
             for ax in (0, 1):
                 rows = R.new(len(kc))
-                w = 1.0 / csig[kc]
                 R.add(rows, iP(sa[kc], ax), w)
                 R.add(rows, iP(sb[kc], ax), -w)
                 R.add(rows, iD(sb[kc], ax), -w * tau[sb[kc]])
-                lv = live[kc]
                 R.add(rows[Wc.row], iC(Wc.col, ax), -w[Wc.row] * Wc.data * lv[Wc.row])
                 R.add(rows[:, None], iG + np.arange(_NG)[None, :], -(w * lv)[:, None] * J[kc, ax, :])
                 R.rhs(rows, w * lv * (D[kc, ax] - J[kc, ax, :] @ g))
         # priors: drift, its change, the current's change, the current, positions, globals
+        wq = 1.0 / (q_scale * cfg.current_change_mps * math.sqrt(cfg.knot_s / 3600.0))
+        wa = 1.0 / (q_scale * cfg.current_curvature_mps * (cfg.knot_s / 3600.0) ** 1.5)
+        logw += 2 * ((nk - 1) * math.log(wq) + max(nk - 2, 0) * math.log(wa))
         for ax in (0, 1):
             rows = R.new(ns)
             R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
@@ -260,12 +275,10 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
                 R.add(rows, iD(np.arange(1, ns), ax), 1.0 / cfg.drift_change_mps)
                 R.add(rows, iD(np.arange(ns - 1), ax), -1.0 / cfg.drift_change_mps)
             rows = R.new(nk - 1)
-            wq = 1.0 / (cfg.current_change_mps * math.sqrt(cfg.knot_s / 3600.0))
             R.add(rows, iC(np.arange(1, nk), ax), wq)
             R.add(rows, iC(np.arange(nk - 1), ax), -wq)
             if nk > 2:  # curvature: a tide is smooth; a step at a corner of the track is the compass
                 rows = R.new(nk - 2)
-                wa = 1.0 / (cfg.current_curvature_mps * (cfg.knot_s / 3600.0) ** 1.5)
                 R.add(rows, iC(np.arange(2, nk), ax), wa)
                 R.add(rows, iC(np.arange(1, nk - 1), ax), -2 * wa)
                 R.add(rows, iC(np.arange(nk - 2), ax), wa)
@@ -279,22 +292,64 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         rows = R.new(_NG)
         R.add(rows, iG + np.arange(_NG), 1.0 / g_sigma)
         A, b = R.matrix(nx)
+        return A, b, logw
+
+    def solve(A, b):
         H = (A.T @ A).tocsc()
         lu = splu(H)
-        x = lu.solve(A.T @ b)
-        g_new = x[iG:]
-        # robust weights of the fixes (soft-L1 on each fix's 2-D residual)
-        if len(fs):
-            re = x[iP(fs, 0)] + x[iD(fs, 0)] * ftau - fz[:, 0]
-            rn = x[iP(fs, 1)] + x[iD(fs, 1)] * ftau - fz[:, 1]
-            w_new = 1.0 / np.sqrt(1.0 + (re * re + rn * rn) / (2.0 * fsig * fsig))
-        else:
-            w_new = wfix
-        done = np.max(np.abs(g_new - g)) < 1e-9 and np.max(np.abs(w_new - wfix), initial=0.0) < 1e-4
-        g, wfix = g_new, w_new
-        D, J, steps = dr_sums(g)
-        if done:
+        return H, lu, lu.solve(A.T @ b)
+
+    def evidence(noise, g, wfix, D, J):
+        """-2 log of the marginal likelihood of the data under the noise scales (up to a constant):
+        the misfit, plus log det of the normal matrix, less twice the log of the whitening weights
+        (log det of the noise and prior covariances)."""
+        A, b, logw = assemble(g, wfix, D, J, noise)
+        H, lu, x = solve(A, b)
+        r = A @ x - b
+        return float(r @ r) + float(np.sum(np.log(np.abs(lu.U.diagonal())))) - 2.0 * logw
+
+    g = np.zeros(_NG)
+    wfix = np.ones(len(fs))
+    x = np.zeros(nx)
+    iters = 0
+    noise = (1.0, 1.0)
+    D, J, steps = dr_sums(g)
+    for npass in range(1, 2 + cfg.noise_passes):
+        for iters in range(1, cfg.max_iter + 1):
+            A, b, _ = assemble(g, wfix, D, J, noise)
+            H, lu, x = solve(A, b)
+            g_new = x[iG:]
+            # robust weights of the fixes (soft-L1 on each fix's 2-D residual)
+            if len(fs):
+                re = x[iP(fs, 0)] + x[iD(fs, 0)] * ftau - fz[:, 0]
+                rn = x[iP(fs, 1)] + x[iD(fs, 1)] * ftau - fz[:, 1]
+                w_new = 1.0 / np.sqrt(1.0 + (re * re + rn * rn) / (2.0 * fsig * fsig))
+            else:
+                w_new = wfix
+            done = np.max(np.abs(g_new - g)) < 1e-9 and np.max(np.abs(w_new - wfix), initial=0.0) < 1e-4
+            g, wfix = g_new, w_new
+            D, J, steps = dr_sums(g)
+            if done:
+                break
+        if npass > cfg.noise_passes or not np.any(live):
             break
+        # the noise of the deployment itself (empirical Bayes): how fast its current changes and
+        # how far its dead reckoning misses, each a factor on the priors', chosen by the marginal
+        # likelihood at the converged calibration (coordinate search in factors of 2). Real decimated
+        # files miss far more than the priors say; a clean simulator less.
+        best, e_best = noise, evidence(noise, g, wfix, D, J)
+        moved = True
+        while moved:
+            moved = False
+            for cand in ((best[0] * 2, best[1]), (best[0] / 2, best[1]), (best[0], best[1] * 2), (best[0], best[1] / 2)):
+                if not all(cfg.noise_scale_min <= c <= cfg.noise_scale_max for c in cand):
+                    continue
+                e = evidence(cand, g, wfix, D, J)
+                if e < e_best - 1e-6:
+                    best, e_best, moved = cand, e, True
+        if best == noise:
+            break
+        noise = best
 
     # the solution per record
     P = x[:2 * ns].reshape(ns, 2)
@@ -383,7 +438,8 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         "deviation_cos_deg": deg(g[1]), "deviation_cos_err_deg": deg(math.sqrt(gvar[1])),
         "deviation_sin_deg": deg(g[2]), "deviation_sin_err_deg": deg(math.sqrt(gvar[2])),
         "speed_factor": 1.0 + g[3], "speed_factor_err": math.sqrt(gvar[3]),
-        "iterations": iters, "knots": nk, "unknowns": nx, "tides": tides,
+        "iterations": iters, "passes": npass,
+        "current_noise_factor": noise[0], "dr_noise_factor": noise[1], "knots": nk, "unknowns": nx, "tides": tides,
         "tide_amplitude_mps": {q: float(np.hypot(*C[nk + i]) + np.hypot(*C[nk + len(tides) + i])) / np.sqrt(2)
                                for i, q in enumerate(tides)},
         "fixes": int(len(fs)), "fixes_downweighted": int(np.sum(wfix < 0.2)),
