@@ -1,5 +1,6 @@
-"""README, Navigation: "On osu684 our per-dive current is (0.110, −0.026) m/s against the glider's
-(0.110, −0.025)", from `gliderlog process` over the real osu684 files (mousebrains__dbd2netcdf-python).
+"""README, Navigation: "On osu684 our per-dive current (method `surface`) is (0.110, −0.026) m/s
+against the glider's (0.110, −0.025)", from `gliderlog process` over the real osu684 files
+(mousebrains__dbd2netcdf-python).
 
 osu684 has two dives; the README's figure is dive 1's (dive 0 is (0.031, 0.033), the glider's
 (0.031, 0.031)). Tolerance: 0.002 m/s on each component, against the README's three decimals."""
@@ -18,8 +19,13 @@ README_GLIDERS = (0.110, -0.025)
 
 @pytest.fixture(scope="module")
 def osu684_currents(real_logs, tmp_path_factory) -> pd.DataFrame:
+    """With method `surface`, the glider's own computation (DR, then the discrepancy over the
+    underwater time) done our way; the default smoother on two dives holds its calibration at 0."""
     out = tmp_path_factory.mktemp("osu684")
-    assert main(["process", str(real_logs / "mousebrains__dbd2netcdf-python"), "--out", str(out), "--quiet"]) == 1  # 01330005.tcd
+    pipeline = out / "surface.toml"
+    pipeline.write_text('[navigation]\nmethod = "surface"\n')
+    assert main(["process", str(real_logs / "mousebrains__dbd2netcdf-python"), "--out", str(out), "--pipeline",
+                 str(pipeline), "--quiet"]) == 1  # 01330005.tcd
     [deployment] = [d for d in out.iterdir() if d.name.startswith("osu684")]
     currents = pd.read_parquet(deployment / "navigation" / "currents.parquet")
     assert currents["dive"].tolist() == [0, 1]

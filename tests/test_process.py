@@ -49,7 +49,8 @@ def test_report_gains_navigation_figures(sample_processed):
     _, deployment = sample_processed
     report = json.loads((deployment / "report.json").read_text())
     nav = report["navigation"]
-    assert nav["parameters"]["method"] == "surface"
+    assert nav["parameters"]["method"] == "smoother"  # the default
+    assert nav["smoother"]["calibrated"] is False  # 5-6 dives: fewer than a calibration needs
     assert "error" not in nav
     assert report["counts"]["files"] == 12  # the ingest part is still there
 
@@ -66,8 +67,23 @@ def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed)
     for col in ("t_start", "t_end"):
         assert (pd.to_datetime(per[col]) == cur[col]).all(), col
     np.testing.assert_allclose(per["closing_error_m"], cur["closing_error_m"], rtol=1e-12)
-    np.testing.assert_allclose(np.hypot(cur["u_mps"], cur["v_mps"]) * per["underwater_s"], cur["closing_error_m"], rtol=1e-9)
     assert ((per["underwater_s"] > 0) & (per["underwater_s"] <= (cur["t_end"] - cur["t_start"]).dt.total_seconds() + 60)).all()
+
+
+def test_closing_error_is_current_times_underwater_time_for_the_spreading_methods(tmp_path):
+    """linear and surface: the current is the closing error over the underwater time. (The
+    smoother's is not: its current comes from the calibrated dead reckoning, its closing error
+    from the raw one, as the glider's own.)"""
+    pipeline = tmp_path / "surface.toml"
+    pipeline.write_text('[navigation]\nmethod = "surface"\n')
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "out"), "--pipeline", str(pipeline),
+                 "--quiet"]) == 0
+    [deployment] = [d for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
+    nav = json.loads((deployment / "report.json").read_text())["navigation"]
+    assert nav["parameters"]["method"] == "surface"
+    cur = pd.read_parquet(deployment / "navigation" / "currents.parquet")
+    per = pd.DataFrame(nav["per_dive"])
+    np.testing.assert_allclose(np.hypot(cur["u_mps"], cur["v_mps"]) * per["underwater_s"], cur["closing_error_m"], rtol=1e-9)
 
 
 def test_report_summaries_are_those_of_its_per_dive_figures(sample_processed):

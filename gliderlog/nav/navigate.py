@@ -71,7 +71,7 @@ class NavParams:
     observation sigmas, units in the names).
     """
 
-    method: str = "surface"
+    method: str = "smoother"
     accuracy_max_m: float = 5.0
     hdop_max: float | None = 5.0
     max_speed_mps: float = 3.0

@@ -63,6 +63,7 @@ __all__ = ["SmootherConfig", "SmootherResult", "smooth", "quadratic_forms"]
 
 _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
 _UNKNOWN_M = 1e5  # a posterior 1-sigma above this is the prior's: no position
+MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
 _BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
 # tidal constituents (period h) and the record length (days) from which each is told from the
 # ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
@@ -190,9 +191,6 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     # whether headings spread round the compass enough for a deviation (2nd harmonic's resultant)
     wsum = dt[st].sum()
     r2 = float(np.abs(np.sum(dt[st] * np.exp(2j * hm[st]))) / wsum) if wsum > 0 else 1.0
-    with_dev = r2 <= cfg.deviation_max_r2
-    g_sigma = np.array([math.radians(cfg.bias_sigma_deg),
-                        *(2 * [math.radians(cfg.deviation_sigma_deg) if with_dev else 1e-9]), cfg.speed_sigma])
 
     # fixes
     fs = np.asarray(fix_surfacing, np.int64)
@@ -215,6 +213,16 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     nx = iG + _NG
     closed = (sb >= 0) & (sa >= 0)
     live = closed & ~blind & (T > 0)
+    # a calibration needs many dives: from a handful the compass bias and speed factor only trade
+    # against the current within their priors (osu684's two dives moved its current by 2 cm/s
+    # off the glider's own); below MIN_CALIBRATION_DIVES they are held at 0, like the deviation
+    # where headings do not spread
+    calibrated = int(np.sum(live)) >= MIN_CALIBRATION_DIVES
+    with_dev = calibrated and r2 <= cfg.deviation_max_r2
+    held = 1e-9
+    g_sigma = np.array([math.radians(cfg.bias_sigma_deg) if calibrated else held,
+                        *(2 * [math.radians(cfg.deviation_sigma_deg) if with_dev else held]),
+                        cfg.speed_sigma if calibrated else held])
     dist = np.bincount(dstep[st], np.hypot(ve[st], vn[st]) * dt[st], minlength=nd) if nd else np.zeros(0)
     csig = np.where(live, np.maximum(cfg.dr_sigma_frac * dist, 1.0), _BLIND_MPS * np.maximum(T, 1.0))
     conv = np.asarray(conv_rad, "float64")
@@ -434,7 +442,7 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     deg = math.degrees
     info = {
         "compass_bias_deg": deg(g[0]), "compass_bias_err_deg": deg(math.sqrt(gvar[0])),
-        "deviation_estimated": bool(with_dev), "heading_r2": r2,
+        "calibrated": bool(calibrated), "deviation_estimated": bool(with_dev), "heading_r2": r2,
         "deviation_cos_deg": deg(g[1]), "deviation_cos_err_deg": deg(math.sqrt(gvar[1])),
         "deviation_sin_deg": deg(g[2]), "deviation_sin_err_deg": deg(math.sqrt(gvar[2])),
         "speed_factor": 1.0 + g[3], "speed_factor_err": math.sqrt(gvar[3]),
