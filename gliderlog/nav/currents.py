@@ -97,16 +97,17 @@ def running_field(u_mps, v_mps, dist_to_end_m, total_m) -> tuple[np.ndarray, np.
     return np.cumsum(np.nan_to_num(w * u_mps)), np.cumsum(np.nan_to_num(w * v_mps))
 
 
-def dive_currents(time_s, dives: pd.DataFrame, span, df_e_m, df_n_m, duration_s, sigma_m, lat, lon,
+def dive_currents(time_s, dives: pd.DataFrame, span_of_dive, df_e_m, df_n_m, duration_s, sigma_m, lat, lon,
                   along_track_m, total_track_m, glider_uv=None) -> pd.DataFrame:
-    """The currents table (`CURRENT_COLUMNS`) from the correction's spans (`correct.Spread`), the
+    """The currents table (`CURRENT_COLUMNS`) from the correction's spans (`correct.Spread`: per
+    span df_e_m ... sigma_m; span_of_dive the span holding each dive, -1 for none), the
     reconstructed lat/lon per record and the along-track distance per record."""
     t = np.asarray(time_s, "float64")
     i0 = dives.i_start.to_numpy()
     i1 = dives.i_end.to_numpy()
     nd = len(dives)
     ns = len(df_e_m)
-    k = np.asarray(span)[i0] if nd else np.zeros(0, np.int64)
+    k = np.asarray(span_of_dive, np.int64)
     ok = (k >= 0) & (k < ns)
     kk = np.where(ok, k, 0)
     dur = np.where(ok, np.asarray(duration_s)[kk] if ns else np.nan, np.nan)

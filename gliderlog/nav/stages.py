@@ -195,7 +195,7 @@ def estimate_currents(records: FlightRecords, phases: Phases, dr: DeadReckoning,
                                 params.declination_deg)
     in_use = glider_current_in_use(dives, wvx, wvy, mag_var, params.declination_deg)
     total = track.to_last_fix_m
-    table = dive_currents(dr.time_s, dives, sp.span, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m,
+    table = dive_currents(dr.time_s, dives, correction.span_of_dive, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m,
                           sp.lat, sp.lon, track.along_m, total, glider_uv)
 
     def running(u, v):  # the reference method's running field of these currents
