@@ -28,6 +28,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from gliderlog.nav.inputs import flight_records
+    from gliderlog.nav.methods import METHODS
     from gliderlog.nav.navigate import NavParams, navigate
 
     deployment, ingest_s = ingested(simulated_mission(args.work, args.days), args.work / "nav-bench-out")
@@ -39,7 +40,7 @@ def main() -> None:
     n = len(records)
     print(f"{n} flight records, {len(records.segment_names)} segments; ingest {ingest_s:.2f} s; reading them back {read_s:.2f} s")
     print(f"{'method':8s} {'navigate s':>10s} {'records/s':>12s} {'(read+navigate)/ingest':>24s}")
-    for method in ("linear", "surface", "smoother"):
+    for method in METHODS:
         best = min(_timed(navigate, records, NavParams(method=method)) for _ in range(args.rounds))
         print(f"{method:8s} {best:10.3f} {n / best:12.3g} {(read_s + best) / ingest_s:24.3f}")
 

@@ -39,7 +39,8 @@ from gliderlog.evaluate.withhold import (
 )
 from gliderlog.ingest.run import IngestResult, internal_error, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
-from gliderlog.nav.navigate import METHODS, NavParams, navigate
+from gliderlog.nav.methods import METHODS
+from gliderlog.nav.navigate import NavParams, navigate
 
 __all__ = ["EvaluateError", "Evaluation", "evaluate", "known_methods", "method_params", "DEFAULT_EVERY",
            "DEFAULT_MIN_SURFACINGS"]
@@ -62,7 +63,7 @@ class Evaluation:
 
 
 def known_methods() -> list[str]:
-    """The navigation methods `navigate` offers (its METHODS): a new method needs no change here."""
+    """The navigation methods registered in `nav/methods` (METHODS): a new method needs no change here."""
     return list(METHODS)
 
 
