@@ -2,7 +2,8 @@
 
 `functionals` builds them (per dive its mean current x duration, positions at points along each
 surfacing and dive, the globals); `quadratic_forms` evaluates diag(L H^-1 L^T) by a banded
-Cholesky in time order with a Schur complement for the unknowns that touch every dive.
+Cholesky in time order with a Schur complement for the unknowns that touch every dive;
+`posterior_errors` turns them into the outputs' err_mps and pos_err_m.
 """
 
 from __future__ import annotations
@@ -11,20 +12,23 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_solve_banded, cholesky_banded
 
+from gliderlog.nav.smoother.problem import Problem
 from gliderlog.nav.smoother.rows import NG, Rows
 
-__all__ = ["EVAL_FRACTIONS", "functionals", "quadratic_forms"]
+__all__ = ["EVAL_FRACTIONS", "functionals", "posterior_errors", "quadratic_forms"]
 
 EVAL_FRACTIONS = np.array([0.1, 0.3, 0.5, 0.7, 0.9])  # of a dive's moving time, for pos_err_m
 
 
-def functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, closed, cu, start, end, t, ta, td,
-                 kj, kf, dt, ok_step, dstep, steps):
+def functionals(p: Problem, J, steps):
     """Rows of a sparse matrix, each a linear functional of the unknowns whose posterior variance
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
-    the position (east, north), the globals."""
+    the position (east, north), the globals. J, steps: `dr_sums` at the solution's globals."""
+    ns, nk, nb, nd, iP, iD, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iC, p.iG
+    sb, sa, tau, T, W, TB, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.TB, p.live, p.closed
+    cu, start, end, t, ta, td, kj, kf, dt, dstep = p.cu, p.start, p.end, p.t, p.ta, p.td, p.kj, p.kf, p.dt, p.dstep
     R = Rows()
-    nx = iG + NG
+    nx = p.nx
     out = {}
     # dive currents: (P_sa - B - D(g)) per axis
     rows_cur = []
@@ -63,7 +67,7 @@ def functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, 
         cumJ = {q: np.cumsum(np.stack(steps[q], 1), 0) for q in "basl"}
         Jp = np.stack([cumJ[q][rec] - cumJ[q][start][:, None] for q in "basl"], -1)  # (nd, nf, 2, 4)
         # partial knot weights: each dive step to the evaluation intervals it precedes
-        st = np.flatnonzero(ok_step)
+        st = p.st
         kd = dstep[st]
         q = (st[:, None] > rec[kd]).sum(1)  # evaluation points before the step: it counts for those after
         Wint = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
@@ -112,6 +116,27 @@ def functionals(ns, nk, nb, iP, iD, iC, iG, nd, sb, sa, tau, T, J, W, TB, live, 
     out["bridge"] = np.concatenate(bridge) if bridge else np.zeros(0)  # per point: (bridge fraction) x T, s
     out["matrix"] = R.matrix(nx)[0]
     return out
+
+
+def posterior_errors(p: Problem, H, J, steps):
+    """1-sigma from the normal matrix H at the solution: per dive err_mps (NaN where it has no
+    current), per record pos_err_m (interpolated in time between evaluation points), and the
+    globals' variances (rad^2, the speed factor's unitless)."""
+    cfg = p.cfg
+    L = functionals(p, J, steps)
+    ut = np.r_[p.ta, p.ta, p.k_t0 + cfg.knot_s * np.arange(p.nk)]  # banded part: ordered by time
+    var = quadratic_forms(H, L["matrix"], np.repeat(ut, 2), ng=NG + 2 * (p.nb - p.nk))
+    cvar = var[L["cur"]].reshape(-1, 2).sum(1) if p.nd else np.zeros(0)
+    err = np.where(p.live, np.sqrt(cvar) / np.where(p.T > 0, p.T, np.nan), np.nan)
+    pv = var[L["pos"]].reshape(-1, 2).sum(1)
+    # what the smooth current cannot follow inside a dive (the current's depth structure as the glider
+    # yos through it) wanders mid-dive and is pinned at both ends: a Brownian bridge, both axes
+    pv = pv + L["bridge"] * 2 * (2 * cfg.unresolved_current_mps ** 2 * cfg.unresolved_tau_s)
+    pos_err = np.full(p.n, np.nan)
+    if len(pv):
+        o = np.argsort(L["pos_t"], kind="stable")
+        pos_err = np.sqrt(np.interp(p.t, L["pos_t"][o], pv[o]))
+    return err, pos_err, var[L["glob"]]
 
 
 def _blind_none(sb, sa):

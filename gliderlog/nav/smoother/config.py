@@ -1,0 +1,34 @@
+"""The smoother's priors and settings, apart from the code that uses them: NavParams builds one
+from its smoother_* fields, the problem's rows and the noise search read it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["SmootherConfig"]
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    """The smoother's priors and settings (NavParams' smoother_* fields, units in the names)."""
+
+    knot_s: float = 3600.0
+    tide_sigma_mps: float = 0.3  # prior on each tidal harmonic's amplitude (cos and sin, per axis)
+    current_change_mps: float = 0.03  # random walk of the current per sqrt(hour)
+    current_curvature_mps: float = 0.01  # its second difference per hour squared (an M2 tide of 4 cm/s: 1 cm/s)
+    current_sigma_mps: float = 10.0  # zero-mean prior on the current: only keeps empty knots defined
+    drift_sigma_mps: float = 10.0  # likewise for the drift (its random walk does the work)
+    drift_change_mps: float = 0.3  # random walk of the surface drift between surfacings
+    fix_sigma_m: float = 15.0
+    first_fix_sigma_m: float = 60.0
+    dr_sigma_frac: float = 0.005  # of the distance through water, per dive
+    unresolved_current_mps: float = 0.005  # current the model cannot follow (depth structure within a yo)
+    unresolved_tau_s: float = 1800.0  # its correlation time (half a yo)
+    bias_sigma_deg: float = 5.0
+    deviation_sigma_deg: float = 2.0
+    deviation_max_r2: float = 0.5  # |mean exp(2ih)| above this: no deviation estimated
+    speed_sigma: float = 0.1
+    max_iter: int = 30
+    noise_passes: int = 2  # re-solves with the current's and DR's noise scaled by their marginal likelihood
+    noise_scale_min: float = 1.0  # the priors are the least noise believed in
+    noise_scale_max: float = 16.0  # DR missing 8 % of its distance is a failed dive, not noise

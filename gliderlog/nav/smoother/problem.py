@@ -1,0 +1,298 @@
+"""The smoother's least-squares problem (the package doc gives the model): what its rows are built
+from, where each unknown sits in x, and the whitened rows at given globals, fix weights and noise.
+
+Everything that does not change between Gauss-Newton iterations is computed once, by
+`build_problem`, into a frozen `Problem`; what does change (the globals g, the fixes' robust
+weights, the noise scales) is passed to `dr_sums` and `assemble`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from gliderlog.nav.smoother.config import SmootherConfig
+from gliderlog.nav.smoother.rows import NG, Rows, rot
+
+__all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "assemble", "build_problem", "dr_sums", "solve"]
+
+_P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
+MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
+_BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
+# tidal constituents (period h) and the record length (days) from which each is told from the
+# ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
+# O1 from K1)
+TIDES = {"M2": (12.4206012, 1.0), "K1": (23.9344697, 2.0), "S2": (12.0, 15.0), "O1": (25.8193417, 15.0)}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The fixed part of the problem. Unknowns in x: P (ns x 2), d (ns x 2), the current's basis
+    (nb x 2: nk knots, then the tidal columns), the NG globals; `iP`/`iD`/`iC` give the column of
+    a surfacing's / knot's axis, `iG` the first global's."""
+
+    cfg: SmootherConfig
+    # per record, for the step (t_{i-1}, t_i] that ends at it
+    t: np.ndarray
+    dt: np.ndarray  # moving time of the step, s (0 where not moving)
+    dstep: np.ndarray  # its dive, -1 where not moving or the dive is blind
+    ok_step: np.ndarray
+    st: np.ndarray  # flatnonzero(ok_step)
+    ve: np.ndarray
+    vn: np.ndarray
+    ch: np.ndarray  # cos, sin of the magnetic heading (for the deviation)
+    sh: np.ndarray
+    cu: np.ndarray  # cumulative moving time, s
+    # per dive: its records, its DR's first and last step, moving time, surfacings either side
+    nd: int
+    i0: np.ndarray
+    i1: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    T: np.ndarray
+    sb: np.ndarray
+    sa: np.ndarray
+    blind: np.ndarray
+    closed: np.ndarray  # a surfacing on both sides
+    live: np.ndarray  # closed, with DR and moving time: the dives that see the current and the globals
+    csig: np.ndarray  # 1-sigma of its DR closure, m (before the noise scale)
+    conv: np.ndarray
+    # per surfacing: its records, when through-water motion ended (ta) and began again (td)
+    ns: int
+    lo: np.ndarray
+    hi: np.ndarray
+    ta: np.ndarray
+    td: np.ndarray
+    tau: np.ndarray
+    # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
+    # interval kj and fraction kf, its tidal columns TB; per dive the integral of each basis
+    # function over its moving steps (W, nd x nb)
+    k_t0: float
+    nk: int
+    kj: np.ndarray
+    kf: np.ndarray
+    tides: list
+    TB: np.ndarray
+    nb: int
+    W: sp.csr_matrix
+    # valid fixes: surfacing, 1-sigma (m), east/north (m), time since the surfacing's ta (s)
+    fs: np.ndarray
+    fsig: np.ndarray
+    fz: np.ndarray
+    ftau: np.ndarray
+    # the globals: whether estimated (else held at 0 by a tiny prior) and their prior 1-sigma
+    r2: float
+    calibrated: bool
+    with_dev: bool
+    g_sigma: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+    def iP(self, s, ax):
+        return 2 * s + ax
+
+    def iD(self, s, ax):
+        return 2 * self.ns + 2 * s + ax
+
+    def iC(self, j, ax):
+        return 4 * self.ns + 2 * j + ax
+
+    @property
+    def iG(self) -> int:
+        return 4 * self.ns + 2 * self.nb
+
+    @property
+    def nx(self) -> int:
+        return self.iG + NG
+
+
+def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
+                  fix_time_s, fix_e_m, fix_n_m, fix_sigma_m, fix_surfacing, conv_rad, *, step_shift: int,
+                  config: SmootherConfig) -> Problem:
+    """The problem of `smooth`'s arguments (see there)."""
+    cfg = config
+    t = np.asarray(time_s, "float64")
+    n = len(t)
+    mv = np.asarray(moving, bool)
+    dt = np.where(mv, np.diff(t, prepend=t[:1]) if n else t, 0.0)
+    dstep = np.where(mv, np.asarray(dive_of_step, np.int64), -1)
+    nd, ns = len(dives), len(surfacings)
+    blind = np.asarray(blind, bool) if nd else np.zeros(0, bool)
+    dstep = np.where((dstep >= 0) & ~blind[np.maximum(dstep, 0)] if nd else False, dstep, -1)
+    ok_step = dstep >= 0
+    ve = np.where(ok_step, ve_mps, 0.0)
+    vn = np.where(ok_step, vn_mps, 0.0)
+    hm = np.where(ok_step, np.nan_to_num(np.asarray(heading_mag_rad, "float64")), 0.0)
+    ch, sh = np.cos(hm), np.sin(hm)
+    cu = np.cumsum(dt)  # moving time
+
+    # dives: where their DR starts and ends, and their surfacings' timing
+    i0 = dives.i_start.to_numpy().astype(np.int64) if nd else np.zeros(0, np.int64)
+    i1 = dives.i_end.to_numpy().astype(np.int64) if nd else np.zeros(0, np.int64)
+    start = np.maximum(i0 - 1 + step_shift, 0)
+    end = np.minimum(i1 + step_shift, n - 1)
+    T = cu[end] - cu[start] if nd else np.zeros(0)
+    sb = dives.surfacing_before.to_numpy().astype(np.int64) if nd else np.zeros(0, np.int64)
+    sa = dives.surfacing_after.to_numpy().astype(np.int64) if nd else np.zeros(0, np.int64)
+    lo = surfacings.i_start.to_numpy().astype(np.int64) if ns else np.zeros(0, np.int64)
+    hi = surfacings.i_end.to_numpy().astype(np.int64) if ns else np.zeros(0, np.int64)
+    ta, td = t[lo].copy() if ns else np.zeros(0), t[hi].copy() if ns else np.zeros(0)
+    ta[sa[sa >= 0]] = t[end[sa >= 0]]
+    td[sb[sb >= 0]] = t[start[sb >= 0]]
+    tau = td - ta  # each surfacing's drift time
+
+    # the current's knots, and each dive's integral of c over its moving steps (sparse nd x K)
+    tm = t - 0.5 * dt
+    if ok_step.any():
+        k_t0 = float(tm[ok_step].min())
+        nk = int(math.ceil((float(tm[ok_step].max()) - k_t0) / cfg.knot_s)) + 2
+    else:
+        k_t0, nk = (float(t[0]) if n else 0.0), 2
+    u = (tm - k_t0) / cfg.knot_s
+    kj = np.clip(np.floor(u), 0, nk - 2).astype(np.int64)
+    kf = np.clip(u - kj, 0.0, 1.0)
+    st = np.flatnonzero(ok_step)
+    # tidal harmonics of the current (cos, sin per constituent resolved by the record length): the
+    # tide is the fastest part of the current; as a free curve it would swallow the calibration
+    length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0
+    tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
+    omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
+    ph = np.outer(np.where(ok_step, tm - k_t0, 0.0), omega)
+    TB = np.concatenate([np.cos(ph), np.sin(ph)], 1) * ok_step[:, None]  # (n, 2 nq) per step
+    nb = nk + TB.shape[1]  # the current's basis: knots, then tidal columns
+    Wt = np.stack([np.bincount(dstep[st], TB[st, c] * dt[st], minlength=nd) for c in range(TB.shape[1])], 1) \
+        if TB.shape[1] else np.zeros((nd, 0))
+    W = sp.hstack([sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
+                                  (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])), shape=(nd, nk)),
+                   sp.csr_matrix(Wt)]).tocsr()
+
+    # whether headings spread round the compass enough for a deviation (2nd harmonic's resultant)
+    wsum = dt[st].sum()
+    r2 = float(np.abs(np.sum(dt[st] * np.exp(2j * hm[st]))) / wsum) if wsum > 0 else 1.0
+
+    # fixes
+    fs = np.asarray(fix_surfacing, np.int64)
+    ftime = np.asarray(fix_time_s, "float64")
+    order = np.lexsort((ftime, fs))
+    first = np.zeros(len(fs), bool)
+    if len(fs):
+        fo = fs[order]
+        first[order[np.r_[True, fo[1:] != fo[:-1]]]] = True
+    fsig = np.maximum(np.nan_to_num(np.asarray(fix_sigma_m, "float64"), nan=cfg.fix_sigma_m),
+                      np.where(first, cfg.first_fix_sigma_m, cfg.fix_sigma_m))
+    fz = np.stack([np.asarray(fix_e_m, "float64"), np.asarray(fix_n_m, "float64")], 1)
+    ftau = ftime - ta[fs] if len(fs) else np.zeros(0)
+
+    closed = (sb >= 0) & (sa >= 0)
+    live = closed & ~blind & (T > 0)
+    # a calibration needs many dives: from a handful the compass bias and speed factor only trade
+    # against the current within their priors (osu684's two dives moved its current by 2 cm/s
+    # off the glider's own); below MIN_CALIBRATION_DIVES they are held at 0, like the deviation
+    # where headings do not spread
+    calibrated = int(np.sum(live)) >= MIN_CALIBRATION_DIVES
+    with_dev = calibrated and r2 <= cfg.deviation_max_r2
+    held = 1e-9
+    g_sigma = np.array([math.radians(cfg.bias_sigma_deg) if calibrated else held,
+                        *(2 * [math.radians(cfg.deviation_sigma_deg) if with_dev else held]),
+                        cfg.speed_sigma if calibrated else held])
+    dist = np.bincount(dstep[st], np.hypot(ve[st], vn[st]) * dt[st], minlength=nd) if nd else np.zeros(0)
+    csig = np.where(live, np.maximum(cfg.dr_sigma_frac * dist, 1.0), _BLIND_MPS * np.maximum(T, 1.0))
+    conv = np.asarray(conv_rad, "float64")
+    return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve=ve, vn=vn, ch=ch, sh=sh, cu=cu,
+                   nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
+                   live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, k_t0=k_t0, nk=nk,
+                   kj=kj, kf=kf, tides=tides, TB=TB, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
+                   calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
+
+
+def dr_sums(p: Problem, g):
+    """Per dive: calibrated DR (nd, 2) and its derivative by the globals (nd, 2, 4); per
+    step the calibrated displacement (e, n) and its derivatives, for the records."""
+    ang = g[0] + g[1] * p.ch + g[2] * p.sh - (p.conv[p.dstep] if p.nd else 0.0)
+    re, rn = rot(p.ve * p.dt, p.vn * p.dt, np.where(p.ok_step, ang, 0.0))
+    k = 1.0 + g[3]
+    steps = {"v": (k * re, k * rn), "b": (-k * rn, k * re)}  # d/dbeta: J R v (J = +90 deg)
+    steps["a"] = (steps["b"][0] * p.ch, steps["b"][1] * p.ch)
+    steps["s"] = (steps["b"][0] * p.sh, steps["b"][1] * p.sh)
+    steps["l"] = (re, rn)
+    dst = p.dstep[p.st]
+    bc = lambda x: np.bincount(dst, x[p.st], minlength=p.nd)  # noqa: E731
+    D = np.stack([bc(steps["v"][0]), bc(steps["v"][1])], 1)
+    J = np.stack([np.stack([bc(steps[q][ax]) for q in "basl"], 1) for ax in (0, 1)], 1)
+    return D, J, steps
+
+
+def assemble(p: Problem, g, wfix, D, J, noise):
+    """The whitened rows at the globals g and fix weights wfix: (A, b, the sum over rows of the
+    log of the weights that `noise` = (current, dr) scales, for the evidence)."""
+    cfg, ns, nk, nb, fs, iP, iD, iC, iG = p.cfg, p.ns, p.nk, p.nb, p.fs, p.iP, p.iD, p.iC, p.iG
+    q_scale, r_scale = noise
+    R = Rows()
+    logw = 0.0
+    # fixes
+    if len(fs):
+        sw = np.sqrt(wfix) / p.fsig
+        for ax in (0, 1):
+            rows = R.new(len(fs))
+            R.add(rows, iP(fs, ax), sw)
+            R.add(rows, iD(fs, ax), sw * p.ftau)
+            R.rhs(rows, sw * p.fz[:, ax])
+    # dives
+    kc = np.flatnonzero(p.closed)
+    if len(kc):
+        sa, sb = p.sa[kc], p.sb[kc]
+        Wc = p.W[kc].tocoo()
+        lv = p.live[kc]
+        w = 1.0 / (np.where(lv, r_scale, 1.0) * p.csig[kc])
+        logw += 2 * float(np.sum(np.log(w[lv])))
+        for ax in (0, 1):
+            rows = R.new(len(kc))
+            R.add(rows, iP(sa, ax), w)
+            R.add(rows, iP(sb, ax), -w)
+            R.add(rows, iD(sb, ax), -w * p.tau[sb])
+            R.add(rows[Wc.row], iC(Wc.col, ax), -w[Wc.row] * Wc.data * lv[Wc.row])
+            R.add(rows[:, None], iG + np.arange(NG)[None, :], -(w * lv)[:, None] * J[kc, ax, :])
+            R.rhs(rows, w * lv * (D[kc, ax] - J[kc, ax, :] @ g))
+    # priors: drift, its change, the current's change, the current, positions, globals
+    wq = 1.0 / (q_scale * cfg.current_change_mps * math.sqrt(cfg.knot_s / 3600.0))
+    wa = 1.0 / (q_scale * cfg.current_curvature_mps * (cfg.knot_s / 3600.0) ** 1.5)
+    logw += 2 * ((nk - 1) * math.log(wq) + max(nk - 2, 0) * math.log(wa))
+    for ax in (0, 1):
+        rows = R.new(ns)
+        R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
+        if ns > 1:
+            rows = R.new(ns - 1)
+            R.add(rows, iD(np.arange(1, ns), ax), 1.0 / cfg.drift_change_mps)
+            R.add(rows, iD(np.arange(ns - 1), ax), -1.0 / cfg.drift_change_mps)
+        rows = R.new(nk - 1)
+        R.add(rows, iC(np.arange(1, nk), ax), wq)
+        R.add(rows, iC(np.arange(nk - 1), ax), -wq)
+        if nk > 2:  # curvature: a tide is smooth; a step at a corner of the track is the compass
+            rows = R.new(nk - 2)
+            R.add(rows, iC(np.arange(2, nk), ax), wa)
+            R.add(rows, iC(np.arange(1, nk - 1), ax), -2 * wa)
+            R.add(rows, iC(np.arange(nk - 2), ax), wa)
+        rows = R.new(nk)
+        R.add(rows, iC(np.arange(nk), ax), 1.0 / cfg.current_sigma_mps)
+        if nb > nk:
+            rows = R.new(nb - nk)
+            R.add(rows, iC(np.arange(nk, nb), ax), 1.0 / cfg.tide_sigma_mps)
+        rows = R.new(ns)
+        R.add(rows, iP(np.arange(ns), ax), 1.0 / _P_PRIOR_M)
+    rows = R.new(NG)
+    R.add(rows, iG + np.arange(NG), 1.0 / p.g_sigma)
+    A, b = R.matrix(p.nx)
+    return A, b, logw
+
+
+def solve(A, b):
+    """The normal matrix H = A'A, its sparse LU, and the least-squares solution."""
+    H = (A.T @ A).tocsc()
+    lu = splu(H)
+    return H, lu, lu.solve(A.T @ b)

@@ -1,0 +1,117 @@
+"""The smoother's solution turned into what navigation writes: per record the track, the raw DR
+and where the position came from; per dive its mean current and raw DR discrepancy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gliderlog.nav.smoother.problem import Problem
+
+__all__ = ["Tracks", "surfacings_of", "tracks", "unknowns"]
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """Per record: east_m, north_m, dr_east_m, dr_north_m, kind (as `SmootherResult`). Per dive:
+    current_mps and df_m (east, north columns; NaN where the dive has none)."""
+
+    east_m: np.ndarray
+    north_m: np.ndarray
+    dr_east_m: np.ndarray
+    dr_north_m: np.ndarray
+    kind: np.ndarray
+    current_mps: np.ndarray
+    df_m: np.ndarray
+
+
+def unknowns(p: Problem, x):
+    """x as P (ns, 2), d (ns, 2) and the current's basis coefficients C (nb, 2)."""
+    ns = p.ns
+    return x[:2 * ns].reshape(ns, 2), x[2 * ns:4 * ns].reshape(ns, 2), x[4 * ns:p.iG].reshape(p.nb, 2)
+
+
+def tracks(p: Problem, x, steps) -> Tracks:
+    """The solution x per record and per dive; `steps`: `dr_sums`' per-step displacements at x's globals."""
+    n, nd, ns, nk, sb, sa, start, end, T = p.n, p.nd, p.ns, p.nk, p.sb, p.sa, p.start, p.end, p.T
+    P, d, C = unknowns(p, x)
+    ck = C[p.kj] * (1 - p.kf)[:, None] + C[np.minimum(p.kj + 1, nk - 1)] * p.kf[:, None] + p.TB @ C[nk:]
+    cum_c = np.cumsum(np.where(p.ok_step[:, None], ck * p.dt[:, None], 0.0), 0)
+    cum_d = np.cumsum(np.stack(steps["v"], 1), 0)
+    B = np.where((sb >= 0)[:, None], P[np.maximum(sb, 0)] + d[np.maximum(sb, 0)] * p.tau[np.maximum(sb, 0)][:, None]
+                 if ns else 0.0, 0.0)
+    Pa = P[np.maximum(sa, 0)] if ns else np.zeros((nd, 2))
+    Ck = (cum_c[end] - cum_c[start]) if nd else np.zeros((0, 2))
+    Dk = (cum_d[end] - cum_d[start]) if nd else np.zeros((0, 2))
+
+    # underwater: the calibrated DR and current from the dive's start, its misfit at the end
+    # spread in proportion to moving time
+    east, north = np.full(n, np.nan), np.full(n, np.nan)
+    kind = np.full(n, 3, np.int8)
+    under = np.zeros(n, bool)
+    rec_dive = np.full(n, -1, np.int64)
+    if nd:
+        lens = p.i1 - p.i0 + 1
+        rec_dive_idx = np.repeat(np.arange(nd), lens)
+        recs = np.repeat(p.i0, lens) + np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
+        rec_dive[recs] = rec_dive_idx
+        under[recs] = True
+    r = np.flatnonzero(under)
+    k = rec_dive[r]
+    phi = _phi(k, sb, sa, p.cu[r] - p.cu[start[k]], T)
+    pos = ((1 - phi)[:, None] * B[k] + phi[:, None] * Pa[k] + (cum_d[r] - cum_d[start[k]]) - phi[:, None] * Dk[k]
+           + (cum_c[r] - cum_c[start[k]]) - phi[:, None] * Ck[k]) if len(r) else np.zeros((0, 2))
+    none = (sb[k] < 0) & (sa[k] < 0)
+    pos[none] = np.nan
+    east[r], north[r] = pos[:, 0], pos[:, 1]
+    kind[r] = np.where(p.blind[k], 4, np.where(p.closed[k], 2, 3))
+    # raw DR restarted at each dive's start (at its end for a dive without a surfacing before)
+    cre, crn = np.cumsum(p.ve * p.dt), np.cumsum(p.vn * p.dt)
+    raw = np.stack([cre, crn], 1)
+    dr = np.where((sb[k] >= 0)[:, None], B[k] + raw[r] - raw[start[k]], Pa[k] - (raw[end[k]] - raw[r])) \
+        if len(r) else np.zeros((0, 2))
+    dr[none] = np.nan
+    dr_e, dr_n = east.copy(), north.copy()
+    dr_e[r], dr_n[r] = dr[:, 0], dr[:, 1]
+
+    # at the surface: the surfacing's position and drift
+    srf = np.flatnonzero(~under)
+    s_of = np.asarray(surfacings_of(srf, p.lo, p.hi), np.int64)
+    if len(srf) and ns:
+        okr = s_of >= 0
+        ss = s_of[okr]
+        sr = srf[okr]
+        t, ta = p.t, p.ta
+        east[sr] = P[ss, 0] + d[ss, 0] * (t[sr] - ta[ss])
+        north[sr] = P[ss, 1] + d[ss, 1] * (t[sr] - ta[ss])
+        dr_e[sr], dr_n[sr] = east[sr], north[sr]
+        has_fix = np.zeros(ns, bool)
+        has_fix[p.fs] = True
+        kind[sr] = np.where(has_fix[ss], 0, 1)
+
+    # per dive: current, raw discrepancy
+    Tsafe = np.where(T > 0, T, np.nan)
+    disc = Pa - B  # where the dive went, from its start
+    cur = (disc - Dk) / Tsafe[:, None] if nd else np.zeros((0, 2))
+    cur[~p.live] = np.nan
+    raw_k = (raw[end] - raw[start]) if nd else np.zeros((0, 2))
+    df = np.where(p.closed[:, None], disc - raw_k, np.nan) if nd else np.zeros((0, 2))
+    return Tracks(east, north, dr_e, dr_n, kind, cur, df)
+
+
+def _phi(k, sb, sa, elapsed_s, T):
+    """Per dive record: the share of the dive's end (vs its start) in its position: the fraction of
+    moving time between two surfacings, 1 with none before (reckoned back from the end), 0 with
+    none after (reckoned forward)."""
+    f = np.where(T[k] > 0, elapsed_s / np.where(T[k] > 0, T[k], 1.0), 0.0)
+    return np.where(sb[k] < 0, 1.0, np.where(sa[k] < 0, 0.0, f))
+
+
+def surfacings_of(records, lo, hi):
+    """The surfacing holding each (surface) record, -1 if none."""
+    if len(lo) == 0:
+        return np.full(len(records), -1)
+    j = np.searchsorted(lo, records, side="right") - 1
+    ok = (j >= 0) & (records <= hi[np.maximum(j, 0)])
+    return np.where(ok, j, -1)
