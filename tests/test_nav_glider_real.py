@@ -1,4 +1,4 @@
-"""The glider's own navigation (gliderlog/nav/glider.py) reproduced from real and simulated logs.
+"""The glider's own navigation (gliderlog/nav/glider.py and lmc.py) reproduced from real and simulated logs.
 
 osu684 (mousebrains__dbd2netcdf-python, mission 0133): two ~2.3 h dives with fixes at both ends, all
 DR sensors at full resolution, mag var +3.1 deg. k_999 (smerckel__dbdreader/01600001.dcd): a
@@ -17,6 +17,7 @@ import pytest
 
 from gliderlog.nav import deadreckon
 from gliderlog.nav import glider as G
+from gliderlog.nav import lmc
 from gliderlog.nav.arrays import ffill, ffill_bfill, prev_index
 from gliderlog.nav.geodesy import geodetic_to_enu_m, magnetic_to_true, nmea_to_deg
 from gliderlog.nav.records import FlightRecords, concat_segments
@@ -136,8 +137,8 @@ def test_osu684_lmc_frame_utm_vs_enu(osu684):
     lat, lon = nmea_to_deg(fr.get("m_gps_lat")), nmea_to_deg(fr.get("m_gps_lon"))
     mv = float(ffill(fr.get("m_gps_mag_var"))[o])
     for method in ("utm", "enu"):
-        x, y = G.latlon_to_lmc_m(lat[ok], lon[ok], lat[o], lon[o], mv, method=method)
-        la, lo = G.lmc_to_latlon_deg(x, y, lat[o], lon[o], mv, method=method)
+        x, y = lmc.latlon_to_lmc_m(lat[ok], lon[ok], lat[o], lon[o], mv, method=method)
+        la, lo = lmc.lmc_to_latlon_deg(x, y, lat[o], lon[o], mv, method=method)
         e, n = geodetic_to_enu_m(la, lo, lat[ok], lon[ok])
         assert np.max(np.hypot(e, n)) < 1e-3
     # the firmware's own restarts are reproducible from our conversion alone
@@ -257,8 +258,8 @@ def test_k999_true_north_makes_dr_land_on_the_fixes(k999):
     mv = float(ffill_bfill(fr.get("m_gps_mag_var"))[idx[0]])
     assert abs(math.degrees(mv) + 18.2) < 0.05
     # the frame: UTM about the implied origin reproduces m_gps_x_lmc; ENU rotated by mag var does not
-    olat, olon = G.estimate_lmc_origin_deg(lat[idx], lon[idx], fr.get("m_gps_x_lmc")[idx], fr.get("m_gps_y_lmc")[idx], mv)
-    ux, uy = G.latlon_to_lmc_m(lat[idx], lon[idx], olat, olon, mv, method="utm")
+    olat, olon = lmc.estimate_lmc_origin_deg(lat[idx], lon[idx], fr.get("m_gps_x_lmc")[idx], fr.get("m_gps_y_lmc")[idx], mv)
+    ux, uy = lmc.latlon_to_lmc_m(lat[idx], lon[idx], olat, olon, mv, method="utm")
     utm_res = np.hypot(ux - fr.get("m_gps_x_lmc")[idx], uy - fr.get("m_gps_y_lmc")[idx])
     assert np.max(utm_res) < 0.01  # measured 7e-4 m over 2.3-14.3 km from the origin (ENU: 85 m)
     # DR: speed and magnetic heading of the glider's LMC velocity, true heading = magnetic - mag var
@@ -324,5 +325,5 @@ def test_simulated_mission_identities(sim_records):
     gx = fr.get("m_gps_x_lmc")
     o = int(np.flatnonzero(np.isfinite(gx) & (gx == 0.0) & (fr.get("m_gps_y_lmc") == 0.0))[0])
     ok = np.isfinite(gx) & (np.arange(len(fr)) >= o)
-    ex, ey = G.latlon_to_lmc_m(lat[ok], lon[ok], lat[o], lon[o], m.params["mag_var_rad"], method="enu")
+    ex, ey = lmc.latlon_to_lmc_m(lat[ok], lon[ok], lat[o], lon[o], m.params["mag_var_rad"], method="enu")
     assert np.max(np.hypot(ex - gx[ok], ey - fr.get("m_gps_y_lmc")[ok])) < 0.01
