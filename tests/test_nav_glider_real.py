@@ -288,42 +288,67 @@ def test_k999_true_north_makes_dr_land_on_the_fixes(k999):
 
 
 # ---------------------------------------------------------------------------------------------
-# the simulator follows the same identities (its own conventions: backward step, time_s, ENU frame)
+# the simulator follows the firmware: its logged DR, bookkeeping and currents are what this module's
+# firmware model (fitted to osu684 above) computes from the simulated sensors
 
 
 @pytest.fixture(scope="module")
 def sim_records():
     from gliderlog.simulate.mission import simulate_mission
 
-    m = simulate_mission(1.5, 21)
+    m = simulate_mission(1.5, 21, p_descent_fix=0.5)
     parts = [(seg.name, seg.flight.columns["m_present_time"], dict(seg.flight.columns)) for seg in m.segments]
     return m, concat_segments(parts)
 
 
-def test_simulated_mission_identities(sim_records):
+def test_simulator_follows_the_firmware(sim_records):
     m, fr = sim_records
-    x, y = G.glider_dead_reckoning(fr, mission_clock_s=fr.time_s, step="backward")
+    # DR: the firmware model's defaults (mission clock, forward step, restarts at m_gps_x/y_lmc)
+    x, y = G.glider_dead_reckoning(fr)
     u = _underwater_logged(fr)
     assert u.sum() > 1000
     err = np.hypot(x - fr.get("m_x_lmc"), y - fr.get("m_y_lmc"))[u]
-    assert np.max(err) < 0.05  # float32 storage only
+    assert np.max(err) < 0.01  # measured 1.0 mm: float32 storage only (osu684: 0.096 m)
+    vx, vy = G.lmc_velocity_mps(fr.get("m_speed"), fr.get("m_heading"), fr.get("m_water_vx"), fr.get("m_water_vy"))
+    assert np.max(np.hypot(vx - fr.get("m_vx_lmc"), vy - fr.get("m_vy_lmc"))[u]) < 1e-5
+    # ... and the other conventions are measurably not the simulator's
+    xb, yb = G.glider_dead_reckoning(fr, step="backward")
+    assert np.max(np.hypot(xb - fr.get("m_x_lmc"), yb - fr.get("m_y_lmc"))[u]) > 20 * np.max(err)  # measured 0.22 m
+    # a fix logged on an underwater record restarts the DR there (as on osu684)
+    under_fix = u & np.isfinite(fr.get("m_gps_x_lmc"))
+    assert under_fix.sum() >= 3
+    assert np.all(fr.get("m_x_lmc")[under_fix] == fr.get("m_gps_x_lmc")[under_fix])
+    # the frame: our UTM conversion of m_gps_lat/lon reproduces m_gps_x/y_lmc; ENU rotated by the mag var does not
+    gx, gy = fr.get("m_gps_x_lmc"), fr.get("m_gps_y_lmc")
+    fx, fy = G.glider_fixes_lmc(fr, method="utm")
+    ok = np.isfinite(gx) & np.isfinite(fx)
+    assert ok.sum() >= 50
+    assert np.max(np.hypot(fx - gx, fy - gy)[ok]) < 0.01  # measured 1.0 mm (float32)
+    ex, ey = G.glider_fixes_lmc(fr, method="enu")
+    assert np.max(np.hypot(ex - gx, ey - gy)[ok]) > 10.0  # grid convergence 0.36 deg here: measured 138 m at ~22 km
+    # the surfacing chain recomputed from our DR and the accepted fixes reproduces the logged one
     rep = G.glider_surfacing_report(fr)
-    b = G.recompute_surfacing_bookkeeping(fr, fr.get("m_x_lmc"), fr.get("m_y_lmc"), fr.get("m_gps_x_lmc"),
-                                          fr.get("m_gps_y_lmc"), mission_clock_s=fr.time_s)
+    b = G.recompute_surfacing_bookkeeping(fr, x, y, gx, gy)
     assert len(rep) == len(b) >= 5
     both = np.isfinite(rep.m_dr_x_actual_err.to_numpy())
-    assert both.sum() >= 3
+    assert both.sum() >= 5
     np.testing.assert_allclose(b.dr_time_s, rep.m_dr_time, atol=2e-3)
-    np.testing.assert_allclose(b.ini_err_x_m, rep.m_dr_x_ini_err, atol=1e-3)
-    np.testing.assert_allclose(b.ini_err_y_m, rep.m_dr_y_ini_err, atol=1e-3)
-    np.testing.assert_allclose(b.actual_err_x_m[both], rep.m_dr_x_actual_err[both], atol=1e-3)
-    np.testing.assert_allclose(b.actual_err_y_m[both], rep.m_dr_y_actual_err[both], atol=1e-3)
-    np.testing.assert_allclose(b.water_vx_final_mps[both], rep.water_vx_after_mps[both], atol=1e-6)
+    np.testing.assert_allclose(b.fix_time_s, rep.m_dr_fix_time, atol=2e-3)
+    np.testing.assert_allclose(b.postfix_time_s[both], rep.m_dr_postfix_time[both], atol=2e-3)
+    np.testing.assert_allclose(b.dr_surf_x_m, rep.m_dr_surf_x_lmc, atol=0.01)
+    np.testing.assert_allclose(b.dr_surf_y_m, rep.m_dr_surf_y_lmc, atol=0.01)
+    np.testing.assert_allclose(b.ini_err_x_m, rep.m_dr_x_ini_err, atol=0.01)
+    np.testing.assert_allclose(b.ini_err_y_m, rep.m_dr_y_ini_err, atol=0.01)
+    np.testing.assert_allclose(b.actual_err_x_m[both], rep.m_dr_x_actual_err[both], atol=0.01)
+    np.testing.assert_allclose(b.actual_err_y_m[both], rep.m_dr_y_actual_err[both], atol=0.01)
+    np.testing.assert_allclose(b.water_vx_initial_mps, rep.water_vx_initial_mps, atol=1e-6)
+    np.testing.assert_allclose(b.water_vy_initial_mps, rep.water_vy_initial_mps, atol=1e-6)
+    np.testing.assert_allclose(b.water_vx_final_mps[both], rep.water_vx_after_mps[both], atol=1e-6)  # measured 1e-7
     np.testing.assert_allclose(b.water_vy_final_mps[both], rep.water_vy_after_mps[both], atol=1e-6)
-    # its LMC frame is ENU rotated by the mag var: our "enu" conversion reproduces m_gps_x_lmc
+    # the glider's underwater m_lat/m_lon is its LMC position back through the same frame
+    o = G.mission_origin_index(fr)
     lat, lon = nmea_to_deg(fr.get("m_gps_lat")), nmea_to_deg(fr.get("m_gps_lon"))
-    gx = fr.get("m_gps_x_lmc")
-    o = int(np.flatnonzero(np.isfinite(gx) & (gx == 0.0) & (fr.get("m_gps_y_lmc") == 0.0))[0])
-    ok = np.isfinite(gx) & (np.arange(len(fr)) >= o)
-    ex, ey = lmc.latlon_to_lmc_m(lat[ok], lon[ok], lat[o], lon[o], m.params["mag_var_rad"], method="enu")
-    assert np.max(np.hypot(ex - gx[ok], ey - fr.get("m_gps_y_lmc")[ok])) < 0.01
+    mv = m.params["mag_var_rad"]
+    la, lo = lmc.lmc_to_latlon_deg(fr.get("m_x_lmc")[u], fr.get("m_y_lmc")[u], lat[o], lon[o], mv)
+    e, n = geodetic_to_enu_m(nmea_to_deg(fr.get("m_lat")[u]), nmea_to_deg(fr.get("m_lon")[u]), la, lo)
+    assert np.max(np.hypot(e, n)) < 0.01

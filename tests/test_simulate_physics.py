@@ -13,7 +13,8 @@ import pandas as pd
 import pymap3d as pm
 import pytest
 
-from gliderlog.simulate.gps import enu_to_lmc, lmc_to_enu, nmea_to_deg
+from gliderlog.nav.lmc import latlon_to_lmc_m, lmc_to_latlon_deg
+from gliderlog.simulate.gps import enu_to_lmc, nmea_to_deg
 from gliderlog.simulate.mission import FLIGHT_SENSORS, SCIENCE_SENSORS, simulate_mission
 
 TRUTH_COLUMNS = ["time", "lat", "lon", "north_m", "east_m", "depth_m", "current_u_mps", "current_v_mps"]
@@ -74,14 +75,21 @@ def test_truth_tables_contract(mission, flight):
     np.testing.assert_allclose(truth["east_m"], e, atol=1e-3)
     np.testing.assert_allclose(truth["north_m"], n, atol=1e-3)
     assert abs(truth["north_m"].iloc[0]) < 1e-6 and abs(truth["east_m"].iloc[0]) < 1e-6
-    # the truth moves by through-water velocity + the current column (the glider's own DR scheme)
+    # the truth moves by through-water velocity + the current column, each record's held over the
+    # cycle after it (the firmware's rule), in the local true axes (headings from local north)
     dt = np.diff(t)
-    u = flight["aux_speed_true_mps"].to_numpy()[1:]
-    th = flight["aux_heading_true_rad"].to_numpy()[1:]
-    de = (u * np.sin(th) + truth["current_u_mps"].to_numpy()[1:]) * dt
-    dn = (u * np.cos(th) + truth["current_v_mps"].to_numpy()[1:]) * dt
-    np.testing.assert_allclose(np.diff(truth["east_m"]), de, atol=2e-3)
-    np.testing.assert_allclose(np.diff(truth["north_m"]), dn, atol=2e-3)
+    u = flight["aux_speed_true_mps"].to_numpy()[:-1]
+    th = flight["aux_heading_true_rad"].to_numpy()[:-1]
+    de = (u * np.sin(th) + truth["current_u_mps"].to_numpy()[:-1]) * dt
+    dn = (u * np.cos(th) + truth["current_v_mps"].to_numpy()[:-1]) * dt
+    lat, lon = truth["lat"].to_numpy(), truth["lon"].to_numpy()
+    step_e, step_n, _ = pm.geodetic2enu(lat[1:], lon[1:], 0.0, lat[:-1], lon[:-1], 0.0)
+    np.testing.assert_allclose(step_e, de, atol=1e-5)
+    np.testing.assert_allclose(step_n, dn, atol=1e-5)
+    # ... not the start plane's north: 20 km east of the start that is 2.3 mrad off (3 mm a step)
+    far = np.abs(truth["east_m"].to_numpy()[:-1]) > 15e3
+    if far.any():
+        assert np.max(np.abs(np.diff(truth["east_m"]) - de)[far]) > 1e-3
     tc = mission.truth_currents
     assert list(tc.columns) == ["dive", "t_start", "t_end", "u_mps", "v_mps"]
     assert str(tc["t_start"].dtype) == "datetime64[ns, UTC]" and str(tc["t_end"].dtype) == "datetime64[ns, UTC]"
@@ -199,13 +207,20 @@ def test_vx_lmc_identity(flight):
 
 
 def test_x_lmc_is_forward_euler_of_vx_lmc(flight):
+    """The firmware's step: record i's velocity over the cycle after it, timed by the logged mission
+    clock (m_present_secs_into_mission), so m_x_lmc is where the glider will be at the next record."""
     under = flight["aux_underwater"].to_numpy()
+    s = flight["m_present_secs_into_mission"].to_numpy()
     t = flight["m_present_time"].to_numpy()
+    assert np.all(np.isfinite(s)) and np.all(s >= 0)
+    starts = np.r_[0, np.flatnonzero(np.diff(flight["aux_mission"].to_numpy())) + 1]
+    assert np.all(s[starts] == 0)
+    np.testing.assert_allclose(s, t - np.repeat(t[starts], np.diff(np.r_[starts, len(t)])), atol=0.04)
     for xn, vn in (("m_x_lmc", "m_vx_lmc"), ("m_y_lmc", "m_vy_lmc")):
         prev = flight.groupby("aux_mission")[xn].transform(lambda s: s.ffill().shift(1)).to_numpy()
         x, v = flight[xn].to_numpy(), flight[vn].to_numpy()
         i = np.flatnonzero(under)
-        np.testing.assert_allclose(x[i] - prev[i], v[i] * (t[i] - t[i - 1]), atol=5e-3)
+        np.testing.assert_allclose(x[i] - prev[i], v[i] * (s[i + 1] - s[i]), atol=5e-3)
     # DR restarts from the last good fix: the record before each dive's first step holds a GPS x
     starts = np.flatnonzero(under[1:] & ~under[:-1]) + 1
     last_x = flight.groupby("aux_mission")["m_gps_x_lmc"].ffill().to_numpy()
@@ -224,7 +239,8 @@ def test_water_velocity_update_chain(flight):
         seg = seg[seg["aux_segment"] == f["aux_segment"].iloc[b]]
         dr_time = f["m_dr_time"].iloc[b]
         first_under = f.index[(f["aux_dive"] == f["aux_dive"].iloc[b - 1])][0]
-        assert dr_time == pytest.approx(f["m_present_time"].iloc[b] - f["m_present_time"].iloc[first_under], abs=2e-3)
+        clock = f["m_present_secs_into_mission"]
+        assert dr_time == pytest.approx(clock.iloc[b] - clock.iloc[first_under], abs=2e-3)
         fix = seg.index[seg["x_dr_state"] == 3]
         post = seg.index[(seg["x_dr_state"] == 4)]
         if not len(fix) or not len(post):
@@ -239,8 +255,8 @@ def test_water_velocity_update_chain(flight):
             assert f[f"m_gps_fix_{ax}_lmc"][fi] == f[f"m_gps_{ax}_lmc"][fi]
             assert f[f"m_water_v{ax}"][fi] == pytest.approx(wprev + ini / dr_time, abs=1e-6)
             fix_time, post_time = f["m_dr_fix_time"][fi], f["m_dr_postfix_time"][gi]
-            assert fix_time == pytest.approx(f["m_present_time"][fi] - f["m_present_time"][b], abs=1e-3)
-            assert post_time == pytest.approx(f["m_present_time"][gi] - f["m_present_time"][fi], abs=1e-3)
+            assert fix_time == pytest.approx(clock[fi] - clock[b], abs=1e-3)
+            assert post_time == pytest.approx(clock[gi] - clock[fi], abs=1e-3)
             drift = f[f"m_dr_{ax}_postfix_drift"][gi]
             assert drift == pytest.approx(f[f"m_gps_postfix_{ax}_lmc"][gi] - f[f"m_gps_fix_{ax}_lmc"][fi], abs=2e-3)
             ta = f[f"m_dr_{ax}_ta_postfix_drift"][gi]
@@ -263,15 +279,20 @@ def test_glider_positions_follow_lmc_and_gps(mission, flight):
     under = f["aux_underwater"].to_numpy()
     surf_fix = (~under) & f["m_x_lmc"].notna().to_numpy()
     np.testing.assert_array_equal(f["m_lat"][surf_fix], f["m_gps_lat"][surf_fix])
-    # underwater m_lat/m_lon = the LMC position, rotated to true axes, about the mission's first fix
+    # LMC is the firmware's: the UTM grid about the mission's first fix rotated by the mag var, for
+    # the fixes and for m_lat/m_lon underwater (the LMC position converted back)
     var = mission.params["mag_var_rad"]
     first = f[(f["x_dr_state"] == 4) & f["m_gps_lat"].notna()].iloc[0]
     lat0, lon0 = nmea_to_deg(first["m_gps_lat"]), nmea_to_deg(first["m_gps_lon"])
     assert first["m_x_lmc"] == 0 and first["m_y_lmc"] == 0
-    sel = under & (f["aux_mission"] == 0).to_numpy()
-    e, n = lmc_to_enu(f["m_x_lmc"][sel], f["m_y_lmc"][sel], var)
-    e2, n2, _ = pm.geodetic2enu(nmea_to_deg(f["m_lat"][sel]), nmea_to_deg(f["m_lon"][sel]), 0.0, lat0, lon0, 0.0)
-    assert np.max(np.abs(e2 - e)) < 0.01 and np.max(np.abs(n2 - n)) < 0.01
+    m0 = (f["aux_mission"] == 0).to_numpy()
+    fix = m0 & f["m_gps_x_lmc"].notna().to_numpy()
+    gx, gy = latlon_to_lmc_m(nmea_to_deg(f["m_gps_lat"][fix]), nmea_to_deg(f["m_gps_lon"][fix]), lat0, lon0, var)
+    assert np.max(np.hypot(gx - f["m_gps_x_lmc"][fix], gy - f["m_gps_y_lmc"][fix])) < 0.01  # float32
+    sel = under & m0
+    la, lo = lmc_to_latlon_deg(f["m_x_lmc"][sel], f["m_y_lmc"][sel], lat0, lon0, var)
+    e2, n2, _ = pm.geodetic2enu(nmea_to_deg(f["m_lat"][sel]), nmea_to_deg(f["m_lon"][sel]), 0.0, la, lo, 0.0)
+    assert np.max(np.hypot(e2, n2)) < 0.01
     # the glider's DR error at surfacing is hundreds of metres (SLOCUM.md section 5), not 0 or km
     ini = np.hypot(f["m_dr_x_ini_err"], f["m_dr_y_ini_err"])[f["m_dr_fix_time"] > 0]
     assert 100 < ini.iloc[1:].median() < 1500
@@ -280,7 +301,7 @@ def test_glider_positions_follow_lmc_and_gps(mission, flight):
 def test_truth_currents_are_dive_means(mission, flight):
     truth = mission.truth
     t = flight["m_present_time"].to_numpy()
-    dt = np.diff(t, prepend=t[0])
+    dt = np.r_[np.diff(t), 0.0]  # each record's current moves the glider over the cycle after it
     for row in mission.truth_currents.itertuples():
         sel = (flight["aux_dive"] == row.dive).to_numpy()
         assert truth["time"][sel].iloc[0] == row.t_start and truth["time"][sel].iloc[-1] == row.t_end
@@ -341,12 +362,14 @@ def test_ideal_mode_has_no_errors(ideal):
     u, v = ideal.params["ideal_current"]
     assert np.allclose(t["current_u_mps"], u) and np.allclose(t["current_v_mps"], v)
     np.testing.assert_allclose(ideal.truth_currents["u_mps"], u, atol=1e-12)
-    # the glider's own current estimate is exact to ~1e-3 m/s after the first dive (its bookkeeping
-    # leaves one record of surface drift in), in magnetic axes
+    # the glider's own current estimate, in magnetic axes, is off by a few mm/s even so: its DR takes
+    # the UTM grid (rotated by the mag var) for true north, and the grid converges 0.36 deg from it
+    # here (0.6 deg east of zone 10's central meridian): 0.3 m/s x 6.3 mrad = 1.9 mm/s, heading-
+    # dependent (measured max 2.6 mm/s); the bookkeeping also leaves one record of surface drift in
     final = f["m_water_vx"].notna() & (f["x_dr_state"] == 4)
     wx, wy = f["m_water_vx"][final].to_numpy(), f["m_water_vy"][final].to_numpy()
     ex, ey = enu_to_lmc(u, v, var)
-    assert np.max(np.abs(wx - ex)) < 2e-3 and np.max(np.abs(wy - ey)) < 2e-3
+    assert np.max(np.abs(wx - ex)) < 4e-3 and np.max(np.abs(wy - ey)) < 4e-3
 
 
 def test_science_clock_lags_and_profile(mission, flight):

@@ -1,7 +1,11 @@
 """The glider's own navigation (SLOCUM.md section 4), as its flight computer logs it.
 
-`m_vx_lmc = m_speed sin(m_heading) + m_water_vx`, `m_x_lmc` its integral underwater starting from
-the last fix, GPS in LMC at the surface; at surfacing `m_dr_time` (= surfacing record time - first
+`m_vx_lmc = m_speed sin(m_heading) + m_water_vx`, `m_x_lmc` its forward-Euler integral underwater
+(`x_i = x_{i-1} + vx_i (s_{i+1} - s_i)`, s = the logged m_present_secs_into_mission: record i's
+velocity over the cycle after it, so the logged position is where the glider will be at the next
+record), starting from the last fix, restarting at any fix logged underwater, GPS in LMC at the
+surface. LMC = the UTM grid about the mission's first good fix rotated by the magnetic variation.
+Times are mission-clock differences; at surfacing `m_dr_time` (= surfacing record time - first
 underwater record time) and `m_dr_surf_x_lmc` (the last DR position); at the first good fix
 `m_dr_fix_time`, `m_gps_fix_x_lmc`, `m_dr_x_ini_err` and a provisional `m_water_vx = prev +
 ini_err / dr_time`; at the next good fix (the post-fix) `m_dr_postfix_time`, `m_gps_postfix_x_lmc`,
@@ -18,23 +22,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from gliderlog.simulate.gps import deg_to_nmea, enu_to_geodetic, enu_to_lmc, geodetic_to_enu, lmc_to_enu, nmea_to_deg
-from gliderlog.simulate.model import DR_RESET, Chunk, f32, f32s
+# the firmware's LMC frame as nav/lmc.py has it (measured on real logs: m_gps_x_lmc to 0.1 mm)
+from gliderlog.nav.lmc import latlon_to_lmc_m, lmc_to_latlon_deg
+from gliderlog.simulate.gps import deg_to_nmea, nmea_to_deg
+from gliderlog.simulate.model import DR_RESET, Chunk, f32, f32s, mission_clock_s
 
 __all__ = ["set_origin", "to_lmc", "surfacing_bookkeeping", "fill_m_lat_lon"]
 
 
 def set_origin(sim, lat: float, lon: float, mission: int):
+    """The mission's first good fix becomes the LMC origin; the waypoints are steered to in LMC."""
     sim.origin = (lat, lon)
     sim.origins[mission] = (lat, lon)
-    e, n = geodetic_to_enu(sim.wpt_ll[:, 0], sim.wpt_ll[:, 1], lat, lon)
-    x, y = enu_to_lmc(e, n, sim.var)
+    x, y = latlon_to_lmc_m(sim.wpt_ll[:, 0], sim.wpt_ll[:, 1], lat, lon, sim.var, method="utm")
     sim.wpt_lmc = np.column_stack([x, y])
 
 
 def to_lmc(sim, nmea_lat, nmea_lon):
-    e, n = geodetic_to_enu(nmea_to_deg(nmea_lat), nmea_to_deg(nmea_lon), *sim.origin)
-    x, y = enu_to_lmc(e, n, sim.var)
+    """A fix in the firmware's LMC: UTM grid offsets from the origin (the origin's zone) rotated by the
+    magnetic variation (grid convergence not removed, as real firmware; nav/lmc.py)."""
+    x, y = latlon_to_lmc_m(nmea_to_deg(nmea_lat), nmea_to_deg(nmea_lon), *sim.origin, sim.var, method="utm")
     return f32(x), f32(y)
 
 
@@ -64,7 +71,8 @@ def surfacing_bookkeeping(sim, c: Chunk, ts: np.ndarray, acc: np.ndarray, missio
         sim.x_lmc, sim.y_lmc = float(gx[-1]), float(gy[-1])
     if kind == "dive":
         dv = sim.dives[-1]
-        dr_time = f32s(ts[0] - dv["t_first"])
+        clock = mission_clock_s(sim, ts)  # the firmware's m_dr_* times are mission-clock differences
+        dr_time = f32s(clock[0] - mission_clock_s(sim, dv["t_first"]))
         sx, sy = dv["surf_x"], dv["surf_y"]
         state[:] = 2
         c.col("m_dr_time")[0] = dr_time
@@ -74,7 +82,7 @@ def surfacing_bookkeeping(sim, c: Chunk, ts: np.ndarray, acc: np.ndarray, missio
         if len(acc):
             f = acc[0]
             fx, fy = c.col("m_gps_x_lmc")[f], c.col("m_gps_y_lmc")[f]
-            fix_time = f32s(ts[f] - ts[0])
+            fix_time = f32s(clock[f] - clock[0])
             ix, iy = f32s(fx - sx), f32s(fy - sy)
             state[f:] = 3
             for nm, v in (("m_gps_fix_x_lmc", fx), ("m_gps_fix_y_lmc", fy), ("m_dr_fix_time", fix_time),
@@ -85,7 +93,7 @@ def surfacing_bookkeeping(sim, c: Chunk, ts: np.ndarray, acc: np.ndarray, missio
             if len(acc) > 1:
                 g = acc[1]
                 px, py = c.col("m_gps_x_lmc")[g], c.col("m_gps_y_lmc")[g]
-                post_time = f32s(ts[g] - ts[f])
+                post_time = f32s(clock[g] - clock[f])
                 ddx, ddy = f32s(px - fx), f32s(py - fy)
                 tax, tay = f32s(-ddx * fix_time / post_time), f32s(-ddy * fix_time / post_time)
                 ax, ay = f32s(ix + tax), f32s(iy + tay)
@@ -112,6 +120,5 @@ def fill_m_lat_lon(sim, cols, core, under):
         sel = under & (core["mission"] == mi) & np.isfinite(x)
         if not sel.any():
             continue
-        e, n = lmc_to_enu(x[sel], y[sel], sim.var)
-        la, lo = enu_to_geodetic(e, n, *origin)
+        la, lo = lmc_to_latlon_deg(x[sel], y[sel], *origin, sim.var, method="utm")
         mlat[sel], mlon[sel] = deg_to_nmea(la), deg_to_nmea(lo)

@@ -17,7 +17,7 @@ from scipy.signal import lfilter
 
 from gliderlog.simulate.bookkeeping import to_lmc
 from gliderlog.simulate.gps import deg_to_nmea, enu_to_geodetic, quantize_nmea
-from gliderlog.simulate.model import Chunk, f32, f32s, record_times, wrap
+from gliderlog.simulate.model import Chunk, f32, f32s, mission_clock_s, record_times, wrap
 from gliderlog.simulate.truth import advect
 
 __all__ = ["plan_dive", "fly_dive"]
@@ -81,7 +81,9 @@ def fly_dive(sim, p: dict, seg: int, mission: int) -> np.ndarray:
     c = Chunk(td, seg, mission)
     n = c.n
     dive_no = len(sim.dives)
-    dt = np.diff(np.concatenate([[sim.t_last], td]))
+    # the firmware's DR: record i's velocity over the cycle after it, timed by its logged mission
+    # clock (m_present_secs_into_mission, float32); the dive's last cycle ends at the first surface record
+    dt_dr = np.diff(mission_clock_s(sim, np.concatenate([td, ts[:1]])))
     j = np.clip(np.searchsorted(p["start"], td, side="right") - 1, 0, len(p["start"]) - 1)
     s = td - p["start"][j]
     dur, tau = p["dur"][j], p["tau"]
@@ -122,8 +124,8 @@ def fly_dive(sim, p: dict, seg: int, mission: int) -> np.ndarray:
         ms = f32(speed[i0:i1] * (1 + sim.scale) * (1 + snoise[i0:i1]))
         vx = f32(ms * np.sin(mh) + wx)
         vy = f32(ms * np.cos(mh) + wy)
-        x = x_prev + np.cumsum(vx * dt[i0:i1])
-        y = y_prev + np.cumsum(vy * dt[i0:i1])
+        x = x_prev + np.cumsum(vx * dt_dr[i0:i1])
+        y = y_prev + np.cumsum(vy * dt_dr[i0:i1])
         cols["m_heading"][i0:i1], cols["m_speed"][i0:i1] = mh, ms
         cols["m_vx_lmc"][i0:i1], cols["m_vy_lmc"][i0:i1] = vx, vy
         cols["m_x_lmc"][i0:i1], cols["m_y_lmc"][i0:i1] = f32(x), f32(y)
@@ -131,11 +133,15 @@ def fly_dive(sim, p: dict, seg: int, mission: int) -> np.ndarray:
     c.col("x_dr_state")[:] = 1
     c.core.update(dive=np.full(n, dive_no, np.int32), under=np.ones(n, bool), depth=depth,
                   pitch=pitch, heading=heading, speed=speed)
-    advect(sim, c, dt, speed * np.sin(heading), speed * np.cos(heading), depth, surface=False)
+    t_left = sim.t_last  # the last surface record
+    advect(sim, c, speed * np.sin(heading), speed * np.cos(heading), depth, surface=False)
     if k.p_descent_fix > 0:
-        descent_fix(sim, c, td[0] - dt[0])
+        descent_fix(sim, c, t_left)
     sim.heading = float(heading[-1])
-    w = dt / dt.sum()
+    # the dive's current: the mean over its underwater records' cycles, (t_i, t_{i+1}] (the last
+    # ends at the first surface record), each weighted by its length as it moved the glider
+    dt_fwd = np.diff(np.concatenate([td, ts[:1]]))
+    w = dt_fwd / dt_fwd.sum()
     sim.dives.append(dict(dive=dive_no, t_start=td[0], t_end=td[-1],
                            u_mps=float(np.sum(c.core["cu"] * w)), v_mps=float(np.sum(c.core["cv"] * w)),
                            t_first=td[0], surf_x=f32s(cols["m_x_lmc"][-1]), surf_y=f32s(cols["m_y_lmc"][-1])))
@@ -155,7 +161,7 @@ def descent_fix(sim, c: Chunk, t_left: float):
     i = min(int(np.searchsorted(c.t, t_left + r.uniform(*k.descent_fix_s))), c.n - 1)
     hdop = 0.9 if k.ideal else float(r.uniform(0.7, 2.2))
     noise = (0.0, 0.0) if k.ideal else tuple(r.standard_normal(2) * hdop * k.gps_noise_m)
-    lat, lon = enu_to_geodetic(c.core["e"][i] + noise[0], c.core["n"][i] + noise[1], sim.lat0, sim.lon0)
+    lat, lon = enu_to_geodetic(noise[0], noise[1], c.core["lat"][i], c.core["lon"][i])
     glat, glon = deg_to_nmea(lat), deg_to_nmea(lon)
     if not k.ideal:
         glat, glon = quantize_nmea(glat), quantize_nmea(glon)

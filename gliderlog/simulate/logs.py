@@ -38,6 +38,8 @@ def flight_columns(sim) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np
     under = core["under"]
     depth = core["depth"]
     cols["m_present_time"] = t
+    starts = np.asarray(sim.mission_starts)[core["mission"]]
+    cols["m_present_secs_into_mission"] = f32((t - starts) / (1.0 + k.mission_clock_drift))  # = model.mission_clock_s
     mdepth = depth if ideal else np.clip(depth + k.depth_noise_m * rng.standard_normal(N), 0.0, None)
     if k.surface_depth_offset_m > 0:  # own generator: the other draws stay those of the default run
         off_rng = np.random.default_rng([sim.seed, 11])

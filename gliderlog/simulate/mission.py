@@ -85,7 +85,11 @@ class _Sim:
         self.wpt = 0
         # state
         self.t_last = t0
-        self.e = self.n = 0.0
+        self.e = self.n = 0.0  # the truth's position: ENU about the start (for the ocean's fields)
+        self.lat, self.lon = self.lat0, self.lon0  # ... and on the ellipsoid (what it integrates)
+        self.v_last = (0.0, 0.0)  # the last record's true velocity, held over the cycle after it
+        self.t_mission = t0  # the current mission's first record: m_present_secs_into_mission = 0
+        self.mission_starts: list[float] = []
         self.heading = rng.uniform(0, TWO_PI)
         self.steer_state = 0.0
         self.x_lmc = self.y_lmc = np.nan
@@ -109,6 +113,8 @@ class _Sim:
         first = self.t0
         while not done:
             t_m = first
+            self.t_mission = t_m
+            self.mission_starts.append(t_m)
             dday = datetime.fromtimestamp(t_m, tz=timezone.utc)
             key = (dday.year, dday.timetuple().tm_yday)
             m_of_day = day_counts.get(key, 0)

@@ -55,6 +55,7 @@ FLIGHT_SENSORS: list[Sensor] = [Sensor(n, u, s) for n, u, s in [
     ("m_lat", "lat", 8),
     ("m_lon", "lon", 8),
     ("m_pitch", "rad", 4),
+    ("m_present_secs_into_mission", "sec", 4),
     ("m_present_time", "timestamp", 8),
     ("m_roll", "rad", 4),
     ("m_speed", "m/s", 4),
@@ -139,6 +140,7 @@ class SimKnobs:
     # science
     sci_record_s: float = 2.0
     sci_lag_s: float = 2.5
+    mission_clock_drift: float = 0.0  # m_present_time runs this fraction faster than m_present_secs_into_mission
     # what dive detection without the glider's own state must survive (issue 11); applied in
     # ideal mode too, since a test asks for them explicitly
     log_x_dr_state: bool = True  # False: x_dr_state left out of the flight files (as many exports do)
@@ -218,7 +220,7 @@ class Chunk:
             "seg": np.full(n, seg, np.int32), "mission": np.full(n, mission, np.int32),
             "dive": np.full(n, -1, np.int32), "under": np.zeros(n, bool), "wpt": np.zeros(n, np.int32),
             "depth": nan.copy(), "pitch": nan.copy(), "heading": nan.copy(), "speed": np.zeros(n),
-            "cu": nan.copy(), "cv": nan.copy(), "e": nan.copy(), "n": nan.copy(),
+            "cu": nan.copy(), "cv": nan.copy(), "e": nan.copy(), "n": nan.copy(), "lat": nan.copy(), "lon": nan.copy(),
         }
         self.s: dict[str, np.ndarray] = {}
 
@@ -245,3 +247,10 @@ def record_times(sim, t_stop: float, first: float | None = None) -> np.ndarray:
     keep = t <= t_stop
     keep[0] = True
     return t[keep]
+
+
+def mission_clock_s(sim, t) -> np.ndarray:
+    """m_present_secs_into_mission at flight-clock times t, as logged (float32): seconds since the
+    current mission's first record, running `mission_clock_drift` slower than m_present_time (on
+    osu684 m_present_time runs ~6e-4 fast; default 0). The firmware times its DR and m_dr_* by it."""
+    return f32((np.asarray(t, float) - sim.t_mission) / (1.0 + sim.k.mission_clock_drift))

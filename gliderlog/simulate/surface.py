@@ -27,7 +27,6 @@ def surface_interval(sim, ts: np.ndarray, seg: int, mission: int, kind: str):
     k, rng, ideal = sim.k, sim.rng, sim.k.ideal
     c = Chunk(ts, seg, mission)
     n = c.n
-    dt = np.diff(np.concatenate([[sim.t_last], ts]))
     depth = np.clip(np.abs(0.2 + 0.12 * rng.standard_normal(n)), 0.0, 0.7)
     heading = wrap(sim.heading + np.cumsum(rng.standard_normal(n) * math.radians(4.0)))
     pitch = -0.1 + 0.03 * rng.standard_normal(n)
@@ -42,7 +41,7 @@ def surface_interval(sim, ts: np.ndarray, seg: int, mission: int, kind: str):
     c.col("m_heading")[:] = f32(wrap(heading + sim.var + sim.bias + meas))
     c.core.update(depth=depth, pitch=pitch, heading=heading, wpt=np.full(n, sim.wpt, np.int32))
     zeros = np.zeros(n)
-    advect(sim, c, dt, zeros, zeros, np.zeros(n), surface=True)
+    advect(sim, c, zeros, zeros, np.zeros(n), surface=True)
 
     # --- GPS fixes -----------------------------------------------------------------
     t0s = ts[0]
@@ -79,7 +78,7 @@ def surface_interval(sim, ts: np.ndarray, seg: int, mission: int, kind: str):
         de, dn = de + off * np.sin(ang), dn + off * np.cos(ang)
         zero_zero = (kinds == 2) & (rng.uniform(size=m) < 1 / 3)
         hdop = np.where(kinds == 3, rng.uniform(4.0, 15.0, m), hdop)
-    lat, lon = enu_to_geodetic(c.core["e"][fi] + de, c.core["n"][fi] + dn, sim.lat0, sim.lon0)
+    lat, lon = enu_to_geodetic(de, dn, c.core["lat"][fi], c.core["lon"][fi])  # off the truth, in its local axes
     glat, glon = deg_to_nmea(lat), deg_to_nmea(lon)
     if not ideal:
         glat, glon = quantize_nmea(glat), quantize_nmea(glon)
