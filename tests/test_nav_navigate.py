@@ -193,15 +193,16 @@ def test_outputs_follow_the_contracts(realistic):
 def test_prediction_error_is_the_glider_figure():
     """DR with the previous dive's current predicts the surfacing (the glider logs the miss as
     m_dr_x/y_ini_err). Ideal mode, constant current: the first dive (no current known yet) misses
-    by its whole drift, exactly the glider's figure for the linear method's fix-to-fix spans; later
-    dives miss by nothing with the surface method and by the surface drift between fix and dive
-    with the linear one."""
+    by its whole drift, the glider's figure for the linear method's fix-to-fix spans to the grid
+    convergence its firmware ignores (its LMC is the UTM grid rotated by the mag var, 0.36 deg off
+    true north here: measured 692.59 m against the glider's 691.58 m); later dives miss by nothing
+    with the surface method and by the surface drift between fix and dive with the linear one."""
     m = simulate_mission(1, 5, ideal=True, ideal_current=(0.0, 0.1), waypoints=((36.70, -122.40), (36.88, -122.40)))
     r = records_of(m)
     lin = navigate(r, NavParams(method="linear")).report["per_dive"]
     sur = navigate(r, NavParams(method="surface")).report["per_dive"]
     assert lin[0]["prediction_error_m"] > 100.0
-    assert lin[0]["prediction_error_m"] == pytest.approx(lin[0]["glider_ini_err_m"], rel=1e-4)
+    assert lin[0]["prediction_error_m"] == pytest.approx(lin[0]["glider_ini_err_m"], rel=3e-3)
     assert all(p["prediction_error_m"] < 0.1 for p in sur[1:])
     assert all(1.0 < p["prediction_error_m"] < 20.0 for p in lin[1:])
 

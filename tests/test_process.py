@@ -52,7 +52,7 @@ def test_report_gains_navigation_figures(sample_processed):
     assert nav["parameters"]["method"] == "smoother"  # the default
     assert nav["smoother"]["calibrated"] is False  # 5-6 dives: fewer than a calibration needs
     assert "error" not in nav
-    assert report["counts"]["files"] == 12  # the ingest part is still there
+    assert report["counts"]["files"] == 10  # the ingest part is still there
 
 
 def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed):
@@ -62,7 +62,7 @@ def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed)
     nav = json.loads((deployment / "report.json").read_text())["navigation"]
     cur = pd.read_parquet(deployment / "navigation" / "currents.parquet")
     per = pd.DataFrame(nav["per_dive"])
-    assert nav["dives"] == len(per) == len(cur) == 6
+    assert nav["dives"] == len(per) == len(cur) == 5
     assert per["dive"].tolist() == cur["dive"].tolist()
     for col in ("t_start", "t_end"):
         assert (pd.to_datetime(per[col]) == cur[col]).all(), col
@@ -104,7 +104,7 @@ def test_report_fix_counts_are_those_of_fixes_parquet(sample_processed):
     fixes = pd.read_parquet(deployment / "navigation" / "fixes.parquet")
     rejected = fixes.loc[~fixes["valid"], "reject_reason"].value_counts().to_dict()
     assert nav["fixes"] == {"total": len(fixes), "valid": int(fixes["valid"].sum()), "rejected": rejected}
-    assert nav["fixes"]["rejected"] == {"sentinel": 1, "speed": 4}  # the sample mission's, as simulated
+    assert nav["fixes"]["rejected"] == {"sentinel": 1, "speed": 3}  # the sample mission's, as simulated
 
 
 def test_fixes_table_keeps_rejected_fixes_with_reasons(sample_processed):

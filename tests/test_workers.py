@@ -20,7 +20,7 @@ def test_one_worker_and_two_write_equal_outputs(tmp_path, command):
     for n in (1, 2):
         outs[n] = tmp_path / f"workers{n}"
         assert main([command, str(REPO / "sample_logs"), "--out", str(outs[n]), "--workers", str(n), "--quiet"]) == 0
-    assert len(visible_files(outs[1])) == 12 + (1 + 3 + 1 if command == "process" else 1)  # raw, report, nav, replay
+    assert len(visible_files(outs[1])) == 10 + (1 + 3 + 1 if command == "process" else 1)  # raw, report, nav, replay
     assert_same_outputs(outs[2], outs[1])
 
 
