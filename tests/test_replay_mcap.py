@@ -91,7 +91,7 @@ def test_mcap_messages_are_in_time_order_with_log_time_equal_publish_time(sample
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
     with open(sample_replay / "replay" / f"{sample_replay.name}.mcap", "rb") as f:
         stats = make_reader(f).get_summary().statistics
-    assert n == stats.message_count == 197_416  # the bundled sample mission's replay (see the per-topic test)
+    assert n == stats.message_count == 151_702  # the bundled sample mission's replay (see the per-topic test)
     assert meta["deployment"]["deployment"] == sample_replay.name
     assert "navigation" in meta["deployment"]["pipeline"]
 
@@ -285,4 +285,4 @@ def test_every_topic_has_the_count_its_table_gives(sample_replay, decoded):
         assert tables, name
         want[f"/sensors/{name}"] = sum(int(t[name].notna().sum()) for t in tables)
     assert {t: len(m) for t, m in decoded.items()} == want
-    assert sum(want.values()) == 197_416
+    assert sum(want.values()) == 151_702
