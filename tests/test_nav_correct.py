@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gliderlog.nav.correct import linear_anchors, robust_line_fit, spread, surface_anchors
-from gliderlog.nav.deadreckon import cumulative_displacement_m
+from gliderlog.nav.deadreckon import cumulative_displacement_m, moving_steps
 from gliderlog.nav.dives import detect_phases
 from gliderlog.nav.geodesy import enu_m_to_geodetic, geodetic_to_enu_m
 
@@ -84,7 +84,11 @@ def test_robust_fit_with_noise_and_few_fixes():
     assert two.at(t[1]) == pytest.approx((e[1], n[1])) and two.at(t[2]) == pytest.approx((e[2], n[2]))
 
 
-def test_surface_anchors_extrapolate_to_leaving_and_regaining_the_surface():
+@pytest.mark.parametrize("step", ["backward", "forward"])
+def test_surface_anchors_extrapolate_to_leaving_and_regaining_the_surface(step):
+    """The anchors bracket exactly the moving steps: backward, the last surface record and the last
+    underwater one; forward (a record's velocity over the step after it), the first underwater
+    record (the step into it is still surface drift) and the first surface record."""
     # surface 0-600 s drifting east 0.2 m/s, dive 600-4000 s, surface 4000-4600 s drifting north 0.1 m/s
     t = np.arange(0.0, 4600.0, 4.0)
     z = np.where((t >= 600) & (t < 4000), 50.0, 0.2)
@@ -98,15 +102,19 @@ def test_surface_anchors_extrapolate_to_leaving_and_regaining_the_surface():
     fn = np.where(t[fr] < 600, 0.0, 500.0 + 0.1 * (t[fr] - 4000.0))
     fe[fr == fr[fr > 1000][0]] += 300.0  # the first fix after the dive is stale
     lat, lon = enu_m_to_geodetic(fe, fn, LAT0, LON0)
-    a = surface_anchors(t, ph.underwater, ph.surfacings, fr, ph.surfacing[fr], lat, lon, np.full(len(fr), 3.0),
+    moving = moving_steps(ph.underwater, t, t, step)[0]
+    a = surface_anchors(t, moving, ph.surfacings, fr, ph.surfacing[fr], lat, lon, np.full(len(fr), 3.0),
                         np.ones(len(fr), bool))
     e, n = geodetic_to_enu_m(a.lat, a.lon, LAT0, LON0)
-    last_surf = np.flatnonzero(t < 600)[-1]
-    last_under = np.flatnonzero(t < 4000)[-1]
-    j = np.searchsorted(a.index, [last_surf, last_under])
-    assert a.index[j].tolist() == [last_surf, last_under]
-    assert e[j[0]] == pytest.approx(0.2 * t[last_surf], abs=1e-3) and n[j[0]] == pytest.approx(0.0, abs=1e-3)
+    shift = 1 if step == "forward" else 0
+    left = np.flatnonzero(t < 600)[-1] + shift  # the dive's moving steps: (t[left], t[came_up]]
+    came_up = np.flatnonzero(t < 4000)[-1] + shift
+    assert moving[left + 1] and not moving[left] and moving[came_up] and not moving[came_up + 1]
+    j = np.searchsorted(a.index, [left, came_up])
+    assert a.index[j].tolist() == [left, came_up]
+    assert e[j[0]] == pytest.approx(0.2 * t[left], abs=1e-3) and n[j[0]] == pytest.approx(0.0, abs=1e-3)
     assert e[j[1]] == pytest.approx(1000.0, abs=1e-3)
-    assert n[j[1]] == pytest.approx(500.0 + 0.1 * (t[last_under] - 4000.0), abs=1e-3)
+    assert n[j[1]] == pytest.approx(500.0 + 0.1 * (t[came_up] - 4000.0), abs=1e-3)
     assert a.info["fit_outlier_records"] == [int(fr[fr > 1000][0])]
-    assert not np.isin(np.flatnonzero(ph.underwater)[:-1], a.index).any()
+    inside = np.flatnonzero(ph.underwater)
+    assert not np.isin(inside[(inside != left) & (inside != came_up)], a.index).any()

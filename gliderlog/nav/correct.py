@@ -11,10 +11,11 @@ in the tangent plane of P_a (so each span is reckoned in its own local frame).
 * `surface_anchors` (the default) -- each surfacing's valid fixes get a robust straight-line fit in
   time (`robust_line_fit`: Theil-Sen start, then least squares on the fixes within
   max(`reject_min_m`, `reject_k` x 1.4826 x median residual), iterated): surface drift is the
-  slope. Every surface record of the surfacing is anchored on the line, and so is the last
-  underwater record before it (the line extrapolated back to the moment the glider came up: the
-  next step is pure surface drift). The record before a dive is anchored on the line extrapolated
-  to the moment it left. Stale first fixes fall out of the fit and surface drift stays out of the
+  slope. Every surface record of the surfacing is anchored on the line, and so are the records
+  where through-water motion ends and starts (the line extrapolated to the moments the glider came
+  up and left): with the backward DR step the last underwater record before the surfacing (the
+  step after it is pure surface drift), with the forward step the first underwater record after
+  it (the step into it is the last surface record's drift). Stale first fixes fall out of the fit and surface drift stays out of the
   dive. Long surfacings get one fit for their first and one for their last `fit_window_s`, the
   valid fixes between them anchoring themselves. A surfacing with one valid fix takes the drift
   of the nearest surfacing fitted with >= 3 fixes.
@@ -241,15 +242,23 @@ def surface_anchors(time_s, moving, surf_table, fix_record, fix_surfacing, fix_l
     fits_info = [dict(surfacing=g[0], n_fixes=int(nf), n_used=f.n_used, drift_e_mps=f.ve_mps, drift_n_mps=f.vn_mps,
                       sigma_m=f.sigma_m) for g, f, nf in zip(groups, fits, sizes)]
 
-    # every record of a group's interval sits on its line, and so does the record where
-    # through-water motion ended just before the surfacing (the step into its first record is
-    # pure drift)
+    # every record of a group's interval sits on its line, and so do the records where
+    # through-water motion ends and starts: with the backward step the last underwater record
+    # before the surfacing (the step into its first record is pure drift); with the forward step
+    # the first underwater record after it (the step into that record is still the last surface
+    # record's drift: the firmware's and the simulator's rule)
+    mv = np.asarray(moving, bool)
     lo = np.array([g[2] for g in groups], np.int64)
     hi = np.array([g[3] for g in groups], np.int64)
-    opening = (lo == s_start[[g[0] for g in groups]]) & (lo > 0) if groups else np.zeros(0, bool)
+    sid = np.array([g[0] for g in groups], np.int64)
+    opening = (lo == s_start[sid]) & (lo > 0) if groups else np.zeros(0, bool)
     lo1 = np.maximum(lo - 1, 0)
-    opening &= np.asarray(moving, bool)[lo1] & ~np.asarray(moving, bool)[lo]
+    opening &= mv[lo1] & ~mv[lo]
     lo = lo - opening
+    closing = (hi == s_end[sid]) & (hi + 2 < len(mv)) if groups else np.zeros(0, bool)
+    hi1, hi2 = np.minimum(hi + 1, len(mv) - 1), np.minimum(hi + 2, len(mv) - 1)
+    closing &= ~mv[hi1] & mv[hi2]
+    hi = hi + closing
     count = hi - lo + 1
     piece = np.repeat(np.arange(len(groups)), count)
     recs = lo[piece] + np.arange(len(piece)) - np.repeat(np.cumsum(count) - count, count)
