@@ -7,10 +7,9 @@ back to the records before its first value; where it was never logged, h = m_hea
 forward over the records that did not update it.
 
 Integration, only over underwater records (the glider does not swim at the surface), by one of two
-rectangle rules (`moving_steps`): "backward" (the simulator's scheme, the default) -- the velocity
-of record i acts over (t_{i-1}, t_i], `displacement_i = sum_{k<=i} v_k (t_k - t_{k-1})`; or
-"forward" (the firmware's, measured on real osu684 files, see `gliderlog.nav.glider`) -- over
-(t_i, t_{i+1}]. Cumulative sums make every restart a difference of two entries.
+rectangle rules (`moving_steps`): "forward" (the default: the firmware's, measured on real osu684
+files, see `gliderlog.nav.glider`, and the simulator's) -- the velocity of record i acts over
+(t_i, t_{i+1}]; or "backward" -- over (t_{i-1}, t_i], `displacement_i = sum_{k<=i} v_k (t_k - t_{k-1})`. Cumulative sums make every restart a difference of two entries.
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ __all__ = [
     "speed_from_pitch",
     "water_velocity_mps",
     "moving_steps",
+    "dive_step_bounds",
     "cumulative_displacement_m",
     "underwater_time_s",
 ]
@@ -98,6 +98,18 @@ def moving_steps(underwater, ve_mps, vn_mps, step: str = "backward"):
         raise ValueError(f"step must be 'backward' or 'forward', not {step!r}")
     shift = lambda x, fill: np.concatenate([[fill], np.asarray(x)[:-1]]) if len(x) else np.asarray(x)  # noqa: E731
     return shift(under, False).astype(bool), shift(ve_mps, 0.0), shift(vn_mps, 0.0)
+
+
+def dive_step_bounds(i_start, i_end, n: int, step: str = "forward") -> tuple[np.ndarray, np.ndarray]:
+    """Per dive (its first and last underwater record): the records (left, came_up) whose times
+    bound its moving steps, (t[left], t[came_up]]: (i_start - 1, i_end) with the backward step,
+    (i_start, i_end + 1) with the forward one (the step into the first underwater record is still
+    surface drift; the last underwater record's velocity holds until the first surface record).
+    Differences of the cumulative sums at these records are the dive's."""
+    shift = 1 if step == "forward" else 0
+    top = max(n - 1, 0)
+    return (np.clip(np.asarray(i_start, np.int64) - 1 + shift, 0, top),
+            np.clip(np.asarray(i_end, np.int64) + shift, 0, top))
 
 
 def cumulative_displacement_m(time_s, ve_mps, vn_mps, moving) -> tuple[np.ndarray, np.ndarray]:

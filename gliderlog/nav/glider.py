@@ -66,7 +66,7 @@ UNDERWATER_STATE = 1  # x_dr_state: 0 mission start, 1 underwater, 2 awaiting fi
 def firmware_steps_s(time_s, mission_clock_s=None, *, step: str = "forward") -> np.ndarray:
     """The time step (s) each record's velocity is integrated over.
 
-    step="forward" (real firmware): dt_i = s_{i+1} - s_i; "backward" (the simulator's scheme):
+    step="forward" (real firmware): dt_i = s_{i+1} - s_i; "backward" (the simulator's old scheme):
     dt_i = s_i - s_{i-1}. s = `mission_clock_s` (m_present_secs_into_mission, carried forward)
     where given and increasing, else `time_s` (a new mission resets the mission clock). The open
     end (last record forward, first backward) takes 0.

@@ -7,7 +7,7 @@ LMC = the UTM grid (zone of the origin, WGS-84) about the mission's first good f
 `x_utm_to_lmc_00/01/10/11` are exactly cos v, sin v, -sin v, cos v). Grid convergence is NOT
 removed, so a true-north ENU frame rotated by mag_var (pymap3d) is off by the convergence angle
 (0.29 deg on osu684: ~10 m at 2 km); `latlon_to_lmc_m(..., method="utm")` reproduces
-`m_gps_x_lmc` to 0.1 mm. The simulator builds its LMC from ENU: `method="enu"`.
+`m_gps_x_lmc` to 0.1 mm; the simulator builds its LMC the same way.
 
 x/y are LMC axes (x = magnetic east, y = magnetic north); units are in the names.
 """
@@ -100,7 +100,7 @@ def latlon_to_lmc_m(lat_deg, lon_deg, origin_lat_deg: float, origin_lon_deg: flo
 
     method="utm": the firmware's frame, UTM grid offsets from the origin in the origin's zone,
     rotated by mag_var (reproduces m_gps_x_lmc to ~0.1 mm on osu684). method="enu": pymap3d's
-    true-north tangent plane at the origin rotated by mag_var (the simulator's frame; differs from
+    true-north tangent plane at the origin rotated by mag_var (the simulator's old frame; differs from
     the firmware's by the UTM grid convergence and scale, metres per kilometre from the origin).
     """
     mv = np.asarray(mag_var_rad, "float64")

@@ -58,9 +58,9 @@ class NavParams:
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
     Heading/speed: declination_deg (positive east; used where m_gps_mag_var was never logged),
     speed_source ("m_speed", or "pitch" = |dz/dt| / tan(|pitch| + angle_of_attack); "pitch" is
-    used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg, dr_step ("backward":
-    record i's velocity over (t_{i-1}, t_i], the simulator's scheme; "forward": over (t_i, t_{i+1}],
-    the firmware's).
+    used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg, dr_step ("forward":
+    record i's velocity over (t_i, t_{i+1}], the firmware's rule and the simulator's; "backward":
+    over (t_{i-1}, t_i]).
     Phases: surface_depth_m, min_dive_depth_m, min_surface_s, use_x_dr_state, fix_latency_s (a fix
     logged up to this long into the next descent still belongs to its surfacing).
     max_unknown_dr_fraction: a dive whose underwater time without a known speed and heading
@@ -78,7 +78,7 @@ class NavParams:
     uere_m: float = 2.0
     declination_deg: float = 0.0
     speed_source: str = "m_speed"
-    dr_step: str = "backward"
+    dr_step: str = "forward"
     angle_of_attack_deg: float = 0.0
     min_pitch_deg: float = 5.0
     surface_depth_m: float = 1.0

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gliderlog.nav.arrays import ffill
+from gliderlog.nav.deadreckon import dive_step_bounds
 from gliderlog.nav.stages import dr_state, logged
 
 if TYPE_CHECKING:
@@ -113,8 +114,8 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
     shared = _shares_span(correction)
     rejected = Counter(str(r) for r in fixes.table.reject_reason if r)
     # columns as numpy/lists first: per-dive pandas access costs more than the rest of the report
-    i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
-    underwater = (t[i1] - t[np.maximum(i0 - 1, 0)]).tolist() if nd else []
+    left, came_up = dive_step_bounds(dives.i_start.to_numpy(), dives.i_end.to_numpy(), len(t), params.dr_step)
+    underwater = (t[came_up] - t[left]).tolist() if nd else []
     cur = currents.table
     closing = cur.closing_error_m.to_numpy()
     t_start, t_end = [str(x) for x in cur.t_start], [str(x) for x in cur.t_end]

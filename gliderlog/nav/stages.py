@@ -18,6 +18,7 @@ from gliderlog.nav.arrays import ffill
 from gliderlog.nav.currents import dive_currents, glider_current_in_use, glider_currents, running_field
 from gliderlog.nav.deadreckon import (
     cumulative_displacement_m,
+    dive_step_bounds,
     moving_steps,
     speed_from_m_speed,
     speed_from_pitch,
@@ -141,9 +142,8 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> De
     dives = phases.dives
     blind = np.zeros(len(dives), bool)
     if len(dives):
-        i0, i1 = dives.i_start.to_numpy(), dives.i_end.to_numpy()
-        before = np.maximum(i0 - 1, 0)
-        frac = (unknown_s[i1] - unknown_s[before]) / np.maximum(cum_s[i1] - cum_s[before], 1e-9)
+        before, end = dive_step_bounds(dives.i_start.to_numpy(), dives.i_end.to_numpy(), len(t), params.dr_step)
+        frac = (unknown_s[end] - unknown_s[before]) / np.maximum(cum_s[end] - cum_s[before], 1e-9)
         blind = frac > params.max_unknown_dr_fraction
     return DeadReckoning(t, moving, ve, vn, heading_mag, cum_e, cum_n, cum_s, through_water, blind, source, warnings)
 
