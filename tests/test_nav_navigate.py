@@ -35,9 +35,8 @@ def current_errors(result, mission):
 
 @pytest.fixture(scope="module")
 def meridian_mission():
-    """Ideal mode flown along one meridian: the simulator integrates truth in the start's tangent
-    plane with grid headings, which a locally anchored DR only reproduces where the meridian
-    convergence (longitude offset x sin(lat)) is negligible."""
+    """Ideal mode flown along one meridian, where a DR reckoned in each dive's tangent plane is the
+    simulator's ellipsoid truth (measured 5 mm, 1.1e-6 m/s)."""
     return simulate_mission(2, 11, ideal=True, ideal_current=(0.0, 0.1),
                             waypoints=((36.70, -122.40), (36.88, -122.40)))
 
@@ -60,15 +59,16 @@ def test_ideal_mission_is_recovered_exactly(meridian_mission, method):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_ideal_default_geometry_within_1mm_per_s(method):
-    """Default box (20 km east): meridian convergence reaches ~2.3 mrad, which the simulator's
-    single-plane truth does not have; it costs < 1 mm/s of current and a few metres mid-dive where
-    the track turns a corner."""
+    """Default box (20 km east): a dive flown east along a parallel (true heading 90 deg, as the
+    simulator's ellipsoid truth flies it) bends north out of its start's tangent plane by
+    L^2 tan(lat) / (2 R); the spreading removes that at the end, leaving L^2 tan(lat) / (8 R) mid-dive:
+    0.46 m for the longest, 5.6 km east (measured 0.459 m), and 1.3e-4 m/s of current."""
     m = simulate_mission(2, 1, ideal=True)
     res = navigate(records_of(m), NavParams(method=method))
-    assert current_errors(res, m).max() < 1e-3
+    assert current_errors(res, m).max() < 3e-4
     te, tn = truth_enu(m, res.origin)
     err = np.hypot(res.trajectory.east_m - te, res.trajectory.north_m - tn).to_numpy()
-    assert err[m.aux.underwater.to_numpy()].max() < 1.0
+    assert err[m.aux.underwater.to_numpy()].max() < 0.6
 
 
 # ---------------------------------------------------------------- against truth (default errors)

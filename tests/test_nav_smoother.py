@@ -45,20 +45,20 @@ def meridian():
 
 def test_ideal_mission_is_recovered_exactly(meridian):
     res = navigate(records_of(meridian), SMOOTHER)
-    assert current_errors(res, meridian).max() < 1e-4
-    assert np.nanmax(track_errors(res, meridian)) < 0.5
+    assert current_errors(res, meridian).max() < 3e-5  # measured 7.6e-6 m/s
+    assert np.nanmax(track_errors(res, meridian)) < 0.1  # measured 0.027 m
     assert res.trajectory.pos_err_m.notna().all() and (res.trajectory.pos_err_m > 0).all()
 
 
 def test_ideal_default_geometry_within_1mm_per_s():
     """The default box (20 km east): the smoother turns each dive's DR by the meridian convergence
-    at its position (true headings are from the local north), which the simulator's single-plane
-    truth with grid headings does not have (up to 2.3 mrad); the one compass bias absorbs its mean
-    (measured -0.11 deg), the rest costs < 1 mm/s and 2.3 m (9 mm with the rotation left out)."""
+    at its position (true headings are from the local north, as in the simulator's ellipsoid truth);
+    what is left is a dive's bend out of its tangent plane, as for the other methods (measured
+    0.60 m, 2.9e-4 m/s, compass bias -0.012 deg)."""
     m = simulate_mission(2, 1, ideal=True)
     res = navigate(records_of(m), SMOOTHER)
-    assert current_errors(res, m).max() < 1e-3
-    assert np.nanmax(track_errors(res, m)) < 3.0
+    assert current_errors(res, m).max() < 6e-4
+    assert np.nanmax(track_errors(res, m)) < 1.0
 
 
 @pytest.fixture(scope="module")
