@@ -97,11 +97,11 @@ def _dive_position_errors(m, res):
 
 # The README's accuracy table (benchmarks/accuracy.py, 5 seeds x 10 days) with a 15 % margin, for
 # underwater position error against truth (RMS, p95, max, m) and per-dive current error (RMS, m/s).
-# These 3 seeds measured (2026-12): surface 60.7 / 121.3 / 225.7 m, 1.76 cm/s; linear 68.6 / 139.6 /
-# 241.5 m, 1.82 cm/s. An error that doubles fails.
+# These 3 seeds measured (2026-12, forward DR step): surface 60.8 / 121.3 / 225.9 m, 1.78 cm/s; linear
+# 68.7 / 139.5 / 241.1 m, 1.84 cm/s. An error that doubles fails.
 README_ACCURACY = {  # method: (RMS m, p95 m, max m, current RMS m/s)
-    "linear": (69.9, 134.4, 258.3, 0.0181),
-    "surface": (62.5, 119.4, 226.7, 0.0176),
+    "linear": (69.3, 134.8, 241.1, 0.0182),
+    "surface": (62.3, 119.5, 225.9, 0.0179),
 }
 MARGIN = 1.15
 
