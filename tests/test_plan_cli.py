@@ -58,7 +58,7 @@ def test_plan_from_deployment_currents_writes_every_output(deployment_plan):
     status, out, start, end = deployment_plan
     assert status == 0
     summary = json.loads((out / "plan.json").read_text())
-    assert summary["feasible"] and summary["field"]["kind"] == "deployment currents" and summary["field"]["dives"] == 6
+    assert summary["feasible"] and summary["field"]["kind"] == "deployment currents" and summary["field"]["dives"] == 5  # sample_logs: 5 dives
     # the sample deployment's current runs south at ~0.12 m/s: going south-south-east is faster than still water
     assert summary["time_s"] < summary["distance_m"] / 0.3
     assert summary["time_s"] <= summary["straight_line"]["time_s"] * (1 + 1e-6)
