@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from gliderlog.nav.deadreckon import (
     cumulative_displacement_m,
@@ -96,3 +97,27 @@ def test_speed_from_pitch_takes_the_pitch_of_the_direction_of_travel():
     from gliderlog.nav.arrays import ffill_bfill
     stale = w / np.tan(np.abs(ffill_bfill(logged)))
     assert np.max(np.abs(stale[inner] / want[inner] - 1)) > 0.4
+
+
+def test_speed_from_pitch_over_sparse_depths_integrates_to_the_glide():
+    """Decimated files log depth on a record in three, and the records come in bursts (a short
+    step, then a long one). Whatever the DR rule, the distance reckoned from speed x step must be
+    the descent over the glide slope. With the depth carried forward its rate was all in the records
+    next to each new value, so the rule chose which steps weighted it: -64 % backward, +150 % forward
+    here (usf-sam: 41.2 and 48.7 km through water; 37.8 km either way now)."""
+    from gliderlog.nav.deadreckon import moving_steps
+
+    steps = np.tile([2.0, 2.0, 26.0], 200)
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    w, pitch = 0.15, math.radians(-22.0)
+    depth = np.full(len(t), np.nan)
+    logged = np.arange(len(t)) % 3 == 2  # the records before each long step
+    depth[logged] = 5.0 + w * t[logged]
+    u = speed_from_pitch(t, depth, np.full(len(t), pitch))
+    under = np.ones(len(t), bool)
+    span = (t > t[logged][0]) & (t <= t[logged][-1])  # between the first and the last logged depth
+    want = w * (t[logged][-1] - t[logged][0]) / math.tan(abs(pitch))
+    for rule in ("backward", "forward"):
+        moving, ve, vn = moving_steps(under, u, np.zeros(len(t)), rule)
+        e, _ = cumulative_displacement_m(t, ve, vn, moving & span)
+        assert e[-1] == pytest.approx(want, rel=0.01), rule

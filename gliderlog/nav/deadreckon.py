@@ -57,16 +57,21 @@ def speed_from_pitch(time_s, depth_m, pitch_rad, *, angle_of_attack_deg: float =
                      min_pitch_deg: float = 5.0, max_speed_mps: float = 1.0) -> np.ndarray:
     """Horizontal speed through water (m/s) from the vertical speed and the glide angle:
     |dz/dt| / tan(|pitch| + angle_of_attack) (the glide path is steeper than the body by the angle
-    of attack). Depth rate: central differences of the carried-forward depth. The pitch of a record
+    of attack). Depth rate: central differences of the depth interpolated linearly in time between
+    its logged values (decimated files log it on a record in three: carried forward instead, the
+    whole descent between two values fell into the records next to the second, and a rectangle
+    rule then weighted it by their steps, not by the time it took). The pitch of a record
     is the last one logged in its direction of travel (nose down while the depth grows, up while it
     shrinks): decimated files log pitch once in a few minutes, and a climb's pitch carried into the
     next descent (typically 25 deg against 16 deg) makes that descent's speed wrong by half.
     Records pitched less than `min_pitch_deg` (inflections, surface) get 0; results are capped at
     `max_speed_mps`."""
     t = np.asarray(time_s, "float64")
-    z = ffill_bfill(depth_m)
-    if len(t) < 2 or not np.isfinite(z).any():
+    d = np.asarray(depth_m, "float64")
+    ok = np.isfinite(d)
+    if len(t) < 2 or not ok.any():
         return np.zeros(len(t))
+    z = np.interp(t, t[ok], d[ok])  # held at the first and last logged value beyond them
     w = np.gradient(z, t)
     raw = np.asarray(pitch_rad, "float64")
     down = ffill_bfill(np.where(raw < 0, raw, np.nan))
