@@ -69,20 +69,27 @@ def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) 
     """Join per-segment (name, time_s, sensors) in the order given; drop records whose time does
     not increase (a repeated or backwards clock) so that time is strictly increasing."""
     names = [p[0] for p in parts]
-    times = [np.asarray(p[1], dtype="float64") for p in parts]
-    all_sensors = sorted({k for p in parts for k in p[2]})
-    time_s = np.concatenate(times) if times else np.zeros(0)
-    segment = np.concatenate([np.full(len(t), i, dtype=np.int32) for i, t in enumerate(times)]) if times else np.zeros(0, np.int32)
-    sensors = {}
-    for k in all_sensors:  # one float64 conversion per column, after joining the parts
-        pieces = [_not_updated_as_nan(p[2][k]) if k in p[2] else np.full(len(t), np.nan, dtype="float32")
-                  for p, t in zip(parts, times)]
-        sensors[k] = np.concatenate(pieces).astype("float64", copy=False)
+    lengths = [len(p[1]) for p in parts]
+    bounds = np.r_[0, np.cumsum(lengths, dtype=np.int64)]
+    n = int(bounds[-1])
+    time_s = np.empty(n)
+    for p, a, b in zip(parts, bounds[:-1], bounds[1:]):
+        time_s[a:b] = p[1]
+    segment = np.repeat(np.arange(len(parts), dtype=np.int32), lengths)
     finite = np.isfinite(time_s)
-    running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if len(time_s) else time_s
-    keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if len(time_s) else finite
-    sensors = {k: v[keep] for k, v in sensors.items()}
-    return FlightRecords(time_s[keep], segment[keep], names, sensors, drop_impossible(sensors))
+    running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if n else time_s
+    keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if n else finite
+    kept = None if keep.all() else np.flatnonzero(keep)  # the usual case keeps every record: no copies
+    sensors = {}
+    for k in sorted({k for p in parts for k in p[2]}):
+        col = np.full(n, np.nan)  # each column filled in place, in float64, one part at a time
+        for p, a, b in zip(parts, bounds[:-1], bounds[1:]):
+            if k in p[2]:
+                col[a:b] = _not_updated_as_nan(p[2][k])
+        sensors[k] = col if kept is None else col[kept]
+    if kept is not None:
+        time_s, segment = time_s[kept], segment[kept]
+    return FlightRecords(time_s, segment, names, sensors, drop_impossible(sensors))
 
 
 def _not_updated_as_nan(values: np.ndarray) -> np.ndarray:
