@@ -18,10 +18,16 @@ assembles the data section itself, with numpy:
 The file has a summary (schemas, channels, statistics with per-channel counts, chunk indexes,
 metadata indexes, summary offsets) and CRCs (per chunk, the data section, the summary). It is
 written to a temporary name beside `path` and renamed into place.
+
+`BulkWriter` writes a file window by window (a window: the messages of a time span, all topics;
+no chunk spans two windows), so memory holds one window, and a window can be copied, still
+compressed, from an earlier file (`copy_window`: the kernel copies the bytes, the data section's
+CRC is combined from the window's own without reading them). `write_mcap` is one window.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import struct
 import threading
@@ -52,7 +58,8 @@ from mcap.writer import MCAP0_MAGIC
 from gliderlog import __version__
 from gliderlog.atomic import temp_path_beside
 
-__all__ = ["TopicMessages", "write_mcap", "file_descriptor_set", "MCAPWriteSummary"]
+__all__ = ["TopicMessages", "write_mcap", "file_descriptor_set", "MCAPWriteSummary", "BulkWriter", "ChannelSpec",
+           "WindowPart", "WindowWritten"]
 
 #: opcode u8, record length u64, channel id u16, sequence u32, log time u64, publish time u64
 _MESSAGE_HEADER = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -160,6 +167,38 @@ def _validate(t: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return times, offsets, payload
 
 
+_CRC_POLY = 0xEDB88320
+
+
+def _multmodp(a: int, b: int) -> int:
+    """a * b modulo the CRC-32 polynomial (bit-reflected), as zlib's crc32_combine does."""
+    m, p = 1 << 31, 0
+    while True:
+        if a & m:
+            p ^= b
+            if (a & (m - 1)) == 0:
+                return p
+        m >>= 1
+        b = (b >> 1) ^ _CRC_POLY if b & 1 else b >> 1
+
+
+_X2N = [1 << 30]  # x^(2^k) modulo the polynomial
+for _ in range(31):
+    _X2N.append(_multmodp(_X2N[-1], _X2N[-1]))
+
+
+def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
+    """CRC-32 of A + B from crc32(A), crc32(B) and len(B), without the bytes (zlib's crc32_combine,
+    which Python's zlib does not expose): a copied window's CRC joins the data section's."""
+    p, k = 1 << 31, 3
+    while len2:
+        if len2 & 1:
+            p = _multmodp(_X2N[k & 31], p)
+        len2 >>= 1
+        k += 1
+    return _multmodp(p, crc1) ^ crc2
+
+
 def _compress(cctx_for, data: memoryview) -> tuple[bytes, int]:
     return cctx_for().compress(data), zlib.crc32(data)
 
@@ -170,176 +209,271 @@ def _record(record) -> bytes:
     return builder.end()
 
 
-def write_mcap(path, topics: Iterable[TopicMessages], metadata: Mapping[str, Mapping[str, str]] | None = None, *,
-               chunk_bytes: int = 1 << 20, profile: str = "", zstd_level: int = 1,
-               threads: int | None = None, library: str | None = None) -> MCAPWriteSummary:
-    """Write `topics` to the MCAP file `path`; return what was written.
+@dataclass(frozen=True)
+class ChannelSpec:
+    """A channel of a streamed file: its topic, schema and encodings (ids are 1, 2, ... in order)."""
 
-    Messages of all topics go out in one stable time order (ties: topic order, then the order
-    given), chunked at about `chunk_bytes` of records, zstd-compressed at `zstd_level`, with
-    message indexes and a full summary. `metadata` maps a Metadata record's name to its
-    key/value pairs. The sequence number of a message is its index within its topic's arrays.
-    `threads` compress chunks in parallel (default: the CPUs available)."""
-    path = Path(path)
-    topics = list(topics)
-    names = [t.topic for t in topics]
-    if len(set(names)) != len(names):
-        raise ValueError(f"topics repeat: {names}")
-    if len(topics) >= 1 << 16:
-        raise ValueError("at most 65535 topics")
-    columns = [_validate(t) for t in topics]
+    topic: str
+    schema_name: str
+    schema_encoding: str = "protobuf"
+    schema_data: bytes = b""
+    message_encoding: str = "protobuf"
+    metadata: Mapping[str, str] = field(default_factory=dict)
 
-    # schemas (shared by identical definitions) and channels, ids from 1
-    schemas: dict[tuple[str, str, bytes], Schema] = {}
-    channels: list[Channel] = []
-    for cid, t in enumerate(topics, start=1):
-        key = (t.schema_name, t.schema_encoding, bytes(t.schema_data))
-        if key not in schemas:
-            schemas[key] = Schema(id=len(schemas) + 1, name=t.schema_name, encoding=t.schema_encoding,
-                                  data=bytes(t.schema_data))
-        channels.append(Channel(id=cid, topic=t.topic, message_encoding=t.message_encoding,
-                                metadata={str(k): str(v) for k, v in t.metadata.items()},
-                                schema_id=schemas[key].id))
 
-    # ---- one time order over every topic
-    counts = np.array([c[0].size for c in columns], np.int64)
-    n = int(counts.sum())
-    times = np.concatenate([c[0] for c in columns]) if n else np.empty(0, np.int64)
-    channel_of = np.repeat(np.arange(1, len(topics) + 1, dtype=np.uint16), counts)
-    index_in_topic = np.concatenate([np.arange(k, dtype=np.int64) for k in counts]) if n else np.empty(0, np.int64)
-    payload_start = np.concatenate([c[1][:-1] for c in columns]) if n else np.empty(0, np.int64)
-    payload_len = np.concatenate([np.diff(c[1]) for c in columns]) if n else np.empty(0, np.int64)
-    if n and np.any(times[1:] < times[:-1]):
-        order = np.argsort(times, kind="stable")
-        times, channel_of, index_in_topic = times[order], channel_of[order], index_in_topic[order]
-        payload_start, payload_len = payload_start[order], payload_len[order]
-        del order
-    record_len = payload_len + 31
-    record_end = np.cumsum(record_len)
-    record_start = record_end - record_len  # in the stream of all message records
-    # a chunk holds the records starting in one `chunk_bytes` stretch of that stream
-    chunk_of = record_start // max(1, int(chunk_bytes))
-    chunk_first = np.flatnonzero(np.r_[True, chunk_of[1:] != chunk_of[:-1]]) if n else np.empty(0, np.int64)
-    chunk_bounds = np.r_[chunk_first, n].astype(np.int64)
+@dataclass(frozen=True)
+class WindowPart:
+    """The messages of one channel inside one window: message i is
+    ``payload[offsets[i]:offsets[i+1]]`` at ``log_time_ns[i]`` with sequence ``sequence[i]``."""
 
-    tmp = temp_path_beside(path)
-    threads = threads or max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
-    local = threading.local()
+    channel: int  # index into the writer's channels, from 0
+    log_time_ns: np.ndarray
+    payload: np.ndarray
+    offsets: np.ndarray
+    sequence: np.ndarray
 
-    def cctx():
-        c = getattr(local, "cctx", None)
+
+@dataclass(frozen=True)
+class WindowWritten:
+    """Where a window's chunks went: byte span [start, end) of the file, the CRC-32 of those bytes,
+    its chunk indexes, and its messages per channel (in the writer's channel order)."""
+
+    start: int
+    end: int
+    crc: int
+    chunk_indexes: list
+    counts: list[int]
+
+
+class BulkWriter:
+    """An MCAP file written window by window: every window's messages are in time order and
+    later than the previous window's, and no chunk spans two windows, so that a window whose
+    messages are unchanged can be copied whole, compressed, from an earlier file (`copy_window`).
+
+    Header, schemas and channels (and `metadata` records) go first; `close()` writes the
+    metadata given to it, the data end, the summary and the footer, then renames the file into
+    place. Memory is bounded by the batch being assembled and the chunks being compressed."""
+
+    def __init__(self, path, channels: list[ChannelSpec], metadata: Mapping[str, Mapping[str, str]] | None = None, *,
+                 chunk_bytes: int = 1 << 20, profile: str = "", zstd_level: int = 1, threads: int | None = None,
+                 library: str | None = None):
+        if len({c.topic for c in channels}) != len(channels):
+            raise ValueError(f"topics repeat: {[c.topic for c in channels]}")
+        if len(channels) >= 1 << 16:
+            raise ValueError("at most 65535 topics")
+        self.path = Path(path)
+        self.chunk_bytes = max(1, int(chunk_bytes))
+        self.threads = threads or max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+        self.zstd_level = zstd_level
+        self._local = threading.local()
+        self.schemas: dict[tuple[str, str, bytes], Schema] = {}
+        self.channels: list[Channel] = []
+        for cid, c in enumerate(channels, start=1):
+            key = (c.schema_name, c.schema_encoding, bytes(c.schema_data))
+            if key not in self.schemas:
+                self.schemas[key] = Schema(id=len(self.schemas) + 1, name=c.schema_name, encoding=c.schema_encoding,
+                                           data=bytes(c.schema_data))
+            self.channels.append(Channel(id=cid, topic=c.topic, message_encoding=c.message_encoding,
+                                         metadata={str(k): str(v) for k, v in c.metadata.items()},
+                                         schema_id=self.schemas[key].id))
+        self.counts = np.zeros(len(channels), np.int64)
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.metadata_indexes: list[MetadataIndex] = []
+        self.data_crc = 0
+        self._window_crc = 0  # of the bytes written since the window began
+        self._pending: list = []
+        self._tmp = temp_path_beside(self.path)
+        self._f = open(self._tmp, "wb")
+        self._pool = ThreadPoolExecutor(self.threads)
+        try:
+            self._put(MCAP0_MAGIC)
+            self._put(_record(Header(profile=profile, library=library or f"gliderlog/{__version__} mcap_bulk")))
+            for sch in self.schemas.values():
+                self._put(_record(sch))
+            for ch in self.channels:
+                self._put(_record(ch))
+            self._metadata(metadata)
+        except BaseException:
+            self.abort()
+            raise
+
+    # ---- low level
+    def _put(self, data) -> int:
+        at = self._f.tell()
+        self._f.write(data)
+        self.data_crc = zlib.crc32(data, self.data_crc)
+        self._window_crc = zlib.crc32(data, self._window_crc)
+        return at
+
+    def _metadata(self, metadata) -> None:
+        for name, values in (metadata or {}).items():
+            rec = _record(Metadata(name=str(name), metadata={str(k): str(v) for k, v in values.items()}))
+            self.metadata_indexes.append(MetadataIndex(offset=self._put(rec), length=len(rec), name=str(name)))
+
+    def _cctx(self):
+        c = getattr(self._local, "cctx", None)
         if c is None:
-            c = local.cctx = zstandard.ZstdCompressor(level=zstd_level)
+            c = self._local.cctx = zstandard.ZstdCompressor(level=self.zstd_level)
         return c
 
-    chunk_indexes: list[ChunkIndex] = []
-    metadata_indexes: list[MetadataIndex] = []
-    try:
-        with open(tmp, "wb") as f, ThreadPoolExecutor(threads) as pool:
-            data_crc = 0
+    def _flush_one(self) -> None:
+        fut, start_t, end_t, uncompressed, message_index = self._pending.pop(0)
+        compressed, crc = fut.result()
+        head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed),
+                           start_t, end_t, uncompressed, crc) \
+            + struct.pack("<I", 4) + b"zstd" + struct.pack("<Q", len(compressed))
+        chunk_at = self._put(head)
+        self._put(compressed)
+        index_at = self._f.tell()
+        offsets_by_channel, at = {}, index_at
+        for cid, rec in message_index:
+            offsets_by_channel[cid] = at
+            at += len(rec)
+        self._put(b"".join(rec for _, rec in message_index))
+        self.chunk_indexes.append(ChunkIndex(
+            message_start_time=start_t, message_end_time=end_t, chunk_start_offset=chunk_at,
+            chunk_length=index_at - chunk_at, message_index_offsets=offsets_by_channel,
+            message_index_length=at - index_at, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=uncompressed))
 
-            def put(data) -> int:
-                nonlocal data_crc
-                at = f.tell()
-                f.write(data)
-                data_crc = zlib.crc32(data, data_crc)
-                return at
+    def _drain(self) -> None:
+        while self._pending:
+            self._flush_one()
 
-            put(MCAP0_MAGIC)
-            put(_record(Header(profile=profile, library=library or f"gliderlog/{__version__} mcap_bulk")))
-            for s in schemas.values():
-                put(_record(s))
-            for c in channels:
-                put(_record(c))
-            for name, values in (metadata or {}).items():
-                rec = _record(Metadata(name=str(name), metadata={str(k): str(v) for k, v in values.items()}))
-                metadata_indexes.append(MetadataIndex(offset=put(rec), length=len(rec), name=str(name)))
+    # ---- windows
+    def write_window(self, parts: list[WindowPart]) -> WindowWritten:
+        """Write one window's messages (all later than the previous window's) as chunks of about
+        `chunk_bytes` of records, in one stable time order (ties: channel order, then the order given)."""
+        self._drain()
+        start, first_chunk, self._window_crc = self._f.tell(), len(self.chunk_indexes), 0
+        parts = sorted((p for p in parts if len(p.log_time_ns)), key=lambda p: p.channel)
+        counts = [0] * len(self.channels)
+        for p in parts:
+            counts[p.channel] += len(p.log_time_ns)
+        if parts:
+            self._window_chunks(parts)
+        self._drain()
+        self.counts += np.array(counts, np.int64)
+        return WindowWritten(start, self._f.tell(), self._window_crc, self.chunk_indexes[first_chunk:], counts)
 
-            # ---- chunks, a batch of them at a time
-            # (compression future, chunk number, uncompressed size, message index records), in
-            # file order; the worker threads compress while the next batch is assembled
-            pending: list = []
+    def copy_window(self, src, old: WindowWritten) -> WindowWritten:
+        """Copy a window written earlier into another file (`src`, open for reading) unchanged:
+        its chunk and message index bytes (in the kernel where it can), with their indexes moved
+        to where they land here; the data section's CRC takes the window's CRC in."""
+        self._drain()
+        self._f.flush()
+        start = self._f.tell()
+        at, left = old.start, old.end - old.start
+        try:
+            while left:
+                n = os.copy_file_range(src.fileno(), self._f.fileno(), left, at)
+                if n <= 0:
+                    raise OSError("copy_file_range copied nothing")
+                at, left = at + n, left - n
+        except (AttributeError, OSError):  # no copy_file_range here: through user space
+            src.seek(at)
+            while left:
+                block = src.read(min(left, 8 << 20))
+                if not block:
+                    raise ValueError("the earlier MCAP is shorter than its own index says")
+                os.write(self._f.fileno(), block)
+                at, left = at + len(block), left - len(block)
+        self._f.seek(0, os.SEEK_END)  # the buffered writer learns where the kernel left the file
+        if self._f.tell() != start + old.end - old.start:
+            raise ValueError("copying a window did not land where it should")
+        self.data_crc = crc32_combine(self.data_crc, old.crc, old.end - old.start)
+        shift = start - old.start
+        moved = [dataclasses.replace(ci, chunk_start_offset=ci.chunk_start_offset + shift,
+                                     message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()})
+                 for ci in old.chunk_indexes]
+        self.chunk_indexes.extend(moved)
+        self.counts += np.array(old.counts, np.int64)
+        return WindowWritten(start, self._f.tell(), old.crc, moved, list(old.counts))
 
-            def flush_one():
-                fut, k, uncompressed, message_index = pending.pop(0)
-                compressed, crc = fut.result()
-                r0, r1 = chunk_bounds[k], chunk_bounds[k + 1]
-                start_t, end_t = int(times[r0]), int(times[r1 - 1])
-                head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed),
-                                   start_t, end_t, uncompressed, crc) \
-                    + struct.pack("<I", 4) + b"zstd" + struct.pack("<Q", len(compressed))
-                chunk_at = put(head)
-                put(compressed)
-                index_at = f.tell()
-                offsets_by_channel = {}
-                at = index_at
-                for cid, rec in message_index:
-                    offsets_by_channel[cid] = at
-                    at += len(rec)
-                put(b"".join(rec for _, rec in message_index))
-                chunk_indexes.append(ChunkIndex(
-                    message_start_time=start_t, message_end_time=end_t, chunk_start_offset=chunk_at,
-                    chunk_length=index_at - chunk_at, message_index_offsets=offsets_by_channel,
-                    message_index_length=at - index_at, compression="zstd",
-                    compressed_size=len(compressed), uncompressed_size=uncompressed))
+    def _window_chunks(self, parts: list[WindowPart]) -> None:
+        cols = [(np.ascontiguousarray(p.log_time_ns, dtype=np.int64), np.ascontiguousarray(p.offsets, dtype=np.int64),
+                 _as_bytes_array(p.payload)) for p in parts]
+        counts = np.array([c[0].size for c in cols], np.int64)
+        n = int(counts.sum())
+        times = np.concatenate([c[0] for c in cols])
+        if times.min() < 0:
+            raise ValueError("log times before 1970 cannot be written (MCAP times are unsigned)")
+        part_of = np.repeat(np.arange(len(parts), dtype=np.int32), counts)
+        channel_of = np.repeat(np.array([p.channel + 1 for p in parts], np.uint16), counts)
+        sequence = np.concatenate([np.asarray(p.sequence, np.int64) for p in parts])
+        payload_start = np.concatenate([c[1][:-1] for c in cols])
+        payload_len = np.concatenate([np.diff(c[1]) for c in cols])
+        if n > 1 and np.any(times[1:] < times[:-1]):
+            order = np.argsort(times, kind="stable")
+            times, channel_of, sequence, part_of = times[order], channel_of[order], sequence[order], part_of[order]
+            payload_start, payload_len = payload_start[order], payload_len[order]
+            del order
+        record_len = payload_len + 31
+        record_end = np.cumsum(record_len)
+        record_start = record_end - record_len
+        chunk_of = record_start // self.chunk_bytes
+        chunk_first = np.flatnonzero(np.r_[True, chunk_of[1:] != chunk_of[:-1]])
+        chunk_bounds = np.r_[chunk_first, n].astype(np.int64)
+        n_chunks, n_channels = chunk_bounds.size - 1, len(self.channels)
+        k0 = 0
+        while k0 < n_chunks:  # a batch of chunks at a time; the threads compress while the next is assembled
+            base = record_start[chunk_bounds[k0]]
+            k1 = max(int(np.searchsorted(record_start[chunk_bounds[:-1]], base + _BATCH_BYTES, side="left")), k0 + 1)
+            r0, r1 = int(chunk_bounds[k0]), int(chunk_bounds[k1])
+            rs = record_start[r0:r1] - base
+            buf = np.empty(int(record_end[r1 - 1] - base), np.uint8)
+            head = np.empty(r1 - r0, _MESSAGE_HEADER)
+            head["op"] = Opcode.MESSAGE
+            head["length"] = record_len[r0:r1] - 9
+            head["channel"] = channel_of[r0:r1]
+            head["sequence"] = sequence[r0:r1] & 0xFFFFFFFF
+            head["log_time"] = times[r0:r1]
+            head["publish_time"] = times[r0:r1]
+            _void_windows(buf, 31)[rs] = head.view(np.dtype((np.void, 31)))
+            pt = part_of[r0:r1]
+            for k, (_, _, payload) in enumerate(cols):
+                sel = np.flatnonzero(pt == k) if len(cols) > 1 else np.arange(r1 - r0)
+                if sel.size:
+                    _copy_segments(buf, rs[sel] + 31, payload, payload_start[r0:r1][sel], payload_len[r0:r1][sel])
+            # message indexes: per chunk, per channel, (log_time, offset in the chunk)
+            ch = channel_of[r0:r1]
+            chunk_local = np.repeat(np.arange(k1 - k0), np.diff(chunk_bounds[k0:k1 + 1]))
+            chunk_base = rs[chunk_bounds[k0:k1] - r0]
+            entries = np.empty(r1 - r0, _INDEX_ENTRY)
+            entries["log_time"] = times[r0:r1]
+            entries["offset"] = rs - chunk_base[chunk_local]
+            key = chunk_local.astype(np.int64) * (n_channels + 1) + ch
+            if key[-1] < 1 << 16:
+                key = key.astype(np.uint16)  # numpy's stable sort of 16-bit keys is a radix sort
+            by_key = np.argsort(key, kind="stable")
+            keys_sorted = key[by_key]
+            group_first = np.flatnonzero(np.r_[True, keys_sorted[1:] != keys_sorted[:-1]])
+            group_end = np.r_[group_first[1:], keys_sorted.size]
+            entry_bytes = entries[by_key].tobytes()
+            groups_by_chunk: dict[int, list] = {}
+            for g0, g1 in zip(group_first.tolist(), group_end.tolist()):
+                kk, cid = divmod(int(keys_sorted[g0]), n_channels + 1)
+                body = entry_bytes[16 * g0:16 * g1]
+                rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body)) + body
+                groups_by_chunk.setdefault(kk, []).append((cid, rec))
+            for k in range(k0, k1):
+                a = int(rs[chunk_bounds[k] - r0])
+                b = int(rs[chunk_bounds[k + 1] - r0]) if k + 1 < k1 else buf.size
+                t0, t1 = int(times[chunk_bounds[k]]), int(times[chunk_bounds[k + 1] - 1])
+                self._pending.append((self._pool.submit(_compress, self._cctx, memoryview(buf)[a:b]), t0, t1, b - a,
+                                      groups_by_chunk.get(k - k0, [])))
+            while len(self._pending) > 2 * self.threads + (k1 - k0):
+                self._flush_one()
+            k0 = k1
 
-            n_chunks = chunk_bounds.size - 1
-            k0 = 0
-            while k0 < n_chunks:
-                # chunks k0..k1-1 make up this batch
-                base = record_start[chunk_bounds[k0]]
-                k1 = int(np.searchsorted(record_start[chunk_bounds[:-1]], base + _BATCH_BYTES, side="left"))
-                k1 = max(k1, k0 + 1)
-                r0, r1 = int(chunk_bounds[k0]), int(chunk_bounds[k1])
-                rs = record_start[r0:r1] - base
-                buf = np.empty(int(record_end[r1 - 1] - base), np.uint8)
-                head = np.empty(r1 - r0, _MESSAGE_HEADER)
-                head["op"] = Opcode.MESSAGE
-                head["length"] = record_len[r0:r1] - 9
-                head["channel"] = channel_of[r0:r1]
-                head["sequence"] = index_in_topic[r0:r1] & 0xFFFFFFFF
-                head["log_time"] = times[r0:r1]
-                head["publish_time"] = times[r0:r1]
-                _void_windows(buf, 31)[rs] = head.view(np.dtype((np.void, 31)))
-                ch = channel_of[r0:r1]
-                for cid, (_, _, payload) in enumerate(columns, start=1):
-                    sel = np.flatnonzero(ch == cid)
-                    if sel.size:
-                        _copy_segments(buf, rs[sel] + 31, payload, payload_start[r0:r1][sel], payload_len[r0:r1][sel])
-                # message indexes: per chunk, per channel, (log_time, offset in the chunk)
-                chunk_local = np.repeat(np.arange(k1 - k0), np.diff(chunk_bounds[k0:k1 + 1]))
-                chunk_base = rs[chunk_bounds[k0:k1] - r0]
-                entries = np.empty(r1 - r0, _INDEX_ENTRY)
-                entries["log_time"] = times[r0:r1]
-                entries["offset"] = rs - chunk_base[chunk_local]
-                key = chunk_local.astype(np.int64) * (len(topics) + 1) + ch
-                if key[-1] < 1 << 16:
-                    key = key.astype(np.uint16)  # numpy's stable sort of 16-bit keys is a radix sort
-                by_key = np.argsort(key, kind="stable")
-                keys_sorted = key[by_key]
-                group_first = np.flatnonzero(np.r_[True, keys_sorted[1:] != keys_sorted[:-1]])
-                group_end = np.r_[group_first[1:], keys_sorted.size]
-                entry_bytes = entries[by_key].tobytes()
-                groups_by_chunk: dict[int, list] = {}
-                for g0, g1 in zip(group_first.tolist(), group_end.tolist()):
-                    kk, cid = divmod(int(keys_sorted[g0]), len(topics) + 1)
-                    body = entry_bytes[16 * g0:16 * g1]
-                    rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body)) + body
-                    groups_by_chunk.setdefault(kk, []).append((cid, rec))
-                for k in range(k0, k1):
-                    a = int(rs[chunk_bounds[k] - r0])
-                    b = int(rs[chunk_bounds[k + 1] - r0]) if k + 1 < k1 else buf.size
-                    view = memoryview(buf)[a:b]
-                    pending.append((pool.submit(_compress, cctx, view), k, b - a, groups_by_chunk.get(k - k0, [])))
-                while len(pending) > 2 * threads + (k1 - k0):
-                    flush_one()
-                k0 = k1
-            while pending:
-                flush_one()
-
-            f.write(_record(DataEnd(data_section_crc=data_crc)))  # CRC of everything before it
-
-            # ---- summary
+    # ---- the end
+    def close(self, metadata: Mapping[str, Mapping[str, str]] | None = None) -> MCAPWriteSummary:
+        """Metadata records (after the chunks), data end, summary, footer; then rename into place."""
+        try:
+            self._drain()
+            self._metadata(metadata)
+            f = self._f
+            f.write(_record(DataEnd(data_section_crc=self.data_crc)))  # CRC of everything before it
             summary_start = f.tell()
             summary = RecordBuilder()
             offsets: list[SummaryOffset] = []
@@ -354,15 +488,18 @@ def write_mcap(path, topics: Iterable[TopicMessages], metadata: Mapping[str, Map
                 offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
                                              group_length=summary.count - start))
 
-            group(Opcode.SCHEMA, schemas.values())
-            group(Opcode.CHANNEL, channels)
+            n = int(self.counts.sum())
+            starts = [ci.message_start_time for ci in self.chunk_indexes]
+            ends = [ci.message_end_time for ci in self.chunk_indexes]
+            group(Opcode.SCHEMA, self.schemas.values())
+            group(Opcode.CHANNEL, self.channels)
             group(Opcode.STATISTICS, [Statistics(
-                message_count=n, schema_count=len(schemas), channel_count=len(channels),
-                attachment_count=0, metadata_count=len(metadata_indexes), chunk_count=len(chunk_indexes),
-                message_start_time=int(times[0]) if n else 0, message_end_time=int(times[-1]) if n else 0,
-                channel_message_counts={c.id: int(k) for c, k in zip(channels, counts)})])
-            group(Opcode.CHUNK_INDEX, chunk_indexes)
-            group(Opcode.METADATA_INDEX, metadata_indexes)
+                message_count=n, schema_count=len(self.schemas), channel_count=len(self.channels),
+                attachment_count=0, metadata_count=len(self.metadata_indexes), chunk_count=len(self.chunk_indexes),
+                message_start_time=min(starts) if n else 0, message_end_time=max(ends) if n else 0,
+                channel_message_counts={c.id: int(k) for c, k in zip(self.channels, self.counts)})])
+            group(Opcode.CHUNK_INDEX, self.chunk_indexes)
+            group(Opcode.METADATA_INDEX, self.metadata_indexes)
             summary_offset_start = summary_start + summary.count
             for o in offsets:
                 o.write(summary)
@@ -374,9 +511,44 @@ def write_mcap(path, topics: Iterable[TopicMessages], metadata: Mapping[str, Map
                                    summary_crc=summary_crc)))
             f.write(MCAP0_MAGIC)
             size = f.tell()
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return MCAPWriteSummary(path=path, message_count=n, chunk_count=len(chunk_indexes),
-                            channel_message_counts={t.topic: int(k) for t, k in zip(topics, counts)},
-                            size_bytes=size)
+            f.close()
+            self._pool.shutdown()
+            os.replace(self._tmp, self.path)
+        finally:
+            self.abort()
+        return MCAPWriteSummary(path=self.path, message_count=n, chunk_count=len(self.chunk_indexes),
+                                channel_message_counts={c.topic: int(k) for c, k in zip(self.channels, self.counts)},
+                                size_bytes=size)
+
+    def abort(self) -> None:
+        """Leave nothing behind but what was in place before (idempotent; close() calls it)."""
+        if not self._f.closed:
+            self._f.close()
+        self._pool.shutdown(cancel_futures=True)
+        self._tmp.unlink(missing_ok=True)
+
+
+def write_mcap(path, topics: Iterable[TopicMessages], metadata: Mapping[str, Mapping[str, str]] | None = None, *,
+               chunk_bytes: int = 1 << 20, profile: str = "", zstd_level: int = 1,
+               threads: int | None = None, library: str | None = None) -> MCAPWriteSummary:
+    """Write `topics` to the MCAP file `path`; return what was written.
+
+    Messages of all topics go out in one stable time order (ties: topic order, then the order
+    given), chunked at about `chunk_bytes` of records, zstd-compressed at `zstd_level`, with
+    message indexes and a full summary. `metadata` maps a Metadata record's name to its
+    key/value pairs. The sequence number of a message is its index within its topic's arrays.
+    `threads` compress chunks in parallel (default: the CPUs available)."""
+    topics = list(topics)
+    columns = [_validate(t) for t in topics]
+    channels = [ChannelSpec(topic=t.topic, schema_name=t.schema_name, schema_encoding=t.schema_encoding,
+                            schema_data=bytes(t.schema_data), message_encoding=t.message_encoding, metadata=t.metadata)
+                for t in topics]
+    writer = BulkWriter(path, channels, metadata, chunk_bytes=chunk_bytes, profile=profile, zstd_level=zstd_level,
+                        threads=threads, library=library)
+    try:
+        writer.write_window([WindowPart(k, times, payload, offsets, np.arange(times.size, dtype=np.int64))
+                             for k, (times, offsets, payload) in enumerate(columns)])
+    except BaseException:
+        writer.abort()
+        raise
+    return writer.close()
