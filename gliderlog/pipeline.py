@@ -16,6 +16,7 @@ from pathlib import Path
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
 from gliderlog.ingest.catalog import build_catalog
+from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.navigate import NavParams, navigate
@@ -51,6 +52,7 @@ def load_pipeline(path: Path | None = None) -> dict:
     if meta and not Path(meta).is_absolute():  # relative to the pipeline file, wherever the run starts
         config["export"]["metadata"] = str(Path(path).resolve().parent / meta)
     check_export(config, path)
+    raw_compression(config)
     return config
 
 
@@ -66,6 +68,13 @@ def check_export(config: dict, path: Path | None = None) -> None:
         profile_params(section)
     except (MetadataError, TypeError) as exc:
         raise PipelineError(f"{path or DEFAULT_PIPELINE}: [export] {exc}") from None
+
+
+def raw_compression(config: dict) -> str:
+    codec = config["ingest"].get("raw_compression", "lz4")
+    if codec not in CODECS:
+        raise PipelineError(f"[ingest] raw_compression = {codec!r}: one of {', '.join(CODECS)}")
+    return codec
 
 
 def nav_params(config: dict) -> NavParams:
@@ -116,7 +125,8 @@ def process(
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     catalog = build_catalog(inputs, gap_s=gap_s)
     with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
-        ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog)
+        ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog,
+                                raw_compression=raw_compression(config))
         failed = sorted(folder.name for folder, reason in
                         derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
                         if reason)

@@ -68,6 +68,7 @@ class ReadContext:
 
     cache_dirs: tuple[Path, ...] = ()  # folders given with --cache-dir, searched first
     scratch_cache: Path | None = None  # a private folder of normalised caches handed to the decoder
+    raw_compression: str = "lz4"  # the raw Parquet codec: "lz4" or "zstd" ([ingest] raw_compression)
 
 
 class Adapter(Protocol):

@@ -16,6 +16,8 @@ FORMAT = "gliderlog.raw/1"
 # carry every dtype we write (int8, int16, timestamp[ns, UTC]), so the serialised Arrow schema,
 # which would repeat the whole footer, is left out: a third smaller file for wide logs.
 WRITE_OPTIONS = dict(compression="lz4", use_dictionary=False, write_statistics=["time"], store_schema=False)
+# [ingest] raw_compression: LZ4 (default: the cheapest to write and read) or zstd (smaller files)
+CODECS = {"lz4": dict(compression="lz4"), "zstd": dict(compression="zstd", compression_level=3)}
 
 
 def footer(decoded: DecodedLog, ident: LogIdentity, sha256: str, size: int, pair: list[str]) -> dict[str, str]:
@@ -37,7 +39,7 @@ def footer(decoded: DecodedLog, ident: LogIdentity, sha256: str, size: int, pair
     return meta
 
 
-def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
+def write_raw(table: pa.Table, meta: dict[str, str], path: Path, compression: str = "lz4") -> None:
     """Write in memory, then to disk in one call: the writer's many small writes cost a third of its time."""
     # Columns without nulls (floats mark "not updated" with NaN) need no definition levels.
     loose = {i for i, f in enumerate(table.schema) if f.nullable and table.column(i).null_count == 0}
@@ -45,11 +47,18 @@ def write_raw(table: pa.Table, meta: dict[str, str], path: Path) -> None:
         fields = [f.with_nullable(False) if i in loose else f for i, f in enumerate(table.schema)]
         table = pa.Table.from_arrays(table.columns, schema=pa.schema(fields))
     sink = pa.BufferOutputStream()
-    with pq.ParquetWriter(sink, table.schema, **WRITE_OPTIONS) as writer:
+    with pq.ParquetWriter(sink, table.schema, **{**WRITE_OPTIONS, **CODECS[compression]}) as writer:
         writer.write_table(table)
         writer.add_key_value_metadata(meta)  # without store_schema this is the only place it goes
     with open(path, "wb") as f:
         f.write(sink.getvalue())
+
+
+def codec_of(path: Path) -> str:
+    """The codec a raw file was written with ("lz4" or "zstd"), to rewrite it the same way."""
+    meta = pq.read_metadata(path)
+    name = meta.row_group(0).column(0).compression.lower() if meta.num_row_groups and meta.num_columns else "lz4"
+    return "zstd" if name == "zstd" else "lz4"
 
 
 def footer_of(schema: pa.Schema) -> dict[str, str]:

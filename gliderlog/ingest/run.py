@@ -106,7 +106,7 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
         result.sha256 = file_sha256(ident.path)
         meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
         result.staged = temp_file(staging, ident.output_name + ".")
-        write_raw(decoded.table, meta, result.staged)
+        write_raw(decoded.table, meta, result.staged, ctx.raw_compression)
     except RejectedFile as exc:
         result.reason = str(exc)
         return result
@@ -166,7 +166,7 @@ def _decoder_crashed(task: tuple, why: str) -> FileResult:
 
 def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *, cache_dirs: tuple[Path, ...] = (),
                 executor: Executor | None = None, workers: int | None = None, quiet: bool = False,
-                desc: str = "ingest") -> tuple[dict[Path, FileResult], Path]:
+                desc: str = "ingest", raw_compression: str = "lz4") -> tuple[dict[Path, FileResult], Path]:
     """Decode each log (path -> (identity, pair)) into a new staging folder under `state`, one unit
     per file on `executor` (default: this machine's processes, `workers` of them), largest file
     first. Returns the results by path and the staging folder, which the caller empties by placing
@@ -174,7 +174,7 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
-        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch)
+        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression)
         tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
         with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress, \
                 (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
@@ -207,6 +207,7 @@ def raw_parquet_of(
     executor: Executor | None = None,
     quiet: bool = False,
     catalog: Catalog | None = None,
+    raw_compression: str = "lz4",
 ) -> IngestResult:
     """Every log found in `inputs` decoded into `out/<deployment>/raw/`; the deployments' reports
     are returned, not written (process writes each once, whole, after its navigation and replay:
@@ -219,7 +220,8 @@ def raw_parquet_of(
     for dep in catalog.deployments:
         paired = pairs(dep)
         logs.update({log.path: (log, paired[log.path]) for log in dep.logs})
-    results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet)
+    results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet,
+                                   raw_compression=raw_compression)
     try:
         deployments = [_place(dep, results, out) for dep in catalog.deployments]
     finally:

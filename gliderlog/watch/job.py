@@ -29,13 +29,13 @@ import pyarrow.parquet as pq
 from gliderlog.atomic import inside, temp_path_beside, write_json
 from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
-from gliderlog.ingest.parquet import write_raw
+from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment_name, file_sha256, reject_json,
                                   ingest_report, pairs, place_files)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
-from gliderlog.pipeline import derive_deployments, nav_params
+from gliderlog.pipeline import derive_deployments, nav_params, raw_compression
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -220,7 +220,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         deps = group_deployments(list(known().values()), gap_s)
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
         decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
-                                 cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch")
+                                 cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
+                                 raw_compression=raw_compression(config))
         staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
         for key, r in list(staged_results.items()):
             st = stats[key]
@@ -320,7 +321,7 @@ def rewrite_pair(path: Path, pair: list[str]) -> None:
     meta["gliderlog.pair"] = json.dumps(pair)
     tmp = temp_path_beside(path)
     try:
-        write_raw(table.replace_schema_metadata(None), meta, tmp)
+        write_raw(table.replace_schema_metadata(None), meta, tmp, codec_of(path))
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
