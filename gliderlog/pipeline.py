@@ -15,6 +15,7 @@ from pathlib import Path
 
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
+from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
@@ -127,10 +128,18 @@ def process(
     with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
         ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog,
                                 raw_compression=raw_compression(config))
+        release_workers(run)
         failed = sorted(folder.name for folder, reason in
                         derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
                         if reason)
     return ingest, failed
+
+
+def release_workers(executor: Executor) -> None:
+    """The local pool's decode workers exit before the derive stage (their memory back for it; one
+    deployment is derived in this process): the pool starts again if several deployments need it."""
+    if isinstance(executor, LocalExecutor):
+        executor.close()
 
 
 def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, params: NavParams,

@@ -35,7 +35,7 @@ from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment
                                   ingest_report, pairs, place_files)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
-from gliderlog.pipeline import derive_deployments, nav_params, raw_compression
+from gliderlog.pipeline import derive_deployments, nav_params, raw_compression, release_workers
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -278,6 +278,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     _repair_pairs(ledger, out, named)
 
     # Re-derive every dirty deployment; clean only once all its outputs are in place.
+    release_workers(executor)
     params = nav_params(config)
     for name in sorted(d for d in dirty if d not in named):
         shutil.rmtree(inside(out, name), ignore_errors=True)  # all its files now belong to another deployment
