@@ -32,8 +32,8 @@ t = time.perf_counter(); n = 0
 for f in files:
     try:
         n += xarray_dbd.read_dbd_file(f, cache_dir=cache)["n_records"]
-    except RuntimeError:
-        pass
+    except RuntimeError as exc:  # real files include damaged ones; say so rather than time nothing
+        print(f"skipped {f}: {exc}", file=sys.stderr)
 print(n, time.perf_counter() - t)
 """
 
@@ -57,7 +57,9 @@ def normalised_caches(folder: Path, into: Path) -> None:
 
     for c in folder.rglob("*"):
         if c.parent.name.lower() == "cache" and c.suffix.lower() in (".cac", ".ccc"):
-            materialise(c.stem, c, into)
+            # materialise writes into a folder per source; the decoder here is given one folder
+            for plain in materialise(c.stem, c, into).glob("*.cac"):
+                shutil.copyfile(plain, into / plain.name)
 
 
 def bench(label: str, folder: Path, rounds: int, work: Path) -> dict:

@@ -1,0 +1,229 @@
+"""Benchmark: the whole pipeline on a simulated deployment, every figure a ratio measured in one run.
+
+    python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--work bench_out] [--python NAME=PY]...
+
+For each mission length (the shared lean simulated deployment, `bench_out/sim<days>d-0x`, made
+once), per round and in this order, so that every step sees the same machine load as its baseline:
+
+* bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline);
+* `gliderlog ingest`;
+* `gliderlog process` with navigation method `surface` (the default), then `smoother`, then
+  `surface` with `[ingest] raw_compression = "zstd"` (raw Parquet size against the input);
+* a `watch --once` pass that adds the last segment (flight + science file) to an output folder
+  already watched with all the others (restored before each round), then a pass with nothing new;
+* writing the replay MCAP alone (`deployment_to_mcap`, from scratch) and `gliderlog view --save`.
+
+Prints medians, each step's ratio to the bare decode, the watch pass against a full `process`,
+`view --save` against writing the MCAP, and the peak RSS of each step's process tree.
+`--python NAME=PY` (repeatable) runs gliderlog with the given interpreters (e.g. another
+checkout's virtual environment, for the code before a change), each step for each in turn. Not a test: timings on shared machines are
+noisy; read the ratios, and the load printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _measure import run, simulated_mission  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+BARE = r"""
+import sys, time, xarray_dbd
+files, cache = sys.argv[2:], sys.argv[1]
+n = 0
+for f in files:
+    n += xarray_dbd.read_dbd_file(f, cache_dir=cache)["n_records"]
+print(n)
+"""
+MCAP_ALONE = r"""
+import inspect, json, sys
+from pathlib import Path
+from gliderlog.pipeline import load_pipeline
+from gliderlog.replay.build import deployment_to_mcap
+dep = Path(sys.argv[1]); config = load_pipeline()
+kw = {"reuse": False} if "reuse" in inspect.signature(deployment_to_mcap).parameters else {}
+deployment_to_mcap(dep, sensors=list(config["replay"]["sensors"]), report=json.loads((dep / "report.json").read_text()),
+                   pipeline=config, **kw)
+"""
+
+
+def segment_number(path: Path) -> tuple[int, ...]:
+    """(year, day, mission, segment) from the long name `<glider>-<year>-<day>-<mission>-<segment>`."""
+    return tuple(int(x) for x in path.stem.rsplit("-", 4)[1:])
+
+
+def place(src: Path, inbox: Path) -> None:
+    dest = inbox / src.name
+    dest.unlink(missing_ok=True)
+    try:
+        os.link(src, dest)
+    except OSError:
+        shutil.copy2(src, dest)
+
+
+def deployment(out: Path) -> Path:
+    [d] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    return d
+
+
+def du(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+class Steps:
+    """Times and peak RSS per (code, step), over rounds."""
+
+    def __init__(self, cwd: Path):
+        self.cwd = cwd  # not a checkout: `python -m`/`-c` put the working folder first on sys.path
+        self.wall: dict[tuple[str, str], list[float]] = {}
+        self.rss: dict[tuple[str, str], int] = {}
+
+    def run(self, code: str, step: str, cmd: list[str], ok=(0,)) -> None:
+        wall, rss, res = run(cmd, cwd=self.cwd)
+        assert res.returncode in ok, f"{code} {step}: exit {res.returncode}\n{res.stderr[-3000:]}"
+        self.wall.setdefault((code, step), []).append(wall)
+        self.rss[code, step] = max(self.rss.get((code, step), 0), rss)
+        print(f"    {code:>6s} {step}: {wall:.2f} s, {rss / 2**20:.0f} MiB", flush=True)
+
+    def median(self, code: str, step: str) -> float:
+        return statistics.median(self.wall[code, step])
+
+    def has(self, code: str, step: str) -> bool:
+        return (code, step) in self.wall
+
+
+def knows_zstd(py: str, cwd: Path) -> bool:
+    _, _, res = run([py, "-c", "from gliderlog.pipeline import load_pipeline; print('raw_compression' in load_pipeline()['ingest'])"],
+                    cwd=cwd)
+    return res.stdout.strip() == "True"
+
+
+def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -> None:
+    sim = simulated_mission(work, days)
+    cache = sim / "cache"
+    logs = sorted((p for p in (sim / "dbd").iterdir() if p.is_file()), key=lambda p: (segment_number(p), p.suffix))
+    last = max(segment_number(p) for p in logs)
+    new = [p for p in logs if segment_number(p) == last]
+    assert len(new) == 2, new  # its flight and science file
+    size_in = sum(p.stat().st_size for p in logs)
+    tag = f"{days:g}d"
+    pipelines = {}
+    for name, text in (("smoother", '[navigation]\nmethod = "smoother"\n'), ("zstd", '[ingest]\nraw_compression = "zstd"\n')):
+        pipelines[name] = work / f"e2e-{name}.toml"
+        pipelines[name].write_text(text)
+    scratch = cache  # the simulator's caches are plain <crc>.cac files, as the decoder wants them
+    zstd = {code: knows_zstd(py, work) for code, py in codes.items()}
+
+    # an inbox watched with every segment but the last, by each code
+    inbox = work / f"e2e-inbox-{tag}"
+    shutil.rmtree(inbox, ignore_errors=True)
+    inbox.mkdir(parents=True)
+    for p in logs:
+        if segment_number(p) != last:
+            place(p, inbox)
+
+    def watch(py, o):
+        return [py, "-m", "gliderlog", "watch", str(inbox), "--out", str(o), "--once", "--settle", "0",
+                "--cache-dir", str(cache), "--quiet"]
+
+    for code, py in codes.items():
+        watched = work / f"e2e-watched-{tag}-{code}"
+        shutil.rmtree(watched, ignore_errors=True)
+        wall, rss, res = run(watch(py, watched), cwd=work)
+        assert res.returncode == 0, res.stderr[-3000:]
+        print(f"  {tag} {code}: first watch pass over {len(logs) - 2} files {wall:.1f} s", flush=True)
+
+    s = Steps(work)
+    outs = {(c, k): work / f"e2e-{k}-{tag}-{c}" for c in codes for k in ("ingest", "surface", "smoother", "zstd", "watch")}
+    flight_science = [str(p) for p in logs if p.suffix in (".dbd", ".ebd")]
+    for r in range(rounds):
+        print(f"  round {r + 1} (load {os.getloadavg()[0]:.1f})", flush=True)
+        for code, py in codes.items():  # each step for every code in turn: the same load for both
+            s.run(code, "bare decode", [py, "-c", BARE, str(scratch), *flight_science])
+        for code, py in codes.items():
+            shutil.rmtree(outs[code, "ingest"], ignore_errors=True)
+            s.run(code, "ingest", [py, "-m", "gliderlog", "ingest", str(sim / "dbd"), "--out", str(outs[code, "ingest"]),
+                                   "--cache-dir", str(cache), "--quiet"])
+        for k in ("surface", "smoother", "zstd"):
+            for code, py in codes.items():
+                if k == "zstd" and not zstd[code]:
+                    continue
+                shutil.rmtree(outs[code, k], ignore_errors=True)
+                extra = ["--pipeline", str(pipelines[k])] if k in pipelines else []
+                s.run(code, f"process ({k})", [py, "-m", "gliderlog", "process", str(sim / "dbd"), "--out",
+                                               str(outs[code, k]), "--cache-dir", str(cache), "--quiet", *extra])
+        for code, py in codes.items():
+            out = outs[code, "watch"]
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.copytree(work / f"e2e-watched-{tag}-{code}", out, symlinks=True)
+            for p in new:
+                place(p, inbox)
+            s.run(code, "watch pass adding a segment", watch(py, out))
+            s.run(code, "watch pass, nothing new", watch(py, out))
+            for p in new:
+                (inbox / p.name).unlink()
+        for code, py in codes.items():
+            s.run(code, "replay MCAP alone", [py, "-c", MCAP_ALONE, str(deployment(outs[code, "surface"]))])
+        for code, py in codes.items():
+            s.run(code, "view --save", [py, "-m", "gliderlog", "view", str(deployment(outs[code, "surface"])), "--save",
+                                        str(work / f"e2e-{tag}-{code}.rrd")])
+
+    print(f"\n{tag}: {len(logs)} files, {size_in / 1e6:.0f} MB in; load {os.getloadavg()[0]:.1f} at the end; "
+          f"medians of {rounds}; x bare = this step / the same code's bare decode in the same rounds")
+    steps = list(dict.fromkeys(step for _, step in s.wall))
+    print(f"{'step':30s}" + "".join(f" {code + ' s':>9s} {'x bare':>7s} {'RSS MiB':>8s}" for code in codes))
+    for step in steps:
+        row = f"{step:30s}"
+        for code in codes:
+            if s.has(code, step):
+                m = s.median(code, step)
+                row += f" {m:9.2f} {m / s.median(code, 'bare decode'):7.2f} {s.rss[code, step] / 2**20:8.0f}"
+            else:
+                row += f" {'-':>9s} {'-':>7s} {'-':>8s}"
+        print(row)
+    for code in codes:
+        full = s.median(code, "process (surface)")
+        got, want = deployment(outs[code, "watch"]), deployment(outs[code, "surface"])
+        same = all((got / "navigation" / f"{t}.parquet").read_bytes() == (want / "navigation" / f"{t}.parquet").read_bytes()
+                   for t in ("trajectory", "currents"))
+        same_mcap = (got / "replay" / f"{got.name}.mcap").read_bytes() == (want / "replay" / f"{want.name}.mcap").read_bytes()
+        print(f"{code}: watch pass adding a segment / process (surface) = "
+              f"{s.median(code, 'watch pass adding a segment') / full:.3f} (aim <= 0.1); "
+              f"view --save / replay MCAP alone = {s.median(code, 'view --save') / s.median(code, 'replay MCAP alone'):.2f} "
+              f"(aim <= 1); watched navigation tables byte-equal to process: {same}, MCAP: {same_mcap}")
+        lz4 = du(deployment(outs[code, "surface"]) / "raw")
+        line = f"{code}: raw Parquet / input: lz4 {lz4 / size_in:.2f}"
+        if zstd[code]:
+            z = du(deployment(outs[code, "zstd"]) / "raw")
+            line += f", zstd {z / size_in:.2f} (process with zstd / with lz4: {s.median(code, 'process (zstd)') / full:.2f})"
+        print(line)
+    print(flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--days", type=float, nargs="+", default=[30.0, 90.0])
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--python", action="append", metavar="NAME=PY",
+                    help="an interpreter that runs gliderlog, e.g. before=../main/.venv/bin/python; several are "
+                         "measured side by side, step by step (default: this one, as 'this')")
+    args = ap.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    codes = dict(p.split("=", 1) for p in args.python) if args.python else {"this": sys.executable}
+    print(f"gliderlog run by {codes}; {os.cpu_count()} CPUs; load {os.getloadavg()}", flush=True)
+    for code, py in codes.items():
+        _, _, res = run([py, "-c", "import gliderlog; print(gliderlog.__file__)"], cwd=args.work)
+        print(f"  {code}: {res.stdout.strip()}", flush=True)
+    for days in args.days:
+        mission_bench(codes, days, args.rounds, args.work)
+
+
+if __name__ == "__main__":
+    main()
