@@ -52,8 +52,9 @@ def test_tail_dead_reckons_with_the_given_current():
     anchors = linear_anchors(np.array([5]), np.array([LAT0]), np.array([LON0]), np.array([3.0]), np.array([True]))
     sp = spread(t, cum_e, cum_n, under, anchors, cum_under_s=cum_u, tail_current_mps=(0.0, 0.1))
     e, n = geodetic_to_enu_m(sp.lat, sp.lon, LAT0, LON0)
-    assert e[-1] == pytest.approx(0.3 * (t[-1] - 100.0), abs=1e-6)
-    assert n[-1] == pytest.approx(0.1 * (t[-1] - 100.0), abs=1e-6)
+    # to the geodesy surrogate's 0.1 mm (its box is snapped to 1 km and 0.2 deg, so not exact at 89 m)
+    assert e[-1] == pytest.approx(0.3 * (t[-1] - 100.0), abs=1e-4)
+    assert n[-1] == pytest.approx(0.1 * (t[-1] - 100.0), abs=1e-4)
 
 
 def test_robust_fit_ignores_a_stale_first_fix():

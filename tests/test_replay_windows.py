@@ -66,14 +66,24 @@ def test_a_watch_pass_adding_a_segment_writes_the_bytes_of_a_full_process(missio
 
 
 def test_windows_of_unchanged_segments_are_copied_and_the_file_is_the_same_as_written_anew(mission, full, tmp_path):
+    """With a method whose corrections are local to each dive (`surface`): a new segment changes only
+    the windows it reaches. (The default smoother solves the deployment at once, so each pass moves
+    every record's track a little and re-encodes every window: README, Benchmarks.)"""
     sim, files, last = mission
+    surface = tmp_path / "surface.toml"
+    surface.write_text('[navigation]\nmethod = "surface"\n')
+    full_out = tmp_path / "full"
+    assert main(["process", str(sim / "dbd"), "--out", str(full_out), "--cache-dir", str(sim / "cache"),
+                 "--pipeline", str(surface), "--quiet"]) == 0
+    full = deployment(full_out)
     # a deployment processed without its last segment, as a watch pass finds it
     part_in, part_out = tmp_path / "in", tmp_path / "out"
     part_in.mkdir()
     for p in files:
         if p not in last:
             shutil.copy2(p, part_in / p.name)
-    assert main(["process", str(part_in), "--out", str(part_out), "--cache-dir", str(sim / "cache"), "--quiet"]) == 0
+    assert main(["process", str(part_in), "--out", str(part_out), "--cache-dir", str(sim / "cache"),
+                 "--pipeline", str(surface), "--quiet"]) == 0
     dep = deployment(part_out)
     first = write_replay(dep, sensors=SENSORS, reuse=False, segments_per_window=2)
     assert first.windows >= 4 and first.reused == 0
@@ -84,7 +94,7 @@ def test_windows_of_unchanged_segments_are_copied_and_the_file_is_the_same_as_wr
     for raw in (full / "raw").glob("*.parquet"):
         if not (dep / "raw" / raw.name).exists():
             shutil.copy2(raw, dep / "raw" / raw.name)
-    raw_to_navigation(dep, nav_params(load_pipeline()))
+    raw_to_navigation(dep, nav_params(load_pipeline(surface)))
     grown = write_replay(dep, sensors=SENSORS, segments_per_window=2)
     assert grown.windows >= first.windows
     assert grown.reused >= first.windows - 2  # only the windows the new segment reaches are encoded

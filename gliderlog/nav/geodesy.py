@@ -12,6 +12,8 @@ and a polynomial fitted to it per point, checked against pymap3d to `tol_m`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymap3d as pm
 from numpy.polynomial.chebyshev import chebvander
@@ -101,6 +103,7 @@ def enu_m_to_geodetic(east_m, north_m, origin_lat_deg, origin_lon_deg):
 # the surrogate: boxes beyond this half-width go to pymap3d directly; polynomial degrees tried
 _SURROGATE_MAX_HALF_WIDTH_M = 64e3
 _SURROGATE_DEGREES = range(2, 7)
+_BOX_LAT_DEG = 0.2  # the surrogate's latitude range is snapped to multiples of this
 _SMALL_RUN = 32  # runs shorter than this are evaluated together (a loop per run costs more)
 
 
@@ -161,6 +164,17 @@ def _plane_surrogate(lat_lo, lat_hi, half_width_m, tol_m):
     return None
 
 
+def _surrogate_box(lat0_deg, half_width_m) -> tuple[float, float, float]:
+    """The surrogate's latitude range and half-width for these runs, snapped outward to 0.2 deg
+    and to a power of 2 (at least 1 km): a deployment that grows within its box keeps the same
+    polynomial, so the positions already derived stay the same to the last bit (a watch pass then
+    re-encodes only the replay windows its new segment reaches)."""
+    lo = math.floor(float(np.min(lat0_deg)) / _BOX_LAT_DEG) * _BOX_LAT_DEG
+    hi = max(math.ceil(float(np.max(lat0_deg)) / _BOX_LAT_DEG) * _BOX_LAT_DEG, lo + _BOX_LAT_DEG)
+    w = 2.0 ** math.ceil(math.log2(max(float(np.max(half_width_m)), 1000.0)))
+    return max(lo, -90.0), min(hi, 90.0), min(w, _SURROGATE_MAX_HALF_WIDTH_M)
+
+
 def _rigid_to_frame(lat_deg, lon_deg, frame_deg):
     """Per plane (origin lat/lon): the frame's (east, north) of its origin, shape (2, n), and of its
     east, north and up unit vectors, shape (2, 3, n): the rotation between the two planes."""
@@ -203,8 +217,7 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     at_origin = width == 0.0
     wide = width > _SURROGATE_MAX_HALF_WIDTH_M
     poly = np.flatnonzero(~at_origin & ~wide & np.isfinite(lat0))
-    sur = _plane_surrogate(float(lat0[poly].min()), float(lat0[poly].max()), float(width[poly].max()), tol_m) \
-        if len(poly) else None
+    sur = _plane_surrogate(*_surrogate_box(lat0[poly], width[poly]), tol_m) if len(poly) else None
     if sur is None:
         wide[poly] = True
         poly = poly[:0]
