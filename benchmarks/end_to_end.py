@@ -7,10 +7,12 @@ once), per round and in this order, so that every step sees the same machine loa
 
 * bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline);
 * `gliderlog ingest`;
-* `gliderlog process` with navigation method `surface` (the default), then `smoother`, then
-  `surface` with `[ingest] raw_compression = "zstd"` (raw Parquet size against the input);
+* `gliderlog process` with the default pipeline (navigation `smoother`), then with method `surface`,
+  then the default with `[ingest] raw_compression = "zstd"` (raw Parquet size against the input);
 * a `watch --once` pass that adds the last segment (flight + science file) to an output folder
   already watched with all the others (restored before each round), then a pass with nothing new;
+  the same pass with method `surface` (whose corrections are local, so its replay windows are
+  copied);
 * writing the replay MCAP alone (`deployment_to_mcap`, from scratch) and `gliderlog view --save`.
 
 Prints medians, each step's ratio to the bare decode, the watch pass against a full `process`,
@@ -114,7 +116,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
     size_in = sum(p.stat().st_size for p in logs)
     tag = f"{days:g}d"
     pipelines = {}
-    for name, text in (("smoother", '[navigation]\nmethod = "smoother"\n'), ("zstd", '[ingest]\nraw_compression = "zstd"\n')):
+    for name, text in (("surface", '[navigation]\nmethod = "surface"\n'), ("zstd", '[ingest]\nraw_compression = "zstd"\n')):
         pipelines[name] = work / f"e2e-{name}.toml"
         pipelines[name].write_text(text)
     scratch = cache  # the simulator's caches are plain <crc>.cac files, as the decoder wants them
@@ -128,19 +130,22 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
         if segment_number(p) != last:
             place(p, inbox)
 
-    def watch(py, o):
+    def watch(py, o, variant="default"):
+        extra = ["--pipeline", str(pipelines[variant])] if variant in pipelines else []
         return [py, "-m", "gliderlog", "watch", str(inbox), "--out", str(o), "--once", "--settle", "0",
-                "--cache-dir", str(cache), "--quiet"]
+                "--cache-dir", str(cache), "--quiet", *extra]
 
     for code, py in codes.items():
-        watched = work / f"e2e-watched-{tag}-{code}"
-        shutil.rmtree(watched, ignore_errors=True)
-        wall, rss, res = run(watch(py, watched), cwd=work)
-        assert res.returncode == 0, res.stderr[-3000:]
-        print(f"  {tag} {code}: first watch pass over {len(logs) - 2} files {wall:.1f} s", flush=True)
+        for variant in ("default", "surface"):
+            watched = work / f"e2e-watched-{variant}-{tag}-{code}"
+            shutil.rmtree(watched, ignore_errors=True)
+            wall, rss, res = run(watch(py, watched, variant), cwd=work)
+            assert res.returncode == 0, res.stderr[-3000:]
+            print(f"  {tag} {code}: first watch pass ({variant}) over {len(logs) - 2} files {wall:.1f} s", flush=True)
 
     s = Steps(work)
-    outs = {(c, k): work / f"e2e-{k}-{tag}-{c}" for c in codes for k in ("ingest", "surface", "smoother", "zstd", "watch")}
+    outs = {(c, k): work / f"e2e-{k}-{tag}-{c}" for c in codes
+            for k in ("ingest", "default", "surface", "zstd", "watch-default", "watch-surface")}
     flight_science = [str(p) for p in logs if p.suffix in (".dbd", ".ebd")]
     for r in range(rounds):
         print(f"  round {r + 1} (load {os.getloadavg()[0]:.1f})", flush=True)
@@ -150,7 +155,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
             shutil.rmtree(outs[code, "ingest"], ignore_errors=True)
             s.run(code, "ingest", [py, "-m", "gliderlog", "ingest", str(sim / "dbd"), "--out", str(outs[code, "ingest"]),
                                    "--cache-dir", str(cache), "--quiet"])
-        for k in ("surface", "smoother", "zstd"):
+        for k in ("default", "surface", "zstd"):
             for code, py in codes.items():
                 if k == "zstd" and not zstd[code]:
                     continue
@@ -158,20 +163,22 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
                 extra = ["--pipeline", str(pipelines[k])] if k in pipelines else []
                 s.run(code, f"process ({k})", [py, "-m", "gliderlog", "process", str(sim / "dbd"), "--out",
                                                str(outs[code, k]), "--cache-dir", str(cache), "--quiet", *extra])
+        for variant in ("default", "surface"):
+            for code, py in codes.items():
+                out = outs[code, f"watch-{variant}"]
+                shutil.rmtree(out, ignore_errors=True)
+                shutil.copytree(work / f"e2e-watched-{variant}-{tag}-{code}", out, symlinks=True)
+                for p in new:
+                    place(p, inbox)
+                s.run(code, f"watch pass adding a segment ({variant})", watch(py, out, variant))
+                if variant == "default":
+                    s.run(code, "watch pass, nothing new", watch(py, out))
+                for p in new:
+                    (inbox / p.name).unlink()
         for code, py in codes.items():
-            out = outs[code, "watch"]
-            shutil.rmtree(out, ignore_errors=True)
-            shutil.copytree(work / f"e2e-watched-{tag}-{code}", out, symlinks=True)
-            for p in new:
-                place(p, inbox)
-            s.run(code, "watch pass adding a segment", watch(py, out))
-            s.run(code, "watch pass, nothing new", watch(py, out))
-            for p in new:
-                (inbox / p.name).unlink()
+            s.run(code, "replay MCAP alone", [py, "-c", MCAP_ALONE, str(deployment(outs[code, "default"]))])
         for code, py in codes.items():
-            s.run(code, "replay MCAP alone", [py, "-c", MCAP_ALONE, str(deployment(outs[code, "surface"]))])
-        for code, py in codes.items():
-            s.run(code, "view --save", [py, "-m", "gliderlog", "view", str(deployment(outs[code, "surface"])), "--save",
+            s.run(code, "view --save", [py, "-m", "gliderlog", "view", str(deployment(outs[code, "default"])), "--save",
                                         str(work / f"e2e-{tag}-{code}.rrd")])
 
     print(f"\n{tag}: {len(logs)} files, {size_in / 1e6:.0f} MB in; load {os.getloadavg()[0]:.1f} at the end; "
@@ -188,16 +195,19 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
                 row += f" {'-':>9s} {'-':>7s} {'-':>8s}"
         print(row)
     for code in codes:
-        full = s.median(code, "process (surface)")
-        got, want = deployment(outs[code, "watch"]), deployment(outs[code, "surface"])
-        same = all((got / "navigation" / f"{t}.parquet").read_bytes() == (want / "navigation" / f"{t}.parquet").read_bytes()
-                   for t in ("trajectory", "currents"))
-        same_mcap = (got / "replay" / f"{got.name}.mcap").read_bytes() == (want / "replay" / f"{want.name}.mcap").read_bytes()
-        print(f"{code}: watch pass adding a segment / process (surface) = "
-              f"{s.median(code, 'watch pass adding a segment') / full:.3f} (aim <= 0.1); "
-              f"view --save / replay MCAP alone = {s.median(code, 'view --save') / s.median(code, 'replay MCAP alone'):.2f} "
-              f"(aim <= 1); watched navigation tables byte-equal to process: {same}, MCAP: {same_mcap}")
-        lz4 = du(deployment(outs[code, "surface"]) / "raw")
+        for variant in ("default", "surface"):
+            full = s.median(code, f"process ({variant})")
+            got, want = deployment(outs[code, f"watch-{variant}"]), deployment(outs[code, variant])
+            same = all((got / "navigation" / f"{t}.parquet").read_bytes() == (want / "navigation" / f"{t}.parquet").read_bytes()
+                       for t in ("trajectory", "currents"))
+            same_mcap = (got / "replay" / f"{got.name}.mcap").read_bytes() == (want / "replay" / f"{want.name}.mcap").read_bytes()
+            print(f"{code}: watch pass adding a segment / process ({variant}) = "
+                  f"{s.median(code, f'watch pass adding a segment ({variant})') / full:.3f} (aim <= 0.1); "
+                  f"watched navigation tables byte-equal to process: {same}, MCAP: {same_mcap}")
+        print(f"{code}: view --save / replay MCAP alone = "
+              f"{s.median(code, 'view --save') / s.median(code, 'replay MCAP alone'):.2f} (aim <= 1)")
+        full = s.median(code, "process (default)")
+        lz4 = du(deployment(outs[code, "default"]) / "raw")
         line = f"{code}: raw Parquet / input: lz4 {lz4 / size_in:.2f}"
         if zstd[code]:
             z = du(deployment(outs[code, "zstd"]) / "raw")
