@@ -19,6 +19,15 @@ def real_logs() -> Path:
 
 
 @pytest.fixture(scope="session")
+def surface_pipeline(tmp_path_factory) -> Path:
+    """A pipeline file choosing navigation method `surface` (the rest the default's), for tests of
+    what holds for a method whose corrections are local to each dive."""
+    path = tmp_path_factory.mktemp("pipelines") / "surface.toml"
+    path.write_text('[navigation]\nmethod = "surface"\n')
+    return path
+
+
+@pytest.fixture(scope="session")
 def real_ingest(real_logs, tmp_path_factory):
     """`gliderlog ingest` over every real file, once: (exit status, output folder)."""
     from gliderlog.cli import main

@@ -18,14 +18,12 @@ README_GLIDERS = (0.110, -0.025)
 
 
 @pytest.fixture(scope="module")
-def osu684_currents(real_logs, tmp_path_factory) -> pd.DataFrame:
+def osu684_currents(real_logs, surface_pipeline, tmp_path_factory) -> pd.DataFrame:
     """With method `surface`, the glider's own computation (DR, then the discrepancy over the
     underwater time) done our way; the default smoother on two dives holds its calibration at 0."""
     out = tmp_path_factory.mktemp("osu684")
-    pipeline = out / "surface.toml"
-    pipeline.write_text('[navigation]\nmethod = "surface"\n')
     assert main(["process", str(real_logs / "mousebrains__dbd2netcdf-python"), "--out", str(out), "--pipeline",
-                 str(pipeline), "--quiet"]) == 1  # 01330005.tcd
+                 str(surface_pipeline), "--quiet"]) == 1  # 01330005.tcd
     [deployment] = [d for d in out.iterdir() if d.name.startswith("osu684")]
     currents = pd.read_parquet(deployment / "navigation" / "currents.parquet")
     assert currents["dive"].tolist() == [0, 1]

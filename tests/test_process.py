@@ -70,13 +70,11 @@ def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed)
     assert ((per["underwater_s"] > 0) & (per["underwater_s"] <= (cur["t_end"] - cur["t_start"]).dt.total_seconds() + 60)).all()
 
 
-def test_closing_error_is_current_times_underwater_time_for_the_spreading_methods(tmp_path):
+def test_closing_error_is_current_times_underwater_time_for_the_spreading_methods(surface_pipeline, tmp_path):
     """linear and surface: the current is the closing error over the underwater time. (The
     smoother's is not: its current comes from the calibrated dead reckoning, its closing error
     from the raw one, as the glider's own.)"""
-    pipeline = tmp_path / "surface.toml"
-    pipeline.write_text('[navigation]\nmethod = "surface"\n')
-    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "out"), "--pipeline", str(pipeline),
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "out"), "--pipeline", str(surface_pipeline),
                  "--quiet"]) == 0
     [deployment] = [d for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
     nav = json.loads((deployment / "report.json").read_text())["navigation"]

@@ -65,13 +65,13 @@ def test_a_watch_pass_adding_a_segment_writes_the_bytes_of_a_full_process(missio
     assert after == mcap_bytes(full)
 
 
-def test_windows_of_unchanged_segments_are_copied_and_the_file_is_the_same_as_written_anew(mission, full, tmp_path):
+def test_windows_of_unchanged_segments_are_copied_and_the_file_is_the_same_as_written_anew(mission, surface_pipeline,
+                                                                                          tmp_path):
     """With a method whose corrections are local to each dive (`surface`): a new segment changes only
     the windows it reaches. (The default smoother solves the deployment at once, so each pass moves
     every record's track a little and re-encodes every window: README, Benchmarks.)"""
     sim, files, last = mission
-    surface = tmp_path / "surface.toml"
-    surface.write_text('[navigation]\nmethod = "surface"\n')
+    surface = surface_pipeline
     full_out = tmp_path / "full"
     assert main(["process", str(sim / "dbd"), "--out", str(full_out), "--cache-dir", str(sim / "cache"),
                  "--pipeline", str(surface), "--quiet"]) == 0

@@ -95,9 +95,8 @@ def _shallowest_reachable_m(time_s, depth_m) -> np.ndarray:
     t = np.asarray(time_s, "float64")
     z = np.asarray(depth_m, "float64")
     ok = np.isfinite(z)
-    out = np.full(len(t), -np.inf)
     if not ok.any():
-        return out
+        return np.full(len(t), -np.inf)
     idx = np.flatnonzero(ok)
     j = np.searchsorted(idx, np.arange(len(t)), side="right") - 1  # last logged at or before
     has_prev = j >= 0
@@ -106,8 +105,7 @@ def _shallowest_reachable_m(time_s, depth_m) -> np.ndarray:
     has_next = k < len(idx)
     kk = np.minimum(k, len(idx) - 1)
     nxt = np.where(has_next, z[idx[kk]] - MAX_VERTICAL_MPS * (t[idx[kk]] - t), -np.inf)
-    out = np.maximum(prev, nxt)
-    return out
+    return np.maximum(prev, nxt)
 
 
 def _fix_runs(time_s, d, fix_record, surface_depth_m, min_dive_depth_m) -> list[tuple[int, int]]:
