@@ -15,6 +15,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -61,6 +62,27 @@ def _wait_until_done(proc, out: Path, names: set[str]) -> None:
     raise AssertionError(f"after {DEADLINE_S} s the ledger says {_ledger_state(out)}; waiting for {sorted(names)}")
 
 
+@contextmanager
+def _watch_loop(inbox: Path, out: Path, cache: Path):
+    """`gliderlog watch` as a service (a pass a second), killed on the way out if still running."""
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
+                             "--settle", "0", "--cache-dir", str(cache), "--quiet"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _stop_cleanly(proc) -> None:
+    """SIGTERM, as systemd stops the service: the loop must exit with status 0."""
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=DEADLINE_S)
+    assert proc.returncode == 0, (proc.returncode, stderr[-2000:])
+
+
 def _drop(src: Path, inbox: Path) -> None:
     staging = inbox.parent / "staging"
     staging.mkdir(exist_ok=True)
@@ -74,22 +96,13 @@ def test_watch_loop_follows_the_inbox_and_stops_cleanly_on_sigterm(mission, tmp_
     inbox, out, ref = tmp_path / "inbox", tmp_path / "out", tmp_path / "ref"
     inbox.mkdir()
     cache = mission / "cache"
-    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
-                             "--settle", "0", "--cache-dir", str(cache), "--quiet"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with _watch_loop(inbox, out, cache) as proc:
         half = len(files) // 2
         for batch in (files[:half], files[half:]):
             for f in batch:
                 _drop(f, inbox)
             _wait_until_done(proc, out, {f.name for f in files[:files.index(batch[-1]) + 1]})
-        proc.send_signal(signal.SIGTERM)
-        stdout, stderr = proc.communicate(timeout=DEADLINE_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, (proc.returncode, stderr[-2000:])
+        _stop_cleanly(proc)
     assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
     assert_same_outputs(out, ref)
 
@@ -103,24 +116,16 @@ def test_sigterm_during_a_pass_stops_cleanly_and_the_next_pass_completes(mission
     for f in sorted((mission / "dbd").iterdir()):
         _drop(f, inbox)
     cache = mission / "cache"
-    cmd = [sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--settle", "0",
-           "--cache-dir", str(cache), "--quiet"]
-    proc = subprocess.Popen(cmd + ["--interval", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with _watch_loop(inbox, out, cache) as proc:
         deadline = time.monotonic() + DEADLINE_S
         while not (out / ".gliderlog" / "ledger.sqlite").exists() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
         assert proc.poll() is None, f"watch exited ({proc.returncode}) before its first pass"
-        proc.send_signal(signal.SIGTERM)
-        _, stderr = proc.communicate(timeout=DEADLINE_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, (proc.returncode, stderr[-2000:])
+        _stop_cleanly(proc)
     for name in visible_outputs(out):
         read_whole(out / name)
-    res = subprocess.run(cmd + ["--once"], cwd=REPO, capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--once",
+                          "--settle", "0", "--cache-dir", str(cache), "--quiet"], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
     assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
     assert_same_outputs(out, ref)
