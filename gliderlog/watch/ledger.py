@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
+from gliderlog.atomic import temp_file
 from gliderlog.ingest.base import LogIdentity
 from gliderlog.ingest.run import FileResult
 
@@ -95,11 +96,32 @@ def identity_json(ident: LogIdentity) -> dict:
             "header": ident.header}
 
 
+def _create(path: Path) -> None:
+    """A new ledger with its tables, in place in one rename: a pass killed while creating it leaves
+    no database without tables (which the next pass would open, and other readers of the ledger
+    choke on), only a temporary file, removed here next time. Made by us so the umask decides its
+    mode (SQLite creates 0644 whatever the umask); its -wal and -shm files take the database's."""
+    for stale in path.parent.glob(f"{path.name}.*.tmp"):
+        stale.unlink(missing_ok=True)
+    tmp = temp_file(path.parent, f"{path.name}.")
+    try:
+        db = sqlite3.connect(tmp)
+        try:
+            db.executescript(SCHEMA)
+            db.commit()
+        finally:
+            db.close()
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 class Ledger:
     def __init__(self, path: Path):
-        # made by us so the umask decides its mode (SQLite creates 0644 whatever the umask); its
-        # -wal and -shm files take the mode of the database
-        os.close(os.open(path, os.O_RDWR | os.O_CREAT, 0o666))
+        """Open the ledger at `path`, made with its tables if absent. The caller holds the pass lock."""
+        if not path.exists():
+            _create(path)
         self.db = sqlite3.connect(path, isolation_level=None, timeout=60)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")
