@@ -10,6 +10,7 @@ import scipy.sparse as sp
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
 from gliderlog.nav.smoother import quadratic_forms
+from gliderlog.nav.smoother.banded import factor
 from gliderlog.schemas import arrow_schema
 from gliderlog.simulate.mission import simulate_mission
 from tests.test_nav_navigate import current_errors, records_of, truth_enu
@@ -181,6 +182,25 @@ def test_posterior_variances_equal_a_dense_inverse():
     got = quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
     want = np.einsum("ij,ji->i", lin.toarray(), np.linalg.solve(h.toarray(), lin.toarray().T))
     np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_banded_factor_solves_and_gives_the_log_determinant():
+    """The smoother's one factorisation (band in time order, dense border) against dense algebra,
+    on a matrix whose band unknowns are shuffled: `factor` orders them by their times."""
+    rng = np.random.default_rng(3)
+    m, ng = 80, 6
+    band = sp.diags([rng.uniform(1, 2, m)] + [rng.uniform(-0.3, 0.3, m - k) for k in (1, 2, 3)], [0, 1, 2, 3])
+    # rows like a dive's: a few neighbouring band unknowns and every border one (the globals)
+    dive = sp.hstack([sp.diags([rng.standard_normal(m), rng.standard_normal(m - 1)], [0, 1]),
+                      sp.csr_matrix(rng.standard_normal((m, ng)))])
+    a = sp.vstack([sp.block_diag([band, sp.eye(ng)]), dive]).tocsr()
+    q = np.r_[rng.permutation(m), np.arange(m, m + ng)]  # unknown i of h is unknown q[i] in time order
+    h = (a.T @ a).tocsr()[q][:, q]
+    f = factor(h, q[:m].astype(float), ng)
+    assert f.cb.shape[0] <= 4  # the band found: 3 off-diagonals
+    rhs = rng.standard_normal(m + ng)
+    np.testing.assert_allclose(f.solve(rhs), np.linalg.solve(h.toarray(), rhs), rtol=1e-9, atol=1e-12)
+    assert f.logdet() == pytest.approx(np.linalg.slogdet(h.toarray())[1], rel=1e-12)
 
 
 def test_the_deployment_sets_its_own_dead_reckoning_noise(calibration):

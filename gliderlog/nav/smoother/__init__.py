@@ -40,7 +40,7 @@ problem is solved again with them. Real decimated files choose 8-16 for DR (usf-
 speed from pitch), a clean simulator 1; without it pos_err_m covered 36-38 % of withheld real
 fixes.
 
-The posterior covariance (the inverse of the normal matrix, by sparse LU) gives `err_mps` per
+The posterior covariance (the inverse of the normal matrix, `banded`) gives `err_mps` per
 dive (root-sum-square of the east and north 1-sigma of its mean current) and `pos_err_m` per
 record (the same for position, evaluated exactly at points along each dive and surfacing and
 interpolated in time between them). Positions whose posterior is still the weak prior's (no fix
@@ -48,7 +48,7 @@ reaches them) are NaN.
 
 Here the Gauss-Newton / IRLS loop that ties the parts: `problem` (the unknowns' layout and the
 rows), `noise` (the empirical-Bayes search), `tracks` (the solution per record and per dive),
-`posterior` (its variances); `config` holds the priors.
+`posterior` (its variances), `banded` (the normal matrix factored); `config` holds the priors.
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     for npass in range(1, 2 + cfg.noise_passes):
         for iters in range(1, cfg.max_iter + 1):
             A, b, _ = assemble(p, g, wfix, D, J, noise)
-            H, lu, x = solve(A, b)
+            H, F, x = solve(p, A, b)
             g_new = x[iG:]
             # robust weights of the fixes (soft-L1 on each fix's 2-D residual)
             if len(fs):
@@ -141,7 +141,7 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         noise = best
 
     tr = tracks(p, x, steps)
-    err, pos_err, gvar = posterior_errors(p, H, J, steps)
+    err, pos_err, gvar = posterior_errors(p, H, F, J, steps)
     unknown = ~(pos_err <= _UNKNOWN_M)
     for a in (tr.east_m, tr.north_m, tr.dr_east_m, tr.dr_north_m, pos_err):
         a[unknown] = np.nan

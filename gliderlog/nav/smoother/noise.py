@@ -15,9 +15,9 @@ def evidence(p: Problem, noise, g, wfix, D, J) -> float:
     the misfit, plus log det of the normal matrix, less twice the log of the whitening weights
     (log det of the noise and prior covariances)."""
     A, b, logw = assemble(p, g, wfix, D, J, noise)
-    H, lu, x = solve(A, b)
+    H, F, x = solve(p, A, b)
     r = A @ x - b
-    return float(r @ r) + float(np.sum(np.log(np.abs(lu.U.diagonal())))) - 2.0 * logw
+    return float(r @ r) + F.logdet() - 2.0 * logw
 
 
 def search_noise(p: Problem, noise, g, wfix, D, J):

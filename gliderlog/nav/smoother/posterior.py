@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg import cho_solve
 
+from gliderlog.nav.smoother.banded import Factor
+from gliderlog.nav.smoother.banded import factor as factorise
 from gliderlog.nav.smoother.problem import Problem
 from gliderlog.nav.smoother.rows import NG, Rows
 
@@ -118,14 +120,13 @@ def functionals(p: Problem, J, steps):
     return out
 
 
-def posterior_errors(p: Problem, H, J, steps):
+def posterior_errors(p: Problem, H, F, J, steps):
     """1-sigma from the normal matrix H at the solution: per dive err_mps (NaN where it has no
     current), per record pos_err_m (interpolated in time between evaluation points), and the
     globals' variances (rad^2, the speed factor's unitless)."""
     cfg = p.cfg
     L = functionals(p, J, steps)
-    ut = np.r_[p.ta, p.ta, p.k_t0 + cfg.knot_s * np.arange(p.nk)]  # banded part: ordered by time
-    var = quadratic_forms(H, L["matrix"], np.repeat(ut, 2), ng=NG + 2 * (p.nb - p.nk))
+    var = quadratic_forms(H, L["matrix"], p.band_time(), ng=p.n_border, factor=F)
     cvar = var[L["cur"]].reshape(-1, 2).sum(1) if p.nd else np.zeros(0)
     err = np.where(p.live, np.sqrt(cvar) / np.where(p.T > 0, p.T, np.nan), np.nan)
     pv = var[L["pos"]].reshape(-1, 2).sum(1)
@@ -144,31 +145,21 @@ def _blind_none(sb, sa):
     return ((sb < 0) & (sa < 0))[:, None]
 
 
-def quadratic_forms(H, L, unknown_time, ng: int = NG, chunk: int = 1024) -> np.ndarray:
+def quadratic_forms(H, L, unknown_time, ng: int = NG, chunk: int = 1024, factor: Factor | None = None) -> np.ndarray:
     """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
 
-    Ordered by the time of each unknown, H without its last `ng` rows/columns (the globals, which
-    touch everything) is banded: a banded Cholesky (LAPACK) solves many right-hand sides at once
-    (SuperLU solves them one by one, ~100x slower here), and the globals enter by their Schur
-    complement: var = lb' Hb^-1 lb + z' S^-1 z, z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg."""
-    nb = H.shape[0] - ng
-    perm = np.argsort(unknown_time, kind="stable")
-    Hc = H.tocsr()
-    Hb = Hc[perm][:, perm].tocoo()
-    bw = int(np.max(np.abs(Hb.row - Hb.col), initial=0))
-    ab = np.zeros((bw + 1, nb))
-    low = Hb.row >= Hb.col
-    ab[Hb.row[low] - Hb.col[low], Hb.col[low]] = Hb.data[low]
-    cb = cholesky_banded(ab, lower=True)
-    Hbg = Hc[perm][:, nb:].toarray()
-    Y = cho_solve_banded((cb, True), Hbg)
-    S = Hc[nb:, nb:].toarray() - Hbg.T @ Y
-    Lb = L[:, perm].T.tocsc() if nb else None
+    With H factored as `banded` does (its band in time order, the last `ng` unknowns a dense
+    border; `factor` if already done), many right-hand sides are solved at once (SuperLU solves
+    them one by one, ~100x slower here) and the border enters by its Schur complement:
+    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg."""
+    F = factor if factor is not None else factorise(H, unknown_time, ng)
+    nb = F.nb
+    Lb = L[:, F.perm].T.tocsc() if nb else None
     Lg = L[:, nb:].toarray()
     out = np.empty(L.shape[0])
     for a in range(0, L.shape[0], chunk):
         blk = Lb[:, a:a + chunk].toarray()
-        X = cho_solve_banded((cb, True), blk)
-        z = Lg[a:a + chunk].T - Hbg.T @ X
-        out[a:a + chunk] = np.einsum("ij,ij->j", blk, X) + np.einsum("ij,ij->j", z, np.linalg.solve(S, z))
+        z = Lg[a:a + chunk].T - F.Y.T @ blk  # lg - Hgb Hb^-1 lb
+        X = F.half_band(blk)
+        out[a:a + chunk] = np.einsum("ij,ij->j", X, X) + np.einsum("ij,ij->j", z, cho_solve(F.S, z))
     return out

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
+from gliderlog.nav.smoother.banded import Factor, factor
 from gliderlog.nav.smoother.config import SmootherConfig
 from gliderlog.nav.smoother.rows import NG, Rows, rot
 
@@ -110,6 +110,15 @@ class Problem:
     @property
     def nx(self) -> int:
         return self.iG + NG
+
+    @property
+    def n_border(self) -> int:
+        """The unknowns that touch every dive, last in x: the tidal columns and the globals."""
+        return 2 * (self.nb - self.nk) + NG
+
+    def band_time(self) -> np.ndarray:
+        """The time of each other unknown (per axis): a surfacing's arrival, a knot's time."""
+        return np.repeat(np.r_[self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
 
 
 def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
@@ -291,8 +300,8 @@ def assemble(p: Problem, g, wfix, D, J, noise):
     return A, b, logw
 
 
-def solve(A, b):
-    """The normal matrix H = A'A, its sparse LU, and the least-squares solution."""
-    H = (A.T @ A).tocsc()
-    lu = splu(H)
-    return H, lu, lu.solve(A.T @ b)
+def solve(p: Problem, A, b) -> tuple[object, Factor, np.ndarray]:
+    """The normal matrix H = A'A, its factorisation (`banded`), and the least-squares solution."""
+    H = (A.T @ A).tocsr()
+    F = factor(H, p.band_time(), p.n_border)
+    return H, F, F.solve(A.T @ b)
