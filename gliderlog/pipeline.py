@@ -20,7 +20,7 @@ from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
 from gliderlog.nav.inputs import flight_records
-from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.nav.navigate import SENSORS, NavParams, navigate
 from gliderlog.nav.records import PHYSICAL_LIMITS
 from gliderlog.replay.build import deployment_to_mcap
 from gliderlog.resources import pipelines_dir
@@ -92,7 +92,7 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
 
     Returns the report's navigation section.
     """
-    records, used = flight_records(deployment / "raw")
+    records, used = flight_records(deployment / "raw", SENSORS)
     result = navigate(records, params)
     out = deployment / "navigation"
     out.mkdir(exist_ok=True)

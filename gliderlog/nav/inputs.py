@@ -8,6 +8,7 @@ only the sensors it needs (column projection keeps wide files cheap).
 from __future__ import annotations
 
 import json
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ import pyarrow.parquet as pq
 from gliderlog.ingest.base import SCIENCE_EXTS, parse_long_name
 from gliderlog.ingest.parquet import footer_of, source_rank
 from gliderlog.nav.geodesy import deg_to_nmea
-from gliderlog.nav.records import FlightRecords, concat_segments
+from gliderlog.nav.records import PHYSICAL_LIMITS, FlightRecords, join_segments
 
 NAV_SENSORS = (
     "m_present_time", "m_present_secs_into_mission", "m_depth", "m_pitch", "m_roll", "m_heading", "m_speed", "m_avg_speed", "m_depth_rate",
@@ -27,39 +28,54 @@ NAV_SENSORS = (
     "m_dr_x_postfix_drift", "m_dr_y_postfix_drift", "m_dr_x_ta_postfix_drift", "m_dr_y_ta_postfix_drift",
     "m_dr_x_actual_err", "m_dr_y_actual_err", "m_altitude", "m_water_depth", "c_heading",
 )
-def _read_source(source: pq.ParquetFile, meta: dict[str, str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """(time_s, sensors) of one raw file's flight records, in Slocum names and units.
 
-    Values stay in their stored dtype here; `concat_segments` makes each column float64 once.
-    """
+
+def _flight_rows(source: pq.ParquetFile, meta: dict[str, str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """(time_s, which rows) of one raw file's flight records; None: every row. Only the clocks are read."""
+    names = set(source.schema_arrow.names)
+    mapping = json.loads(meta.get("gliderlog.sensor_of_column", "{}"))
+    if mapping:  # a mapped CSV export: every row is a flight record
+        [column] = [c for c, sensor in mapping.items() if sensor == "m_present_time" and c in names]
+        return source.read(columns=[column], use_threads=False).column(0).to_numpy(zero_copy_only=False) \
+            .astype("float64"), None
+    clocks = [c for c in ("m_present_time", "sci_m_present_time") if c in names]
+    table = source.read(columns=clocks, use_threads=False)
+    if "m_present_time" not in clocks:
+        return np.zeros(0), np.zeros(table.num_rows, bool)
+    time_s = table.column("m_present_time").to_numpy(zero_copy_only=False)
+    flight = np.isfinite(time_s)
+    if "sci_m_present_time" in clocks and meta.get("gliderlog.kind") == "merged":  # flight rows have no science clock
+        flight &= np.isnan(table.column("sci_m_present_time").to_numpy(zero_copy_only=False))
+    return (time_s, None) if flight.all() else (time_s[flight], flight)
+
+
+def _read_sensors(source: pq.ParquetFile, meta: dict[str, str], rows: np.ndarray | None,
+                  wanted: frozenset[str] | None) -> dict[str, np.ndarray]:
+    """The `wanted` sensors of one raw file's flight records (`rows`, from `_flight_rows`), in
+    Slocum names and units; None: NAV_SENSORS, or every sensor a mapped CSV export gives. Values stay in their stored dtype here; `join_segments` makes each
+    column float64 once."""
     names = set(source.schema_arrow.names)
     mapping = json.loads(meta.get("gliderlog.sensor_of_column", "{}"))
     if mapping:  # a mapped CSV export: its own column names stand for Slocum sensors
-        table = source.read(columns=[c for c in mapping if c in names], use_threads=False)
+        nmea = {"lat": "m_gps_lat", "lon": "m_gps_lon"}  # decimal degrees in exports; NMEA like the glider's own
+        columns = [c for c, sensor in mapping.items() if c in names and (wanted is None or nmea.get(sensor, sensor) in wanted)]
+        table = source.read(columns=columns, use_threads=False)
         sensors = {}
-        for column, sensor in mapping.items():
-            if column not in names:
-                continue
+        for column in columns:
+            sensor = mapping[column]
             values = table.column(column).to_numpy(zero_copy_only=False).astype("float64")
-            if sensor in ("lat", "lon"):  # decimal degrees in exports; NMEA like the glider's own
-                sensor, values = f"m_gps_{sensor}", deg_to_nmea(values)
-            sensors[sensor] = values
-        return sensors["m_present_time"], sensors
-    wanted = [c for c in (*NAV_SENSORS, "sci_m_present_time") if c in names]
-    table = source.read(columns=wanted, use_threads=False)
-    sensors = {c: table.column(c).to_numpy(zero_copy_only=False) for c in wanted}
-    time_s = sensors.get("m_present_time", np.full(table.num_rows, np.nan))
-    flight = np.isfinite(time_s)
-    sci = sensors.pop("sci_m_present_time", None)
-    if sci is not None and meta.get("gliderlog.kind") == "merged":  # flight rows have no science clock
-        flight &= np.isnan(sci)
-    if flight.all():
-        return time_s, sensors
-    return time_s[flight], {k: v[flight] for k, v in sensors.items()}
+            sensors[nmea.get(sensor, sensor)] = deg_to_nmea(values) if sensor in nmea else values
+        return sensors
+    columns = [c for c in source.schema_arrow.names if c in (NAV_SENSORS if wanted is None else wanted)]
+    table = source.read(columns=columns, use_threads=False)
+    sensors = {c: table.column(c).to_numpy(zero_copy_only=False) for c in columns}
+    return sensors if rows is None else {k: v[rows] for k, v in sensors.items()}
 
 
-def flight_records(raw_dir: Path) -> tuple[FlightRecords, dict[str, str]]:
-    """The deployment's flight records, and for each segment the raw file they came from."""
+def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tuple[FlightRecords, dict[str, str]]:
+    """The deployment's flight records with the given `sensors` (where logged; None: `_read_sensors`'
+    default; the readings out of PHYSICAL_LIMITS are counted whether asked for or not), and for each segment the raw file they
+    came from. Segment by segment: one raw file's columns are held at a time."""
     best: dict[str, tuple[int, Path, pq.ParquetFile, dict[str, str]]] = {}
     for path in sorted(raw_dir.glob("*.parquet")):
         if path.name[: -len(".parquet")].rsplit(".", 1)[-1] in SCIENCE_EXTS:
@@ -78,9 +94,13 @@ def flight_records(raw_dir: Path) -> tuple[FlightRecords, dict[str, str]]:
         parsed = parse_long_name(segment)
         return (parsed[1] if parsed else (np.inf,), segment)
 
-    parts, used = [], {}
-    for segment, (_, path, source, meta) in sorted(best.items(), key=order):
-        time_s, sensors = _read_source(source, meta)
-        parts.append((segment, time_s, sensors))
-        used[segment] = path.name
-    return concat_segments(parts), used
+    chosen = sorted(best.items(), key=order)
+    clocks = [_flight_rows(source, meta) for _, (_, _, source, meta) in chosen]
+    wanted = None if sensors is None else frozenset(sensors) | frozenset(PHYSICAL_LIMITS)
+
+    def read(i: int) -> dict[str, np.ndarray]:
+        _, (_, _, source, meta) = chosen[i]
+        return _read_sensors(source, meta, clocks[i][1], wanted)
+
+    records = join_segments([segment for segment, _ in chosen], [time_s for time_s, _ in clocks], read, keep=sensors)
+    return records, {segment: path.name for segment, (_, path, _, _) in chosen}

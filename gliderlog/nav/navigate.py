@@ -41,7 +41,13 @@ from gliderlog.nav.stages import (
     place_track,
 )
 
-__all__ = ["METHODS", "NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
+__all__ = ["METHODS", "NavParams", "NavResult", "navigate", "SENSORS", "TRAJECTORY_COLUMNS"]
+
+# the sensors `navigate` reads (its stages, methods and report): reading only these back keeps a
+# deployment's records a third of all NAV_SENSORS (tests/test_nav_inputs.py holds navigate to it)
+SENSORS = ("m_depth", "m_pitch", "m_heading", "m_speed", "m_gps_lat", "m_gps_lon", "m_gps_status", "m_gps_uncertainty",
+           "gps_accuracy_m", "m_gps_mag_var", "x_dr_state", "m_water_vx", "m_water_vy", "m_dr_x_ini_err",
+           "m_dr_y_ini_err")
 
 TRAJECTORY_COLUMNS = ["time", "segment", "dive", "phase", "lat", "lon", "north_m", "east_m", "depth_m",
                       "dr_north_m", "dr_east_m", "source", "pos_err_m"]

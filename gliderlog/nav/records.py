@@ -9,6 +9,7 @@ to, so navigation never sees where they came from.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,30 +67,53 @@ class FlightRecords:
 
 
 def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) -> FlightRecords:
-    """Join per-segment (name, time_s, sensors) in the order given; drop records whose time does
-    not increase (a repeated or backwards clock) so that time is strictly increasing."""
-    names = [p[0] for p in parts]
-    lengths = [len(p[1]) for p in parts]
+    """Join per-segment (name, time_s, sensors) in the order given (`join_segments`)."""
+    return join_segments([p[0] for p in parts], [p[1] for p in parts], lambda i: parts[i][2])
+
+
+def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int], dict[str, np.ndarray]],
+                  keep: Collection[str] | None = None) -> FlightRecords:
+    """One deployment's records from its segments' times (in the order given) and `read(i)`:
+    segment i's sensors, aligned with times[i], asked for once each, in order, so that only one
+    segment's values are held besides the joined float64 columns. Records whose time does not
+    increase (a repeated or backwards clock) are dropped so that time is strictly increasing.
+    Only the sensors in `keep` (all by default) are kept; the readings outside PHYSICAL_LIMITS of
+    every sensor read are counted, kept or not, so the report does not depend on what is kept."""
+    lengths = [len(t) for t in times]
     bounds = np.r_[0, np.cumsum(lengths, dtype=np.int64)]
     n = int(bounds[-1])
     time_s = np.empty(n)
-    for p, a, b in zip(parts, bounds[:-1], bounds[1:]):
-        time_s[a:b] = p[1]
-    segment = np.repeat(np.arange(len(parts), dtype=np.int32), lengths)
+    for t, a, b in zip(times, bounds[:-1], bounds[1:]):
+        time_s[a:b] = t
+    segment = np.repeat(np.arange(len(names), dtype=np.int32), lengths)
     finite = np.isfinite(time_s)
     running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if n else time_s
-    keep = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if n else finite
-    kept = None if keep.all() else np.flatnonzero(keep)  # the usual case keeps every record: no copies
-    sensors = {}
-    for k in sorted({k for p in parts for k in p[2]}):
-        col = np.full(n, np.nan)  # each column filled in place, in float64, one part at a time
-        for p, a, b in zip(parts, bounds[:-1], bounds[1:]):
-            if k in p[2]:
-                col[a:b] = _not_updated_as_nan(p[2][k])
-        sensors[k] = col if kept is None else col[kept]
-    if kept is not None:
+    kept = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if n else finite
+    if not kept.all():  # the usual case keeps every record: nothing is taken apart
         time_s, segment = time_s[kept], segment[kept]
-    return FlightRecords(time_s, segment, names, sensors, drop_impossible(sensors))
+    out = np.r_[0, np.cumsum([np.count_nonzero(kept[a:b]) for a, b in zip(bounds[:-1], bounds[1:])],
+                             dtype=np.int64)]
+    sensors: dict[str, np.ndarray] = {}
+    impossible: dict[str, int] = {}
+    for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        rows = kept[a:b]
+        for k, values in read(i).items():
+            values = _not_updated_as_nan(values)
+            values = values if rows.all() else values[rows]
+            if keep is None or k in keep:
+                col = sensors.get(k)
+                if col is None:  # each column filled in place, in float64, one segment at a time
+                    col = sensors[k] = np.full(len(time_s), np.nan)
+                part = col[out[i]:out[i + 1]]
+                part[:] = values
+            elif k in PHYSICAL_LIMITS:
+                part = np.array(values, "float64")  # counted only
+            else:
+                continue
+            for name, count in drop_impossible({k: part}).items():
+                impossible[name] = impossible.get(name, 0) + count
+    return FlightRecords(time_s, segment, names, dict(sorted(sensors.items())),
+                         {k: impossible[k] for k in PHYSICAL_LIMITS if k in impossible})
 
 
 def _not_updated_as_nan(values: np.ndarray) -> np.ndarray:
