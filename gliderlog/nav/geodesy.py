@@ -105,6 +105,7 @@ _SURROGATE_MAX_HALF_WIDTH_M = 64e3
 _SURROGATE_DEGREES = range(2, 7)
 _BOX_LAT_DEG = 0.2  # the surrogate's latitude range is snapped to multiples of this
 _SMALL_RUN = 32  # runs shorter than this are evaluated together (a loop per run costs more)
+_CHUNK = 1 << 16  # points of a long run evaluated together
 
 
 def _monomials(e, n, degree):
@@ -237,10 +238,11 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
             cc[:, 2, 2:] += r[:, 1].T
         row = np.full(nrun, -1)
         row[poly] = np.arange(len(poly))
-        for j in poly[lens[poly] >= _SMALL_RUN]:  # long runs one by one, as a matrix product
-            a, b = starts[j], starts[j] + lens[j]
-            m = _monomials(e[a:b], n[a:b], degree)
-            out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
+        for j in poly[lens[poly] >= _SMALL_RUN]:  # long runs one by one, as matrix products
+            for a in range(starts[j], starts[j] + lens[j], _CHUNK):  # the monomials of a chunk only:
+                b = min(a + _CHUNK, starts[j] + lens[j])  # a deployment's at once were 28 x its records
+                m = _monomials(e[a:b], n[a:b], degree)
+                out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
         short = np.flatnonzero((row >= 0)[run] & (lens < _SMALL_RUN)[run])
         if len(short):  # one batched matrix product, each point with its run's coefficients
             m = _monomials(e[short], n[short], degree).transpose(1, 0, 2)
