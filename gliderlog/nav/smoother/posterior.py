@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_solve_banded, cholesky_banded
 
-from gliderlog.nav.smoother.problem import Problem
+from gliderlog.nav.smoother.problem import Problem, partial_sums
 from gliderlog.nav.smoother.rows import NG, Rows
 
 __all__ = ["EVAL_FRACTIONS", "functionals", "posterior_errors", "quadratic_forms"]
@@ -64,8 +64,7 @@ def functionals(p: Problem, J, steps):
         f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
         phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
         # the partial DR derivative and the partial knot weights up to each evaluation record
-        cumJ = {q: np.cumsum(np.stack(steps[q], 1), 0) for q in "basl"}
-        Jp = np.stack([cumJ[q][rec] - cumJ[q][start][:, None] for q in "basl"], -1)  # (nd, nf, 2, 4)
+        Jp = np.stack([partial_sums(steps[q], start, rec) for q in "basl"], -1)  # (nd, nf, 2, 4)
         # partial knot weights: each dive step to the evaluation intervals it precedes
         st = p.st
         kd = dstep[st]
@@ -80,8 +79,7 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        cumT = np.cumsum(TB * dt[:, None], 0)
-        Tp = cumT[rec] - cumT[start][:, None]  # (nd, nf, 2 nq)
+        Tp = partial_sums((TB[:, c] * dt for c in range(TB.shape[1])), start, rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))

@@ -18,7 +18,7 @@ from scipy.sparse.linalg import splu
 from gliderlog.nav.smoother.config import SmootherConfig
 from gliderlog.nav.smoother.rows import NG, Rows, rot
 
-__all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "assemble", "build_problem", "dr_sums", "solve"]
+__all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "Steps", "assemble", "partial_sums", "build_problem", "dr_sums", "solve"]
 
 _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
 MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
@@ -163,8 +163,11 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0
     tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
     omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
-    ph = np.outer(np.where(ok_step, tm - k_t0, 0.0), omega)
-    TB = np.concatenate([np.cos(ph), np.sin(ph)], 1) * ok_step[:, None]  # (n, 2 nq) per step
+    phase_s = np.where(ok_step, tm - k_t0, 0.0)
+    TB = np.empty((n, 2 * len(omega)))  # (n, 2 nq) per step: cos columns, then sin; one column made at a time
+    for i, w in enumerate(omega):
+        TB[:, i] = np.cos(phase_s * w) * ok_step
+        TB[:, len(omega) + i] = np.sin(phase_s * w) * ok_step
     nb = nk + TB.shape[1]  # the current's basis: knots, then tidal columns
     Wt = np.stack([np.bincount(dstep[st], TB[st, c] * dt[st], minlength=nd) for c in range(TB.shape[1])], 1) \
         if TB.shape[1] else np.zeros((nd, 0))
@@ -211,21 +214,63 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
                    calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
 
 
+@dataclass(frozen=True)
+class Steps:
+    """Per record, its step's calibrated displacement at the globals g (`steps["v"]`: east, north,
+    m) and the derivatives of it by the globals ("b" the compass bias, "a"/"s" the deviation's cos
+    and sin terms, "l" the speed factor), each computed when asked for: the ten per-record arrays
+    held together were 150 MiB per 90 days for the two readers that need each once."""
+
+    p: Problem
+    g: np.ndarray
+
+    def __getitem__(self, q: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.of(q, slice(None))
+
+    def rotated(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """The raw DR steps of `rows` turned by the compass's calibration."""
+        p, g = self.p, self.g
+        ang = g[0] + g[1] * p.ch[rows] + g[2] * p.sh[rows] - (p.conv[p.dstep[rows]] if p.nd else 0.0)
+        return rot(p.ve[rows] * p.dt[rows], p.vn[rows] * p.dt[rows], np.where(p.ok_step[rows], ang, 0.0))
+
+    def of(self, q: str, rows, rotated=None) -> tuple[np.ndarray, np.ndarray]:
+        """steps[q] of `rows` only; `rotated`: theirs, if already made."""
+        re, rn = self.rotated(rows) if rotated is None else rotated
+        k = 1.0 + self.g[3]
+        if q == "v":
+            return k * re, k * rn
+        if q == "l":
+            return re, rn
+        b = (-k * rn, k * re)  # d/dbeta: J R v (J = +90 deg)
+        if q == "b":
+            return b
+        c = self.p.ch[rows] if q == "a" else self.p.sh[rows]
+        return b[0] * c, b[1] * c
+
+
 def dr_sums(p: Problem, g):
-    """Per dive: calibrated DR (nd, 2) and its derivative by the globals (nd, 2, 4); per
-    step the calibrated displacement (e, n) and its derivatives, for the records."""
-    ang = g[0] + g[1] * p.ch + g[2] * p.sh - (p.conv[p.dstep] if p.nd else 0.0)
-    re, rn = rot(p.ve * p.dt, p.vn * p.dt, np.where(p.ok_step, ang, 0.0))
-    k = 1.0 + g[3]
-    steps = {"v": (k * re, k * rn), "b": (-k * rn, k * re)}  # d/dbeta: J R v (J = +90 deg)
-    steps["a"] = (steps["b"][0] * p.ch, steps["b"][1] * p.ch)
-    steps["s"] = (steps["b"][0] * p.sh, steps["b"][1] * p.sh)
-    steps["l"] = (re, rn)
+    """Per dive: calibrated DR (nd, 2) and its derivative by the globals (nd, 2, 4); and the
+    per-step displacements and their derivatives (`Steps`), for the records."""
+    steps = Steps(p, g)
+    rotated = steps.rotated(p.st)  # the sums need the dives' moving steps only
     dst = p.dstep[p.st]
-    bc = lambda x: np.bincount(dst, x[p.st], minlength=p.nd)  # noqa: E731
-    D = np.stack([bc(steps["v"][0]), bc(steps["v"][1])], 1)
-    J = np.stack([np.stack([bc(steps[q][ax]) for q in "basl"], 1) for ax in (0, 1)], 1)
+    bc = lambda x: np.bincount(dst, x, minlength=p.nd)  # noqa: E731
+    D = np.stack([bc(x) for x in steps.of("v", p.st, rotated)], 1)
+    sums = {q: [bc(x) for x in steps.of(q, p.st, rotated)] for q in "basl"}
+    J = np.stack([np.stack([sums[q][ax] for q in "basl"], 1) for ax in (0, 1)], 1)
     return D, J, steps
+
+
+def partial_sums(columns, start, rec) -> np.ndarray:
+    """Per dive k and evaluation record rec[k, m], the sum of each per-record column over the
+    records (start[k], rec[k, m]]: (nd, nf, len(columns)). One column's cumulative sum is held at a
+    time (`columns` may be a generator), not the whole (n, m) array's."""
+    out = np.empty((*rec.shape, 0))
+    parts = []
+    for x in columns:
+        cs = np.cumsum(x)
+        parts.append(cs[rec] - cs[start][:, None])
+    return np.stack(parts, -1) if parts else out
 
 
 def assemble(p: Problem, g, wfix, D, J, noise):
