@@ -183,4 +183,4 @@ def trajectory_table(records: FlightRecords, phases: Phases, dr: DeadReckoning, 
         "lat": sp.lat, "lon": sp.lon, "north_m": track.north_m, "east_m": track.east_m,
         "depth_m": ffill(records.get("m_depth")), "dr_north_m": track.dr_north_m, "dr_east_m": track.dr_east_m,
         "source": _labels(SOURCE_NAMES, source), "pos_err_m": correction.pos_err_m,
-    })
+    }, copy=False)  # the method's arrays as they are: a copy is 13 columns x records (200 MiB per 90 days)

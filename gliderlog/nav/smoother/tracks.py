@@ -33,22 +33,17 @@ def unknowns(p: Problem, x):
 
 
 def tracks(p: Problem, x, steps) -> Tracks:
-    """The solution x per record and per dive; `steps`: `dr_sums`' per-step displacements at x's globals."""
+    """The solution x per record and per dive; `steps`: `dr_sums`' per-step displacements at x's
+    globals. Axis by axis, so that few per-record arrays are held at once."""
     n, nd, ns, nk, sb, sa, start, end, T = p.n, p.nd, p.ns, p.nk, p.sb, p.sa, p.start, p.end, p.T
     P, d, C = unknowns(p, x)
-    ck = C[p.kj] * (1 - p.kf)[:, None] + C[np.minimum(p.kj + 1, nk - 1)] * p.kf[:, None] + p.TB @ C[nk:]
-    cum_c = np.cumsum(np.where(p.ok_step[:, None], ck * p.dt[:, None], 0.0), 0)
-    cum_d = np.cumsum(np.stack(steps["v"], 1), 0)
     B = np.where((sb >= 0)[:, None], P[np.maximum(sb, 0)] + d[np.maximum(sb, 0)] * p.tau[np.maximum(sb, 0)][:, None]
                  if ns else 0.0, 0.0)
+    B = np.broadcast_to(B, (nd, 2))
     Pa = P[np.maximum(sa, 0)] if ns else np.zeros((nd, 2))
-    Ck = (cum_c[end] - cum_c[start]) if nd else np.zeros((0, 2))
-    Dk = (cum_d[end] - cum_d[start]) if nd else np.zeros((0, 2))
 
     # underwater: the calibrated DR and current from the dive's start, its misfit at the end
     # spread in proportion to moving time
-    east, north = np.full(n, np.nan), np.full(n, np.nan)
-    kind = np.full(n, 3, np.int8)
     under = np.zeros(n, bool)
     rec_dive = np.full(n, -1, np.int64)
     if nd:
@@ -57,23 +52,41 @@ def tracks(p: Problem, x, steps) -> Tracks:
         recs = np.repeat(p.i0, lens) + np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
         rec_dive[recs] = rec_dive_idx
         under[recs] = True
+        del rec_dive_idx, recs
     r = np.flatnonzero(under)
     k = rec_dive[r]
+    del rec_dive
     phi = _phi(k, sb, sa, p.cu[r] - p.cu[start[k]], T)
-    pos = ((1 - phi)[:, None] * B[k] + phi[:, None] * Pa[k] + (cum_d[r] - cum_d[start[k]]) - phi[:, None] * Dk[k]
-           + (cum_c[r] - cum_c[start[k]]) - phi[:, None] * Ck[k]) if len(r) else np.zeros((0, 2))
     none = (sb[k] < 0) & (sa[k] < 0)
-    pos[none] = np.nan
-    east[r], north[r] = pos[:, 0], pos[:, 1]
+    after = sb[k] >= 0  # raw DR from the dive's start; else back from its end
+    tide = p.TB @ C[nk:]
+    v = steps["v"]
+    pos, dr_pos = [np.full(n, np.nan), np.full(n, np.nan)], [np.full(n, np.nan), np.full(n, np.nan)]
+    Dk, raw_k = np.zeros((nd, 2)), np.zeros((nd, 2))
+    for ax in (0, 1):
+        ck = C[p.kj, ax] * (1 - p.kf) + C[np.minimum(p.kj + 1, nk - 1), ax] * p.kf + tide[:, ax]
+        cum_c = np.cumsum(np.where(p.ok_step, ck * p.dt, 0.0))
+        del ck
+        cum_d = np.cumsum(v[ax])
+        Ck = cum_c[end] - cum_c[start] if nd else np.zeros(0)
+        Dk[:, ax] = cum_d[end] - cum_d[start] if nd else np.zeros(0)
+        at = ((1 - phi) * B[k, ax] + phi * Pa[k, ax] + (cum_d[r] - cum_d[start[k]]) - phi * Dk[k, ax]
+              + (cum_c[r] - cum_c[start[k]]) - phi * Ck[k])
+        del cum_c, cum_d
+        at[none] = np.nan
+        pos[ax][r] = at
+        del at
+        raw = np.cumsum((p.ve if ax == 0 else p.vn) * p.dt)  # raw DR restarted at each dive's start
+        raw_k[:, ax] = raw[end] - raw[start] if nd else np.zeros(0)
+        dr = np.where(after, B[k, ax] + raw[r] - raw[start[k]], Pa[k, ax] - (raw[end[k]] - raw[r]))
+        del raw
+        dr[none] = np.nan
+        dr_pos[ax][r] = dr
+        del dr
+    del tide, v
+    (east, north), (dr_e, dr_n) = pos, dr_pos
+    kind = np.full(n, 3, np.int8)
     kind[r] = np.where(p.blind[k], 4, np.where(p.closed[k], 2, 3))
-    # raw DR restarted at each dive's start (at its end for a dive without a surfacing before)
-    cre, crn = np.cumsum(p.ve * p.dt), np.cumsum(p.vn * p.dt)
-    raw = np.stack([cre, crn], 1)
-    dr = np.where((sb[k] >= 0)[:, None], B[k] + raw[r] - raw[start[k]], Pa[k] - (raw[end[k]] - raw[r])) \
-        if len(r) else np.zeros((0, 2))
-    dr[none] = np.nan
-    dr_e, dr_n = east.copy(), north.copy()
-    dr_e[r], dr_n[r] = dr[:, 0], dr[:, 1]
 
     # at the surface: the surfacing's position and drift
     srf = np.flatnonzero(~under)
@@ -95,7 +108,6 @@ def tracks(p: Problem, x, steps) -> Tracks:
     disc = Pa - B  # where the dive went, from its start
     cur = (disc - Dk) / Tsafe[:, None] if nd else np.zeros((0, 2))
     cur[~p.live] = np.nan
-    raw_k = (raw[end] - raw[start]) if nd else np.zeros((0, 2))
     df = np.where(p.closed[:, None], disc - raw_k, np.nan) if nd else np.zeros((0, 2))
     return Tracks(east, north, dr_e, dr_n, kind, cur, df)
 
