@@ -25,7 +25,7 @@ def functionals(p: Problem, J, steps):
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
     the position (east, north), the globals. J, steps: `dr_sums` at the solution's globals."""
     ns, nk, nb, nd, iP, iD, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iC, p.iG
-    sb, sa, tau, T, W, TB, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.TB, p.live, p.closed
+    sb, sa, tau, T, W, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.live, p.closed
     cu, start, end, t, ta, td, kj, kf, dt, dstep = p.cu, p.start, p.end, p.t, p.ta, p.td, p.kj, p.kf, p.dt, p.dstep
     R = Rows()
     nx = p.nx
@@ -79,7 +79,7 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        Tp = partial_sums((TB[:, c] * dt for c in range(TB.shape[1])), start, rec)  # (nd, nf, 2 nq)
+        Tp = partial_sums((p.tide_column(c) * dt for c in range(p.nt)), start, rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))

@@ -69,14 +69,14 @@ class Problem:
     td: np.ndarray
     tau: np.ndarray
     # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
-    # interval kj and fraction kf, its tidal columns TB; per dive the integral of each basis
+    # interval kj and fraction kf, its tidal columns (`tide_column`); per dive the integral of each basis
     # function over its moving steps (W, nd x nb)
     k_t0: float
     nk: int
     kj: np.ndarray
     kf: np.ndarray
     tides: list
-    TB: np.ndarray
+    omega: np.ndarray  # rad/s per tide
     nb: int
     W: sp.csr_matrix
     # valid fixes: surfacing, 1-sigma (m), east/north (m), time since the surfacing's ta (s)
@@ -94,6 +94,21 @@ class Problem:
     def n(self) -> int:
         return len(self.t)
 
+    @property
+    def nt(self) -> int:
+        """The current's tidal columns: cos of each constituent, then sin."""
+        return 2 * len(self.omega)
+
+    def tide_column(self, c: int, rows=slice(None)) -> np.ndarray:
+        """Tidal column c of the basis at the steps `rows` (0 where a step is no dive's), made when
+        asked for: the (n, nt) array held was 124 MiB per 90 days."""
+        return _tide_column(self.t, self.dt, self.ok_step, self.k_t0, self.omega, c, rows)
+
+    def tide_basis(self, rows=slice(None)) -> np.ndarray:
+        """The tidal columns at the steps `rows`, (len, nt)."""
+        return np.stack([self.tide_column(c, rows) for c in range(self.nt)], 1) if self.nt \
+            else np.zeros((len(self.t[rows]), 0))
+
     def iP(self, s, ax):
         return 2 * s + ax
 
@@ -110,6 +125,13 @@ class Problem:
     @property
     def nx(self) -> int:
         return self.iG + NG
+
+
+def _tide_column(t, dt, ok_step, k_t0, omega, c, rows):
+    """cos (c < nq) or sin of tide c % nq's phase at mid-step, 0 where the step is no dive's."""
+    ok = ok_step[rows]
+    phase = np.where(ok, (t[rows] - 0.5 * dt[rows]) - k_t0, 0.0) * omega[c % len(omega)]
+    return (np.cos(phase) if c < len(omega) else np.sin(phase)) * ok
 
 
 def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
@@ -163,14 +185,9 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0
     tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
     omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
-    phase_s = np.where(ok_step, tm - k_t0, 0.0)
-    TB = np.empty((n, 2 * len(omega)))  # (n, 2 nq) per step: cos columns, then sin; one column made at a time
-    for i, w in enumerate(omega):
-        TB[:, i] = np.cos(phase_s * w) * ok_step
-        TB[:, len(omega) + i] = np.sin(phase_s * w) * ok_step
-    nb = nk + TB.shape[1]  # the current's basis: knots, then tidal columns
-    Wt = np.stack([np.bincount(dstep[st], TB[st, c] * dt[st], minlength=nd) for c in range(TB.shape[1])], 1) \
-        if TB.shape[1] else np.zeros((nd, 0))
+    nb = nk + 2 * len(omega)  # the current's basis: knots, then tidal columns
+    Wt = np.stack([np.bincount(dstep[st], _tide_column(t, dt, ok_step, k_t0, omega, c, st) * dt[st], minlength=nd)
+                   for c in range(2 * len(omega))], 1) if len(omega) else np.zeros((nd, 0))
     W = sp.hstack([sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
                                   (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])), shape=(nd, nk)),
                    sp.csr_matrix(Wt)]).tocsr()
@@ -210,7 +227,7 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve=ve, vn=vn, ch=ch, sh=sh, cu=cu,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
                    live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, k_t0=k_t0, nk=nk,
-                   kj=kj, kf=kf, tides=tides, TB=TB, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
+                   kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
                    calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
 
 

@@ -11,6 +11,8 @@ from gliderlog.nav.smoother.problem import Problem
 
 __all__ = ["Tracks", "surfacings_of", "tracks", "unknowns"]
 
+_CHUNK = 1 << 16
+
 
 @dataclass(frozen=True)
 class Tracks:
@@ -59,7 +61,9 @@ def tracks(p: Problem, x, steps) -> Tracks:
     phi = _phi(k, sb, sa, p.cu[r] - p.cu[start[k]], T)
     none = (sb[k] < 0) & (sa[k] < 0)
     after = sb[k] >= 0  # raw DR from the dive's start; else back from its end
-    tide = p.TB @ C[nk:]
+    tide = np.empty((n, 2))
+    for a in range(0, n, _CHUNK):  # the tidal basis a chunk of records at a time
+        tide[a:a + _CHUNK] = p.tide_basis(slice(a, a + _CHUNK)) @ C[nk:]
     v = steps["v"]
     pos, dr_pos = [np.full(n, np.nan), np.full(n, np.nan)], [np.full(n, np.nan), np.full(n, np.nan)]
     Dk, raw_k = np.zeros((nd, 2)), np.zeros((nd, 2))
