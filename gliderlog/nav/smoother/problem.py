@@ -354,7 +354,12 @@ def assemble(p: Problem, g, wfix, D, J, noise):
 
 
 def solve(A, b):
-    """The normal matrix H = A'A, its sparse LU, and the least-squares solution."""
+    """The normal matrix H = A'A, its sparse LU, and the least-squares solution.
+
+    H is symmetric positive definite: the LU is taken without pivoting, on a symmetric ordering.
+    SuperLU's default partial pivoting filled U to more than half of H's size (2.3 M non-zeros for
+    2,812 unknowns on the 30-day sim, 50x the 49 k without it: hundreds of MiB on longer missions,
+    and 50x the time); the solution moves by under 1e-6 m (round-off of the two orders)."""
     H = (A.T @ A).tocsc()
-    lu = splu(H)
+    lu = splu(H, diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     return H, lu, lu.solve(A.T @ b)
