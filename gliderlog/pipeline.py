@@ -93,14 +93,15 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     Returns the report's navigation section.
     """
     records, used = flight_records(deployment / "raw", SENSORS)
+    impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
     result = navigate(records, params)
+    del records  # the tables are written without the deployment's sensors held
     out = deployment / "navigation"
     out.mkdir(exist_ok=True)
     meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
     write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
     write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
     write_frame(result.currents, out / "currents.parquet", "currents", meta)
-    impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
     return {"sources": used, "impossible_readings": impossible, **result.report}
 
 

@@ -143,6 +143,7 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     fixes = check_fixes(records, phases, params)
     dr = dead_reckon(records, phases, params)
     correction = METHODS[params.method](phases, fixes, dr, params)
+    dr = dr.without_steps()  # 7 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)
     currents = estimate_currents(records, phases, dr, correction, track, params)
     trajectory = trajectory_table(records, phases, dr, correction, track)

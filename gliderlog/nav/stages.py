@@ -8,7 +8,7 @@ frame and the distance along them (`place_track` -> `Track`), then the per-dive 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -105,6 +105,13 @@ class DeadReckoning:
     blind: np.ndarray
     speed_source: str  # the one used: "pitch" where m_speed is absent
     warnings: list[str] = field(default_factory=list)
+
+    def without_steps(self) -> DeadReckoning:
+        """This DR with its per-step arrays emptied: the method is their only reader, and the
+        stages after it (currents, tables, report) need the times, blind dives and totals."""
+        empty = np.zeros(0)
+        return replace(self, moving=np.zeros(0, bool), ve_mps=empty, vn_mps=empty, heading_mag_rad=empty,
+                       cum_east_m=empty, cum_north_m=empty, cum_moving_s=empty)
 
 
 def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> DeadReckoning:
