@@ -1,0 +1,73 @@
+"""Benchmark: peak RSS of `process` and of a `watch --once` pass adding a segment, default pipeline.
+
+    python benchmarks/memory.py [--days 30 90] [--work bench_out] [--python NAME=PY]...
+
+The two steps of `end_to_end.py` that issue 12's memory aim is about, alone (end_to_end.py at 90
+days takes long): on the shared lean simulated deployment, for each interpreter given in turn,
+`process` from scratch, then a watch pass adding the last segment (flight + science file) to an
+output folder already watched with all the others (from the work folder: a checkout as the
+current directory would shadow the interpreter's own gliderlog). Prints wall time, peak RSS of the process tree
+and the load, and whether the watched navigation tables are byte-equal to `process`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _measure import run, simulated_mission  # noqa: E402
+from end_to_end import place, segment_number  # noqa: E402
+
+MIB = 2**20
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--days", type=float, nargs="+", default=[30.0])
+    ap.add_argument("--work", type=Path, default=Path("bench_out"))
+    ap.add_argument("--python", action="append", default=[], metavar="NAME=PY")
+    args = ap.parse_args()
+    args.work = args.work.resolve()
+    codes = dict(x.split("=", 1) for x in args.python) or {"this": sys.executable}
+    for days in args.days:
+        sim = simulated_mission(args.work, days)
+        cache, tag = sim / "cache", f"{days:g}d"
+        logs = sorted((p for p in (sim / "dbd").iterdir() if p.is_file()), key=lambda p: (segment_number(p), p.suffix))
+        last = max(segment_number(p) for p in logs)
+        inbox = args.work / f"mem-inbox-{tag}"
+        for code, py in codes.items():
+            common = ["--cache-dir", str(cache), "--quiet"]
+            out = args.work / f"mem-process-{tag}-{code}"
+            shutil.rmtree(out, ignore_errors=True)
+            wall, peak, res = run([py, "-m", "gliderlog", "process", str(sim / "dbd"), "--out", str(out), *common], cwd=args.work)
+            assert res.returncode == 0, res.stderr
+            print(f"{tag} {code:8s} process        {wall:7.1f} s  peak RSS {peak / MIB:6.0f} MiB  "
+                  f"load {os.getloadavg()[0]:.1f}", flush=True)
+            shutil.rmtree(inbox, ignore_errors=True)
+            inbox.mkdir(parents=True)
+            for p in logs:
+                if segment_number(p) != last:
+                    place(p, inbox)
+            watched = args.work / f"mem-watch-{tag}-{code}"
+            shutil.rmtree(watched, ignore_errors=True)
+            watch = [py, "-m", "gliderlog", "watch", str(inbox), "--out", str(watched), "--once", "--settle", "0", *common]
+            _, _, res = run(watch, cwd=args.work)
+            assert res.returncode == 0, res.stderr
+            for p in logs:
+                if segment_number(p) == last:
+                    place(p, inbox)
+            wall, peak, res = run(watch, cwd=args.work)
+            assert res.returncode == 0, res.stderr
+            [dep] = [d.name for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+            same = all((out / dep / "navigation" / f).read_bytes() == (watched / dep / "navigation" / f).read_bytes()
+                       for f in ("fixes.parquet", "trajectory.parquet", "currents.parquet"))
+            print(f"{tag} {code:8s} watch, +1 seg  {wall:7.1f} s  peak RSS {peak / MIB:6.0f} MiB  "
+                  f"load {os.getloadavg()[0]:.1f}  navigation byte-equal to process: {same}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
