@@ -41,7 +41,13 @@ from gliderlog.nav.stages import (
     place_track,
 )
 
-__all__ = ["METHODS", "NavParams", "NavResult", "navigate", "TRAJECTORY_COLUMNS"]
+__all__ = ["METHODS", "NavParams", "NavResult", "navigate", "SENSORS", "TRAJECTORY_COLUMNS"]
+
+# the sensors `navigate` reads (its stages, methods and report): reading only these back keeps a
+# deployment's records a third of all NAV_SENSORS (tests/test_nav_inputs.py holds navigate to it)
+SENSORS = ("m_depth", "m_pitch", "m_heading", "m_speed", "m_gps_lat", "m_gps_lon", "m_gps_status", "m_gps_uncertainty",
+           "gps_accuracy_m", "m_gps_mag_var", "x_dr_state", "m_water_vx", "m_water_vy", "m_dr_x_ini_err",
+           "m_dr_y_ini_err")
 
 TRAJECTORY_COLUMNS = ["time", "segment", "dive", "phase", "lat", "lon", "north_m", "east_m", "depth_m",
                       "dr_north_m", "dr_east_m", "source", "pos_err_m"]
@@ -137,6 +143,7 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     fixes = check_fixes(records, phases, params)
     dr = dead_reckon(records, phases, params)
     correction = METHODS[params.method](phases, fixes, dr, params)
+    dr = dr.without_steps()  # 7 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)
     currents = estimate_currents(records, phases, dr, correction, track, params)
     trajectory = trajectory_table(records, phases, dr, correction, track)
@@ -177,4 +184,4 @@ def trajectory_table(records: FlightRecords, phases: Phases, dr: DeadReckoning, 
         "lat": sp.lat, "lon": sp.lon, "north_m": track.north_m, "east_m": track.east_m,
         "depth_m": ffill(records.get("m_depth")), "dr_north_m": track.dr_north_m, "dr_east_m": track.dr_east_m,
         "source": _labels(SOURCE_NAMES, source), "pos_err_m": correction.pos_err_m,
-    })
+    }, copy=False)  # the method's arrays as they are: a copy is 13 columns x records (200 MiB per 90 days)

@@ -14,7 +14,7 @@ from scipy.linalg import cho_solve
 
 from gliderlog.nav.smoother.banded import Factor
 from gliderlog.nav.smoother.banded import factor as factorise
-from gliderlog.nav.smoother.problem import Problem
+from gliderlog.nav.smoother.problem import Problem, partial_sums
 from gliderlog.nav.smoother.rows import NG, Rows
 
 __all__ = ["EVAL_FRACTIONS", "functionals", "posterior_errors", "quadratic_forms"]
@@ -27,7 +27,7 @@ def functionals(p: Problem, J, steps):
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
     the position (east, north), the globals. J, steps: `dr_sums` at the solution's globals."""
     ns, nk, nb, nd, iP, iD, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iC, p.iG
-    sb, sa, tau, T, W, TB, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.TB, p.live, p.closed
+    sb, sa, tau, T, W, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.live, p.closed
     cu, start, end, t, ta, td, kj, kf, dt, dstep = p.cu, p.start, p.end, p.t, p.ta, p.td, p.kj, p.kf, p.dt, p.dstep
     R = Rows()
     nx = p.nx
@@ -66,8 +66,7 @@ def functionals(p: Problem, J, steps):
         f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
         phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
         # the partial DR derivative and the partial knot weights up to each evaluation record
-        cumJ = {q: np.cumsum(np.stack(steps[q], 1), 0) for q in "basl"}
-        Jp = np.stack([cumJ[q][rec] - cumJ[q][start][:, None] for q in "basl"], -1)  # (nd, nf, 2, 4)
+        Jp = np.stack([partial_sums(steps[q], start, rec) for q in "basl"], -1)  # (nd, nf, 2, 4)
         # partial knot weights: each dive step to the evaluation intervals it precedes
         st = p.st
         kd = dstep[st]
@@ -82,8 +81,7 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        cumT = np.cumsum(TB * dt[:, None], 0)
-        Tp = cumT[rec] - cumT[start][:, None]  # (nd, nf, 2 nq)
+        Tp = partial_sums((p.tide_column(c) * dt for c in range(p.nt)), start, rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))

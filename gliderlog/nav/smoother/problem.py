@@ -18,7 +18,7 @@ from gliderlog.nav.smoother.banded import Factor, factor
 from gliderlog.nav.smoother.config import SmootherConfig
 from gliderlog.nav.smoother.rows import NG, Rows, rot
 
-__all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "assemble", "build_problem", "dr_sums", "solve"]
+__all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "Steps", "assemble", "partial_sums", "build_problem", "dr_sums", "solve"]
 
 _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
 MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
@@ -69,14 +69,14 @@ class Problem:
     td: np.ndarray
     tau: np.ndarray
     # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
-    # interval kj and fraction kf, its tidal columns TB; per dive the integral of each basis
+    # interval kj and fraction kf, its tidal columns (`tide_column`); per dive the integral of each basis
     # function over its moving steps (W, nd x nb)
     k_t0: float
     nk: int
     kj: np.ndarray
     kf: np.ndarray
     tides: list
-    TB: np.ndarray
+    omega: np.ndarray  # rad/s per tide
     nb: int
     W: sp.csr_matrix
     # valid fixes: surfacing, 1-sigma (m), east/north (m), time since the surfacing's ta (s)
@@ -93,6 +93,21 @@ class Problem:
     @property
     def n(self) -> int:
         return len(self.t)
+
+    @property
+    def nt(self) -> int:
+        """The current's tidal columns: cos of each constituent, then sin."""
+        return 2 * len(self.omega)
+
+    def tide_column(self, c: int, rows=slice(None)) -> np.ndarray:
+        """Tidal column c of the basis at the steps `rows` (0 where a step is no dive's), made when
+        asked for: the (n, nt) array held was 124 MiB per 90 days."""
+        return _tide_column(self.t, self.dt, self.ok_step, self.k_t0, self.omega, c, rows)
+
+    def tide_basis(self, rows=slice(None)) -> np.ndarray:
+        """The tidal columns at the steps `rows`, (len, nt)."""
+        return np.stack([self.tide_column(c, rows) for c in range(self.nt)], 1) if self.nt \
+            else np.zeros((len(self.t[rows]), 0))
 
     def iP(self, s, ax):
         return 2 * s + ax
@@ -119,6 +134,13 @@ class Problem:
     def band_time(self) -> np.ndarray:
         """The time of each other unknown (per axis): a surfacing's arrival, a knot's time."""
         return np.repeat(np.r_[self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
+
+
+def _tide_column(t, dt, ok_step, k_t0, omega, c, rows):
+    """cos (c < nq) or sin of tide c % nq's phase at mid-step, 0 where the step is no dive's."""
+    ok = ok_step[rows]
+    phase = np.where(ok, (t[rows] - 0.5 * dt[rows]) - k_t0, 0.0) * omega[c % len(omega)]
+    return (np.cos(phase) if c < len(omega) else np.sin(phase)) * ok
 
 
 def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
@@ -172,11 +194,9 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0
     tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
     omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
-    ph = np.outer(np.where(ok_step, tm - k_t0, 0.0), omega)
-    TB = np.concatenate([np.cos(ph), np.sin(ph)], 1) * ok_step[:, None]  # (n, 2 nq) per step
-    nb = nk + TB.shape[1]  # the current's basis: knots, then tidal columns
-    Wt = np.stack([np.bincount(dstep[st], TB[st, c] * dt[st], minlength=nd) for c in range(TB.shape[1])], 1) \
-        if TB.shape[1] else np.zeros((nd, 0))
+    nb = nk + 2 * len(omega)  # the current's basis: knots, then tidal columns
+    Wt = np.stack([np.bincount(dstep[st], _tide_column(t, dt, ok_step, k_t0, omega, c, st) * dt[st], minlength=nd)
+                   for c in range(2 * len(omega))], 1) if len(omega) else np.zeros((nd, 0))
     W = sp.hstack([sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
                                   (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])), shape=(nd, nk)),
                    sp.csr_matrix(Wt)]).tocsr()
@@ -216,25 +236,67 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve=ve, vn=vn, ch=ch, sh=sh, cu=cu,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
                    live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, k_t0=k_t0, nk=nk,
-                   kj=kj, kf=kf, tides=tides, TB=TB, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
+                   kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
                    calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
 
 
+@dataclass(frozen=True)
+class Steps:
+    """Per record, its step's calibrated displacement at the globals g (`steps["v"]`: east, north,
+    m) and the derivatives of it by the globals ("b" the compass bias, "a"/"s" the deviation's cos
+    and sin terms, "l" the speed factor), each computed when asked for: the ten per-record arrays
+    held together were 150 MiB per 90 days for the two readers that need each once."""
+
+    p: Problem
+    g: np.ndarray
+
+    def __getitem__(self, q: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.of(q, slice(None))
+
+    def rotated(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """The raw DR steps of `rows` turned by the compass's calibration."""
+        p, g = self.p, self.g
+        ang = g[0] + g[1] * p.ch[rows] + g[2] * p.sh[rows] - (p.conv[p.dstep[rows]] if p.nd else 0.0)
+        return rot(p.ve[rows] * p.dt[rows], p.vn[rows] * p.dt[rows], np.where(p.ok_step[rows], ang, 0.0))
+
+    def of(self, q: str, rows, rotated=None) -> tuple[np.ndarray, np.ndarray]:
+        """steps[q] of `rows` only; `rotated`: theirs, if already made."""
+        re, rn = self.rotated(rows) if rotated is None else rotated
+        k = 1.0 + self.g[3]
+        if q == "v":
+            return k * re, k * rn
+        if q == "l":
+            return re, rn
+        b = (-k * rn, k * re)  # d/dbeta: J R v (J = +90 deg)
+        if q == "b":
+            return b
+        c = self.p.ch[rows] if q == "a" else self.p.sh[rows]
+        return b[0] * c, b[1] * c
+
+
 def dr_sums(p: Problem, g):
-    """Per dive: calibrated DR (nd, 2) and its derivative by the globals (nd, 2, 4); per
-    step the calibrated displacement (e, n) and its derivatives, for the records."""
-    ang = g[0] + g[1] * p.ch + g[2] * p.sh - (p.conv[p.dstep] if p.nd else 0.0)
-    re, rn = rot(p.ve * p.dt, p.vn * p.dt, np.where(p.ok_step, ang, 0.0))
-    k = 1.0 + g[3]
-    steps = {"v": (k * re, k * rn), "b": (-k * rn, k * re)}  # d/dbeta: J R v (J = +90 deg)
-    steps["a"] = (steps["b"][0] * p.ch, steps["b"][1] * p.ch)
-    steps["s"] = (steps["b"][0] * p.sh, steps["b"][1] * p.sh)
-    steps["l"] = (re, rn)
+    """Per dive: calibrated DR (nd, 2) and its derivative by the globals (nd, 2, 4); and the
+    per-step displacements and their derivatives (`Steps`), for the records."""
+    steps = Steps(p, g)
+    rotated = steps.rotated(p.st)  # the sums need the dives' moving steps only
     dst = p.dstep[p.st]
-    bc = lambda x: np.bincount(dst, x[p.st], minlength=p.nd)  # noqa: E731
-    D = np.stack([bc(steps["v"][0]), bc(steps["v"][1])], 1)
-    J = np.stack([np.stack([bc(steps[q][ax]) for q in "basl"], 1) for ax in (0, 1)], 1)
+    bc = lambda x: np.bincount(dst, x, minlength=p.nd)  # noqa: E731
+    D = np.stack([bc(x) for x in steps.of("v", p.st, rotated)], 1)
+    sums = {q: [bc(x) for x in steps.of(q, p.st, rotated)] for q in "basl"}
+    J = np.stack([np.stack([sums[q][ax] for q in "basl"], 1) for ax in (0, 1)], 1)
     return D, J, steps
+
+
+def partial_sums(columns, start, rec) -> np.ndarray:
+    """Per dive k and evaluation record rec[k, m], the sum of each per-record column over the
+    records (start[k], rec[k, m]]: (nd, nf, len(columns)). One column's cumulative sum is held at a
+    time (`columns` may be a generator), not the whole (n, m) array's."""
+    out = np.empty((*rec.shape, 0))
+    parts = []
+    for x in columns:
+        cs = np.cumsum(x)
+        parts.append(cs[rec] - cs[start][:, None])
+    return np.stack(parts, -1) if parts else out
 
 
 def assemble(p: Problem, g, wfix, D, J, noise):
