@@ -1,11 +1,12 @@
 """A deployment's replay MCAP in the Rerun viewer, with a ready layout.
 
-`mcap_to_recording` reads `OUT/<deployment>/replay/<deployment>.mcap` with Rerun's own MCAP reader
-(`rerun.chunk.McapReader`), which already turns the foxglove messages into archetypes
-(LocationFix -> GeoPoints, PointCloud -> Points3D, Log -> TextLog). The project's own messages
-arrive as one struct column per topic; lenses turn them into archetypes chunk by chunk, never row
-by row:
+`mcap_to_recording` reads `OUT/<deployment>/replay/<deployment>.mcap` a group of chunks at a time
+(`mcap_read`), decodes each channel's messages all at once with numpy (`decode_topics`) and sends
+them to Rerun as columns (`rr.send_columns`), the archetypes Rerun's own MCAP loader makes of them:
 
+* foxglove.LocationFix -> GeoPoints, foxglove.PointCloud -> Points3D (`/track/local`: x east,
+  y north, z up, in its entity's own frame), foxglove.Log -> TextLog, foxglove.FrameTransform ->
+  Transform3D, each on the entity of its topic, with the channel and schema as the loader records them;
 * `/sensors/<name>` (gliderlog.ScalarSample) -> Scalars at `/sensors/<name>`, named with its units
   (`m_depth` as -depth, named `−m_depth`, so that deeper is lower on the plot);
 * `/currents/dac` (gliderlog.DepthAveragedCurrent) -> Scalars at `/currents/dac/u` and
@@ -14,9 +15,11 @@ by row:
   current would cause in a time scaled to the deployment (`layout.nice_drift_s`), so that a 10 cm/s
   current is a tenth of the track's span.
 
-Everything is put on one timeline, `timestamp` (UTC, the message's own time; the MCAP log and
-publish times are dropped), and sent with the blueprint of `gliderlog.replay.layout`, fitted to the
-extent measured here while the chunks pass: map, 3D track, time series, events.
+Topics of other schemas are not drawn. Everything is put on one timeline, `timestamp` (UTC, the
+message's own time, else its MCAP log time), and sent with the blueprint of
+`gliderlog.replay.layout`, fitted to the extent measured while the batches pass: map, 3D track,
+time series, events. Reading Rerun's way instead (`rerun.chunk.McapReader` and lenses) costs ~4x
+writing the MCAP; this costs about as much as writing it.
 """
 
 from __future__ import annotations
@@ -29,10 +32,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.compute as pc
 
 from gliderlog.nav.geodesy import EARTH_RADIUS_M
+from gliderlog.replay import decode_topics as topics
+from gliderlog.replay.decode_topics import kind_of
+from gliderlog.replay.mcap_read import McapError, batches, read_summary
+from gliderlog.replay.protobuf_decode import DecodeError
 from gliderlog.replay.layout import (
     ARROWS_3D,
     ARROWS_GEO,
@@ -54,17 +59,6 @@ __all__ = ["TIMELINE", "NoViewer", "ViewError", "ViewResult", "build_blueprint",
 APPLICATION_ID = "gliderlog"
 # what the map is fitted to: the tracks, the valid fixes and the currents (a rejected fix may be far off)
 _MAP_EXTENT = ("/track/reconstructed", "/track/dead_reckoning", "/gps/fix", "/currents/location")
-# columns of the decoded MCAP that the recording does not keep: every chunk keeps one timeline;
-# /track/local stays in the implicit frame of its entity (x east, y north, z up) rather than an
-# explicit "local" coordinate frame with identity instance poses; the decoder's point colours are
-# null for messages without one (which `rerun rrd verify` rejects) and the blueprint sets them
-_DROPPED = frozenset({
-    "message_log_time", "message_publish_time",
-    "CoordinateFrame:frame", "InstancePoses3D:quaternions", "InstancePoses3D:translations",
-    "GeoPoints:colors", "Points3D:colors",
-})
-
-
 class ViewError(Exception):
     """The input cannot be viewed (missing, unreadable, not an MCAP) or no viewer can be opened."""
 
@@ -109,19 +103,14 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     when the input is missing or unreadable, or when no display is available for a viewer.
     """
     import rerun as rr
-    from rerun.chunk import McapReader
 
     mcap = find_mcap(mcap_path)
     try:
-        reader = McapReader(mcap)
-        info = reader.info()
-    except Exception as exc:  # the reader raises plain ValueError/OSError with the cause
+        summary, metadata = read_summary(mcap)
+    except Exception as exc:  # the reader raises plain ValueError/OSError (or its own errors) with the cause
         raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
     if save is None and spawn and not _has_display():
         raise NoViewer("no display to open the Rerun viewer on; use --save FILE.rrd and open it where there is one")
-
-    collect = _Collector(_schema_names(info, "ScalarSample"), _schema_names(info, "DepthAveragedCurrent"))
-    name = mcap.stem
 
     recording_id = uuid.uuid4()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
@@ -134,15 +123,21 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
             rec.spawn() if spawn else rec.connect_grpc()
         except RuntimeError as exc:  # e.g. no `rerun` on PATH: say so instead of a traceback
             raise NoViewer(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]}); --save FILE.rrd works without one") from exc
+    collect = _Collector(rec)
+    collect.deployment = dict(metadata.get("deployment", {}))
+    name = collect.deployment.get("name") or collect.deployment.get("deployment") or mcap.stem
     try:
-        rec.send_chunks(reader.stream().flat_map(collect.transform))
-        rec.send_chunks(collect.derived_chunks())
+        try:
+            collect.send_messages(mcap, summary)
+        except (McapError, DecodeError) as exc:
+            raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
+        collect.send_mcap_records(summary, metadata)
+        collect.send_derived()
         exaggeration = collect.depth_exaggeration()
         if exaggeration > 1:
             rec.log(TRACK_3D, rr.Transform3D(scale=[1.0, 1.0, float(exaggeration)]), static=True)
         doc = collect.deployment_markdown()
         if doc:
-            name = collect.deployment.get("name") or collect.deployment.get("deployment") or name
             rec.log(DEPLOYMENT_DOC, rr.TextDocument(doc, media_type="text/markdown"), static=True)
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # x east, y north, z up
         for entity, style in styles(set(collect.rows)):
@@ -174,18 +169,24 @@ def _cursor_to_start(store_id: str, start_ns: int | None) -> None:
         print(f"gliderlog view: could not move the time cursor to the start ({exc})", file=sys.stderr)
 
 
-# --- chunk transforms ------------------------------------------------------------------------------
+# --- messages to Rerun columns -------------------------------------------------------------------
+
+
+def _times(t_ns: np.ndarray):
+    import rerun as rr
+
+    return [rr.TimeColumn(TIMELINE, timestamp=t_ns.astype("datetime64[ns]"))]
 
 
 class _Collector:
-    """Transforms each decoded MCAP chunk and keeps what the derived entities need: track positions
-    (to place current arrows in the local frame), the currents, sensor units, deployment metadata."""
+    """Sends each batch of decoded messages to the recording as columns and keeps what the derived
+    entities need: track positions (to place current arrows in the local frame), the currents,
+    sensor units, the time span and the map's box."""
 
-    def __init__(self, scalar_schemas: list[str], current_schemas: list[str]):
-        self.scalar_components = [f"{s}:message" for s in scalar_schemas]
-        self.current_components = [f"{s}:message" for s in current_schemas]
+    def __init__(self, rec):
+        self.rec = rec
         self.units: dict[str, str] = {}
-        self.currents: list[pa.StructArray] = []
+        self.currents: list[dict[str, np.ndarray]] = []
         self.geo: list[tuple[np.ndarray, np.ndarray]] = []  # (time ns, lat/lon) of /track/reconstructed
         self.local: list[tuple[np.ndarray, np.ndarray]] = []  # (time ns, x/y/z) of /track/local
         self.deployment: dict[str, str] = {}
@@ -194,50 +195,110 @@ class _Collector:
         self.geo_box = np.array([np.inf, np.inf, -np.inf, -np.inf])  # lat, lon min; lat, lon max (map)
         self.drift_s: float | None = None
 
-    def transform(self, chunk):
-        if chunk.is_static:
-            if chunk.entity_path == "/__mcap_metadata":
-                self._read_metadata(chunk)
-            return [chunk]
-        rb = chunk.to_record_batch()
-        names = set(rb.schema.names)
-        out = [chunk]
-        for component in self.scalar_components:
-            if component in names:
-                values = _flat_struct(rb.column(component))
-                if len(values) and "units" in values.type.names:
-                    self.units.setdefault(chunk.entity_path, values.field("units")[0].as_py())
-                down = chunk.entity_path == DEPTH  # drawn as -depth: Rerun's plot axes cannot be turned over
-                timeline = _has_own_time(values)
-                out = chunk.apply_lenses([_scalar_lens(component, None, "value", timeline, negate=down)])
-        for component in self.current_components:
-            if component in names:
-                values = _flat_struct(rb.column(component))
-                self.currents.append(values)
-                timeline = _has_own_time(values)
-                out = chunk.apply_lenses([_scalar_lens(component, CURRENT_U, "u_mps", timeline),
-                                          _scalar_lens(component, CURRENT_V, "v_mps", timeline)])
-        out = [c2 for c in out for c2 in _one_timeline(c)]
-        for c in out:
-            self.rows[c.entity_path] = self.rows.get(c.entity_path, 0) + c.num_rows
-            self._span_time(c)
-            if c.entity_path in _MAP_EXTENT:
-                t, latlon = _positions(c, "GeoPoints:positions", 2)
-                self._span_geo(latlon)
-                if c.entity_path == "/track/reconstructed":
-                    self.geo.append((t, latlon))
-            elif c.entity_path == TRACK_3D:
-                self.local.append(_positions(c, "Points3D:positions", 3))
-        return out
+    def send_messages(self, mcap: Path, summary) -> None:
+        """Every message of a channel whose schema is drawn (decode_topics.KINDS), batch by batch:
+        memory holds a batch of chunks and the track positions, never the whole file's messages."""
+        kinds = {}
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            kind = kind_of(schema.name) if schema is not None and schema.encoding == "protobuf" else None
+            if kind is not None and ch.message_encoding == "protobuf":
+                kinds[cid] = (ch.topic, kind)
+        for batch in batches(mcap, summary):
+            for cid, (start, end, log_ns) in sorted(batch.channels.items()):
+                if cid in kinds and len(start):
+                    topic, kind = kinds[cid]
+                    getattr(self, f"_send_{kind}")(topic, batch.buf, start, end, log_ns)
 
-    def _span_time(self, chunk):
-        rb = chunk.to_record_batch()
-        if TIMELINE in rb.schema.names and chunk.num_rows:
-            span = pc.min_max(rb.column(TIMELINE).cast(pa.int64()))
-            lo, hi = span["min"].as_py(), span["max"].as_py()
-            if lo is not None:
-                self.time_ns = [lo if self.time_ns[0] is None else min(lo, self.time_ns[0]),
-                                hi if self.time_ns[1] is None else max(hi, self.time_ns[1])]
+    def _send(self, entity: str, t_ns: np.ndarray, columns) -> None:
+        import rerun as rr
+
+        rr.send_columns(entity, indexes=_times(t_ns), columns=columns, recording=self.rec)
+        self.rows[entity] = self.rows.get(entity, 0) + len(t_ns)
+        lo, hi = int(t_ns.min()), int(t_ns.max())
+        self.time_ns = [lo if self.time_ns[0] is None else min(lo, self.time_ns[0]),
+                        hi if self.time_ns[1] is None else max(hi, self.time_ns[1])]
+
+    def _send_fix(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        t, latlon = topics.location_fixes(buf, start, end, log_ns)
+        self._send(topic, t, rr.GeoPoints.columns(positions=latlon))
+        if topic in _MAP_EXTENT:
+            self._span_geo(latlon)
+        if topic == "/track/reconstructed":
+            self.geo.append((t, latlon))
+
+    def _send_cloud(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        t, xyz, counts = topics.point_clouds(buf, start, end, log_ns)
+        columns = rr.Points3D.columns(positions=xyz)
+        self._send(topic, t, columns if (counts == 1).all() else columns.partition(lengths=counts))
+        if topic == TRACK_3D:
+            one = counts == 1  # the track is one point per record; the arrows' frame is fitted on those
+            self.local.append((t[one], xyz[np.repeat(one, counts)].astype("float64")))
+
+    def _send_scalar(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        t, value, units = topics.scalar_samples(buf, start, end, log_ns)
+        if units is not None:
+            self.units.setdefault(topic, units)
+        down = topic == DEPTH  # drawn as -depth: Rerun's plot axes cannot be turned over
+        self._send(topic, t, rr.Scalars.columns(scalars=-value if down else value))
+
+    def _send_current(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        c = topics.currents(buf, start, end, log_ns)
+        self.currents.append(c)
+        self._send(CURRENT_U, c["time_ns"], rr.Scalars.columns(scalars=c["u_mps"]))
+        self._send(CURRENT_V, c["time_ns"], rr.Scalars.columns(scalars=c["v_mps"]))
+
+    def _send_log(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        t, text, level = topics.logs(buf, start, end, log_ns)
+        self._send(topic, t, rr.TextLog.columns(text=text, level=level))
+
+    def _send_transform(self, topic, buf, start, end, log_ns):
+        import rerun as rr
+
+        f = topics.frame_transforms(buf, start, end, log_ns)
+        self._send(topic, f["time_ns"], rr.Transform3D.columns(
+            translation=f["translation"], quaternion=f["quaternion"], child_frame=f["child_frame"],
+            parent_frame=f["parent_frame"]))
+
+    def send_mcap_records(self, summary, metadata: dict[str, dict]) -> None:
+        """What Rerun's own MCAP loader records besides the messages, as it records them: each
+        topic's channel and schema on its entity, the file's statistics and metadata records."""
+        import pyarrow as pa
+        import rerun as rr
+
+        for cid, ch in sorted(summary.channels.items()):
+            parts = [rr.McapChannel(id=cid, topic=ch.topic, message_encoding=ch.message_encoding, metadata=dict(ch.metadata))]
+            schema = summary.schemas.get(ch.schema_id)
+            if schema is not None:
+                parts.append(rr.McapSchema(id=schema.id, name=schema.name, encoding=schema.encoding, data=schema.data))
+            self.rec.log(ch.topic, *parts, static=True)
+        st = summary.statistics
+        if st is not None:
+            counts = pa.array([[{"channel_id": k, "message_count": v} for k, v in sorted(st.channel_message_counts.items())]],
+                              pa.list_(pa.field("item", pa.struct([pa.field("channel_id", pa.uint16(), False),
+                                                                   pa.field("message_count", pa.uint64(), False)]), False)))
+            self.rec.log("/__mcap_properties", rr.archetypes.RecordingInfo(start_time=st.message_start_time), static=True)
+            self.rec.log("/__mcap_properties", rr.McapStatistics(
+                message_count=st.message_count, schema_count=st.schema_count, channel_count=st.channel_count,
+                attachment_count=st.attachment_count, metadata_count=st.metadata_count, chunk_count=st.chunk_count,
+                message_start_time=st.message_start_time, message_end_time=st.message_end_time),
+                [_component("rerun.archetypes.McapStatistics", "McapStatistics:channel_message_counts",
+                            "rerun.components.ChannelMessageCounts", counts)], static=True)
+        pair = pa.struct([pa.field("first", pa.string(), False), pa.field("second", pa.string(), False)])
+        self.rec.log("/__mcap_metadata", [
+            _component("McapMetadata", name, "rerun.components.KeyValuePairs",
+                       pa.array([[{"first": k, "second": v} for k, v in values.items()]], pa.list_(pa.field("item", pair, False))))
+            for name, values in metadata.items()], static=True)
 
     def _span_geo(self, latlon: np.ndarray):
         ok = np.isfinite(latlon).all(axis=1)
@@ -276,13 +337,6 @@ class _Collector:
             arrow_drift_s=self.drift_s,
         )
 
-    def _read_metadata(self, chunk):
-        rb = chunk.to_record_batch()
-        if "deployment" in rb.schema.names:
-            for row in rb.column("deployment").to_pylist():
-                for pairs in row or []:
-                    self.deployment.update({p["first"]: p["second"] for p in pairs or []})
-
     def deployment_markdown(self) -> str:
         if not self.deployment:
             return ""
@@ -290,38 +344,33 @@ class _Collector:
         lines += [f"| {k} | {str(v).replace('|', '/')} |" for k, v in sorted(self.deployment.items())]
         return "# Deployment\n\n" + "\n".join(lines) + "\n"
 
-    def derived_chunks(self):
-        """Series names (with units), and the current arrows for the map and the 3D view."""
+    def send_derived(self) -> None:
+        """Series names (with units), and the current arrows for the map and the 3D view (call
+        after send_messages)."""
         import rerun as rr
-        from rerun.chunk import Chunk
 
-        chunks = []
-        for entity, units in sorted(self.units.items()):
-            label = ("−" if entity == DEPTH else "") + entity.rsplit("/", 1)[-1] + (f" [{units}]" if units else "")
-            chunks.append(Chunk.from_columns(entity, [], rr.SeriesLines.columns(names=[label])))
+        names = {entity: ("−" if entity == DEPTH else "") + entity.rsplit("/", 1)[-1] + (f" [{units}]" if units else "")
+                 for entity, units in self.units.items()}
         if self.currents:
-            chunks.append(Chunk.from_columns(CURRENT_U, [], rr.SeriesLines.columns(names=["u east [m/s]"])))
-            chunks.append(Chunk.from_columns(CURRENT_V, [], rr.SeriesLines.columns(names=["v north [m/s]"])))
-            chunks += self._arrow_chunks()
-        return chunks
+            names.update({CURRENT_U: "u east [m/s]", CURRENT_V: "v north [m/s]"})
+        for entity, label in sorted(names.items()):
+            self.rec.log(entity, rr.SeriesLines(names=[label]), static=True)
+        if self.currents:
+            self._send_arrows()
 
     def depth_exaggeration(self) -> int:
         box = self._local_box()
         return 1 if box is None else nice_exaggeration(box[1] - box[0])
 
-    def _arrow_chunks(self):
+    def _send_arrows(self) -> None:
         import rerun as rr
-        from rerun.chunk import Chunk
 
-        dac = pa.concat_arrays(self.currents)
-        t = _timestamp_ns(dac.field("timestamp")).to_numpy(zero_copy_only=False)
-        u, v, lat, lon = (dac.field(f).to_numpy(zero_copy_only=False).astype("float64")
-                          for f in ("u_mps", "v_mps", "lat_uv", "lon_uv"))
+        t, u, v, lat, lon = (np.concatenate([c[f] for c in self.currents])
+                             for f in ("time_ns", "u_mps", "v_mps", "lat_uv", "lon_uv"))
         ok = np.isfinite(u) & np.isfinite(v) & np.isfinite(lat) & np.isfinite(lon)
         if not ok.any():
-            return []
+            return
         t, u, v, lat, lon = (a[ok] for a in (t, u, v, lat, lon))
-        times = [rr.TimeColumn(TIMELINE, timestamp=t.astype("datetime64[ns]"))]
         self.drift_s = nice_drift_s(self._span_m())
         east, north = u * self.drift_s, v * self.drift_s
 
@@ -332,17 +381,14 @@ class _Collector:
         pts = [np.zeros_like(east)[:, None].repeat(2, 1)] + [head[:, i] for i in (0, 1, 0, 2)]
         lines = np.stack([np.stack([lat + p[:, 1] * k_lat, lon + p[:, 0] * k_lon], axis=1) for p in pts], axis=1)
         self._span_geo(lines.reshape(-1, 2))  # the map shows the arrows whole
-        chunks = [Chunk.from_columns(ARROWS_GEO, times, rr.GeoLineStrings.columns(line_strings=list(lines)))]
-        self.rows[ARROWS_GEO] = len(t)
+        self._send(ARROWS_GEO, t, rr.GeoLineStrings.columns(line_strings=list(lines)))
 
         # in the local frame, at the surface, when the track tells where the frame's origin is
         xy = self._local_xy(lat, lon)
         if xy is not None:
             origins = np.column_stack([xy[0], xy[1], np.zeros_like(east)])
             vectors = np.column_stack([east, north, np.zeros_like(east)])
-            chunks.append(Chunk.from_columns(ARROWS_3D, times, rr.Arrows3D.columns(origins=origins, vectors=vectors)))
-            self.rows[ARROWS_3D] = len(t)
-        return chunks
+            self._send(ARROWS_3D, t, rr.Arrows3D.columns(origins=origins, vectors=vectors))
 
     def _local_xy(self, lat, lon):
         """Local east/north (m) of (lat, lon): an affine fit of /track/local x, y on the
@@ -366,74 +412,20 @@ class _Collector:
         return (p[0, 0] + (lon - lon0) * k * math.cos(math.radians(lat0)), p[0, 1] + (lat - lat0) * k)
 
 
-def _schema_names(info, message: str) -> list[str]:
-    """Schema names of the MCAP's channels that carry the project's `message` (gliderlog.<message>)."""
-    return sorted({ch.schema.name for ch in info.channels
-                   if ch.schema is not None and ch.schema.name.rsplit(".", 1)[-1] == message})
+class _Arrow:
+    def __init__(self, array):
+        self.array = array
+
+    def as_arrow_array(self):
+        return self.array
 
 
-def _scalar_lens(component: str, output_entity: str | None, value: str, timeline: bool, *, negate: bool = False):
+def _component(archetype: str, component: str, component_type: str, array):
+    """A component from an Arrow array, for the loader's records that have no Python batch type."""
     import rerun as rr
-    from rerun.chunk import DeriveLens, Selector
 
-    lens = DeriveLens(component, output_entity=output_entity)
-    if negate:
-        lens = lens.to_component(rr.Scalars.descriptor_scalars(), Selector(f".{value}").pipe(pc.negate))
-    else:
-        lens = lens.to_scalars(value)
-    if timeline:
-        lens = lens.to_timeline(TIMELINE, "timestamp_ns", Selector(".timestamp").pipe(_timestamp_ns))
-    return lens
-
-
-def _has_own_time(messages: pa.StructArray) -> bool:
-    """Whether every message carries its own `timestamp`, to be the timeline; where one lacks it the
-    MCAP log time stands in (see _one_timeline), which the writer sets to the same instant."""
-    return "timestamp" in messages.type.names and messages.field("timestamp").null_count == 0
-
-
-def _timestamp_ns(ts: pa.Array) -> pa.Array:
-    """google.protobuf.Timestamp struct (seconds, nanos) -> int64 ns since the epoch."""
-    seconds = pc.cast(ts.field("seconds"), pa.int64())
-    return pc.add(pc.multiply(seconds, 1_000_000_000), pc.cast(ts.field("nanos"), pa.int64()))
-
-
-def _one_timeline(chunk) -> list:
-    """Keep one timeline, `timestamp` (the MCAP log time renamed where a chunk has no message time),
-    and drop the columns listed in _DROPPED."""
-    from rerun.chunk import Chunk
-
-    rb = chunk.to_record_batch()
-    names = rb.schema.names
-    if TIMELINE not in names and "message_log_time" in names:
-        i = names.index("message_log_time")
-        f = rb.schema.field(i)
-        metadata = dict(f.metadata or {})
-        metadata[b"rerun:index_name"] = TIMELINE.encode()
-        rb = rb.set_column(i, f.with_name(TIMELINE).with_metadata(metadata), rb.column(i))
-        names = rb.schema.names
-    keep = [i for i, n in enumerate(names) if n not in _DROPPED]
-    if len(keep) == len(names):
-        return [chunk]
-    return Chunk.from_record_batch(rb.select(keep))
-
-
-def _flat_struct(column: pa.Array) -> pa.StructArray:
-    """The messages of a decoded MCAP column (one list of structs per row) as one struct array."""
-    if isinstance(column, pa.ChunkedArray):
-        column = column.combine_chunks()
-    return pc.list_flatten(column)
-
-
-def _positions(chunk, component: str, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(time ns, positions (n, width)) of a chunk with one position per row."""
-    rb = chunk.to_record_batch()
-    lists = rb.column(component)
-    ok = pc.equal(pc.list_value_length(lists), 1).to_numpy(zero_copy_only=False)
-    t = rb.column(TIMELINE).cast(pa.int64()).to_numpy(zero_copy_only=False)[ok]
-    flat = pc.list_flatten(pc.filter(lists, pa.array(ok)))
-    xyz = pc.list_flatten(flat).to_numpy(zero_copy_only=False).astype("float64").reshape(-1, width)
-    return t, xyz
+    return rr.DescribedComponentBatch(_Arrow(array), rr.ComponentDescriptor(component, archetype=archetype,
+                                                                            component_type=component_type))
 
 
 def _arrow_head(east: np.ndarray, north: np.ndarray) -> np.ndarray:

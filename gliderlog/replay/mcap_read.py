@@ -1,0 +1,133 @@
+"""The messages of an indexed MCAP file, a group of chunks at a time, as numpy spans.
+
+The `mcap` library reads the summary (schemas, channels, chunk indexes, statistics) and the
+metadata records. The chunks are read here instead of message by message: each chunk's message
+index records list where every message of a channel starts in the decompressed chunk and its log
+time, so a group of chunks becomes one byte buffer and, per channel, arrays of message starts,
+ends and log times, with no Python work per message. A chunked file without message indexes
+(which `mcap` writers make only on request) is refused.
+"""
+
+from __future__ import annotations
+
+import mmap
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from gliderlog.replay import protobuf_decode
+from gliderlog.replay.protobuf_decode import PAD_BYTES
+
+__all__ = ["McapError", "Batch", "read_summary", "batches"]
+
+_MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log time, publish time
+_GROUP_BYTES = 64 << 20  # decompressed bytes per batch: memory holds a batch, not the file
+
+
+class McapError(ValueError):
+    """Not an MCAP this reader can read (no summary, no chunk or message indexes, damaged)."""
+
+
+@dataclass
+class Batch:
+    """The messages of a group of chunks: channel id -> (start, end, log_time_ns) into buf."""
+
+    buf: np.ndarray  # uint8, the chunks' records end to end, then PAD_BYTES zeros
+    channels: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def read_summary(path: Path):
+    """The file's summary and its metadata records (name -> dict)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        if summary is None:
+            raise McapError("no summary section (the file is not a finished, indexed MCAP)")
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    if summary.statistics is not None and summary.statistics.message_count and not summary.chunk_indexes:
+        raise McapError("messages outside chunks (an unchunked MCAP)")
+    return summary, metadata
+
+
+def _decompress(data: memoryview, compression: str, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise McapError(f"chunk compression {compression!r} is not supported")
+
+
+def _u64(b: memoryview, at: int) -> int:
+    return int.from_bytes(b[at:at + 8], "little")
+
+
+def _records(mm: mmap.mmap, ci) -> bytes:
+    """A chunk's records, decompressed."""
+    rec = memoryview(mm)[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
+    at = 9 + 8 + 8 + 8 + 4  # opcode, length, start/end time, uncompressed size, crc
+    name_len = int.from_bytes(rec[at:at + 4], "little")
+    at += 4 + name_len
+    size = _u64(rec, at)
+    data = _decompress(rec[at + 8:at + 8 + size], ci.compression, ci.uncompressed_size)
+    if len(data) != ci.uncompressed_size:
+        raise McapError(f"chunk at {ci.chunk_start_offset}: {len(data)} bytes decompressed, {ci.uncompressed_size} said")
+    return data
+
+
+def _message_index(mm: mmap.mmap, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """(log times, offsets in the chunk) of one message index record."""
+    rec = memoryview(mm)
+    if rec[offset] != 0x07:
+        raise McapError(f"no message index record at {offset}")
+    size = int.from_bytes(rec[offset + 11:offset + 15], "little")
+    pairs = np.frombuffer(mm, "<u8", count=size // 8, offset=offset + 15).reshape(-1, 2)
+    return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+
+
+def batches(path: Path, summary) -> Iterator[Batch]:
+    """The file's messages, a group of chunks (in file order) at a time."""
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        group, size = [], 0
+        for k, ci in enumerate(chunks):
+            if ci.uncompressed_size > 0 and not ci.message_index_offsets:
+                raise McapError(f"chunk at {ci.chunk_start_offset} has no message index")
+            group.append(ci)
+            size += ci.uncompressed_size
+            if size >= _GROUP_BYTES or k == len(chunks) - 1:
+                yield _batch(mm, group)
+                group, size = [], 0
+
+
+def _batch(mm: mmap.mmap, group) -> Batch:
+    buf = np.zeros(sum(ci.uncompressed_size for ci in group) + PAD_BYTES, np.uint8)
+    base, per_channel = 0, {}
+    for ci in group:
+        data = _records(mm, ci)
+        buf[base:base + len(data)] = np.frombuffer(data, np.uint8)
+        for channel, offset in ci.message_index_offsets.items():
+            t, at = _message_index(mm, offset)
+            per_channel.setdefault(channel, []).append((t, at + base))
+        base += len(data)
+    channels = {}
+    for channel, pieces in per_channel.items():
+        t = np.concatenate([p[0] for p in pieces])
+        at = np.concatenate([p[1] for p in pieces])
+        if len(at) and (at.max() + _MESSAGE_HEADER > base or (buf[at] != 0x05).any()):
+            raise McapError("a message index points at no message record")
+        length = protobuf_decode.at(buf, at + 1, "<u8").astype(np.int64)
+        start, end = at + _MESSAGE_HEADER, at + 9 + length
+        if len(at) and (end.max() > base or (length < _MESSAGE_HEADER - 9).any()):
+            raise McapError("a message record runs past its chunk")
+        channels[channel] = (start, end, t)
+    return Batch(buf, channels)
