@@ -3,8 +3,9 @@ viewer draws, every message of a channel at once (protobuf_decode).
 
 Field numbers and wire types come from the generated descriptors (foxglove_schemas_protobuf and
 the project's gliderlog_pb2), never from the writer: any canonical or non-canonical encoding of
-these types decodes. Times are each message's own `timestamp`, else its MCAP log time (which the
-replay writer sets to the same instant). The two types with a few messages per deployment
+these types decodes. A message's time is its MCAP log time, which the replay writer sets to the
+message's own `timestamp` (DESIGN.md, MCAP): the timestamps are not decoded again, which would
+double the work for the sensor samples. The two types with a few messages per deployment
 (foxglove.Log, foxglove.FrameTransform) are parsed with the generated classes.
 """
 
@@ -51,8 +52,8 @@ def _fields(kind: str, buf, start, end, names: tuple[str, ...]) -> dict[str, pd.
 
 def location_fixes(buf, start, end, log_ns) -> tuple[np.ndarray, np.ndarray]:
     """foxglove.LocationFix: (time ns, (n, 2) latitude/longitude in degrees)."""
-    f = _fields("fix", buf, start, end, ("timestamp", "latitude", "longitude"))
-    return pd.timestamps_ns(buf, f["timestamp"], log_ns), np.column_stack([pd.doubles(buf, f["latitude"]),
+    f = _fields("fix", buf, start, end, ("latitude", "longitude"))
+    return log_ns, np.column_stack([pd.doubles(buf, f["latitude"]),
                                                                            pd.doubles(buf, f["longitude"])])
 
 
@@ -62,8 +63,8 @@ def point_clouds(buf, start, end, log_ns) -> tuple[np.ndarray, np.ndarray, np.nd
     from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
     from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 
-    f = _fields("cloud", buf, start, end, ("timestamp", "point_stride", "fields", "data"))
-    t = pd.timestamps_ns(buf, f["timestamp"], log_ns)
+    f = _fields("cloud", buf, start, end, ("point_stride", "fields", "data"))
+    t = log_ns
     if not len(start):
         return t, np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
     layout = f["fields"]
@@ -96,26 +97,22 @@ def scalar_samples(buf, start, end, log_ns) -> tuple[np.ndarray, np.ndarray, str
     named with its units once."""
     from gliderlog.replay.gliderlog_pb2 import ScalarSample
 
-    f = _fields("scalar", buf, start, end, ("timestamp", "value"))
+    f = _fields("scalar", buf, start, end, ("value",))
     name = ScalarSample.FromString(bytes(buf[start[0]:end[0]])).units if len(start) else None
-    return pd.timestamps_ns(buf, f["timestamp"], log_ns), pd.doubles(buf, f["value"]), name
+    return log_ns, pd.doubles(buf, f["value"]), name
 
 
 def currents(buf, start, end, log_ns) -> dict[str, np.ndarray]:
     """gliderlog.DepthAveragedCurrent: time ns, u_mps, v_mps, lat_uv, lon_uv."""
     names = ("u_mps", "v_mps", "lat_uv", "lon_uv")
-    f = _fields("current", buf, start, end, ("timestamp", *names))
+    f = _fields("current", buf, start, end, names)
     out = {n: pd.doubles(buf, f[n]) for n in names}
-    out["time_ns"] = pd.timestamps_ns(buf, f["timestamp"], log_ns)
+    out["time_ns"] = log_ns
     return out
 
 
 def _messages(cls, buf, start, end):
     return [cls.FromString(bytes(buf[a:b])) for a, b in zip(start.tolist(), end.tolist())]
-
-
-def _ns(msg, fallback: int) -> int:
-    return msg.timestamp.ToNanoseconds() if msg.HasField("timestamp") else int(fallback)
 
 
 # Rerun's TextLogLevel names for foxglove.Log.Level (UNKNOWN has none)
@@ -127,8 +124,7 @@ def logs(buf, start, end, log_ns) -> tuple[np.ndarray, list[str], list[str | Non
     from foxglove_schemas_protobuf.Log_pb2 import Log
 
     msgs = _messages(Log, buf, start, end)
-    t = np.array([_ns(m, lt) for m, lt in zip(msgs, log_ns)], np.int64)
-    return t, [m.message for m in msgs], [_LEVELS.get(m.level) for m in msgs]
+    return log_ns, [m.message for m in msgs], [_LEVELS.get(m.level) for m in msgs]
 
 
 def frame_transforms(buf, start, end, log_ns) -> dict:
@@ -137,7 +133,7 @@ def frame_transforms(buf, start, end, log_ns) -> dict:
 
     msgs = _messages(FrameTransform, buf, start, end)
     return {
-        "time_ns": np.array([_ns(m, lt) for m, lt in zip(msgs, log_ns)], np.int64),
+        "time_ns": log_ns,
         "child_frame": [m.child_frame_id for m in msgs],
         "parent_frame": [m.parent_frame_id for m in msgs],
         "quaternion": np.array([[m.rotation.x, m.rotation.y, m.rotation.z, m.rotation.w] for m in msgs], np.float32).reshape(-1, 4),

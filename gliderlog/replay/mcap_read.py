@@ -23,7 +23,7 @@ from gliderlog.replay.protobuf_decode import PAD_BYTES
 __all__ = ["McapError", "Batch", "read_summary", "batches"]
 
 _MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log time, publish time
-_GROUP_BYTES = 64 << 20  # decompressed bytes per batch: memory holds a batch, not the file
+_GROUP_BYTES = 4 << 20  # decompressed bytes per batch: within a core's L2 cache, which every pass over a batch reads
 
 
 class McapError(ValueError):

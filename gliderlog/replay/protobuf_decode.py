@@ -5,8 +5,8 @@ all messages together: each step reads every unfinished message's next tag, then
 varint, 8 or 4 fixed bytes, or a length-delimited span), and notes where the wanted fields are;
 a message takes as many steps as it has fields, not one per byte. Any field order, omitted
 fields (proto3 zeros) and unknown fields are read as protobuf does; a repeated field keeps its
-last occurrence, as a singular field does. Nested messages (a Timestamp) are walked again from
-their spans.
+last occurrence, as a singular field does. A nested message is a length-delimited field: walk
+again over its spans.
 """
 
 from __future__ import annotations
@@ -16,11 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-__all__ = ["DecodeError", "Found", "walk", "at", "doubles", "fixed", "timestamps_ns", "pad", "PAD_BYTES"]
+__all__ = ["DecodeError", "Found", "walk", "at", "doubles", "fixed", "pad", "PAD_BYTES"]
 
 WIRE_VARINT, WIRE_I64, WIRE_LEN, WIRE_I32 = 0, 1, 2, 5
 PAD_BYTES = 16  # zero bytes after the buffer: a gather past a span's end stays inside the array
-_NS_PER_S = 1_000_000_000
 
 
 class DecodeError(ValueError):
@@ -145,16 +144,3 @@ def fixed(buf: np.ndarray, found: Found, dtype: str) -> np.ndarray:
 def doubles(buf: np.ndarray, found: Found) -> np.ndarray:
     """A double field's values (0.0 where omitted, as protobuf reads it)."""
     return fixed(buf, found, "<f8")
-
-
-def timestamps_ns(buf: np.ndarray, found: Found, default_ns: np.ndarray) -> np.ndarray:
-    """A google.protobuf.Timestamp field as int64 ns since the epoch; default_ns where the
-    message has no such field."""
-    out = np.asarray(default_ns, np.int64).copy()
-    rows = np.flatnonzero(found.present)
-    if len(rows):
-        start = found.value[rows].astype(np.int64)
-        ts = walk(buf, start, start + found.length[rows], {1: WIRE_VARINT, 2: WIRE_VARINT})
-        seconds, nanos = ts[1].value.view(np.int64), ts[2].value.view(np.int64)  # int64 and int32 as their 2's complement
-        out[rows] = seconds * _NS_PER_S + nanos
-    return out

@@ -15,8 +15,8 @@ them to Rerun as columns (`rr.send_columns`), the archetypes Rerun's own MCAP lo
   current would cause in a time scaled to the deployment (`layout.nice_drift_s`), so that a 10 cm/s
   current is a tenth of the track's span.
 
-Topics of other schemas are not drawn. Everything is put on one timeline, `timestamp` (UTC, the
-message's own time, else its MCAP log time), and sent with the blueprint of
+Topics of other schemas are not drawn. Everything is put on one timeline, `timestamp` (UTC, each
+message's MCAP log time: the replay writer sets it to the message's own time), and sent with the blueprint of
 `gliderlog.replay.layout`, fitted to the extent measured while the batches pass: map, 3D track,
 time series, events. Reading Rerun's way instead (`rerun.chunk.McapReader` and lenses) costs ~4x
 writing the MCAP; this costs about as much as writing it.
