@@ -193,6 +193,7 @@ class _Collector:
         self.rows: dict[str, int] = {}
         self.time_ns = [None, None]  # first and last time on TIMELINE
         self.geo_box = np.array([np.inf, np.inf, -np.inf, -np.inf])  # lat, lon min; lat, lon max (map)
+        self.local_box = np.array([[np.inf] * 3, [-np.inf] * 3])  # x, y, z min; max (3D view)
         self.drift_s: float | None = None
 
     def send_messages(self, mcap: Path, summary) -> None:
@@ -237,7 +238,11 @@ class _Collector:
         self._send(topic, t, columns if (counts == 1).all() else columns.partition(lengths=counts))
         if topic == TRACK_3D:
             one = counts == 1  # the track is one point per record; the arrows' frame is fitted on those
-            self.local.append((t[one], xyz[np.repeat(one, counts)].astype("float64")))
+            p = xyz[np.repeat(one, counts)].astype("float64")
+            self.local.append((t[one], p))
+            p = p[np.isfinite(p).all(axis=1)]
+            if len(p):
+                self.local_box = np.stack([np.minimum(self.local_box[0], p.min(axis=0)), np.maximum(self.local_box[1], p.max(axis=0))])
 
     def _send_scalar(self, topic, buf, start, end, log_ns):
         import rerun as rr
@@ -307,11 +312,7 @@ class _Collector:
             self.geo_box[2:] = np.maximum(self.geo_box[2:], latlon[ok].max(axis=0))
 
     def _local_box(self) -> tuple[np.ndarray, np.ndarray] | None:
-        if not self.local:
-            return None
-        p = np.concatenate([xyz for _, xyz in self.local])
-        p = p[np.isfinite(p).all(axis=1)]
-        return (p.min(axis=0), p.max(axis=0)) if len(p) else None
+        return (self.local_box[0], self.local_box[1]) if np.isfinite(self.local_box).all() else None
 
     def _span_m(self) -> float:
         """The deployment's horizontal span in metres: of the local track, else of the map box."""
