@@ -110,6 +110,34 @@ def test_a_field_running_past_its_message_is_an_error_not_a_read_elsewhere():
         topics.scalar_samples(buf, start, end - 3, np.zeros(2, np.int64))  # cut inside "units"
 
 
+@pytest.mark.parametrize("how", ["no message index", "unchunked", "damaged chunk"])
+def test_an_mcap_it_cannot_decode_is_exit_1_naming_it_and_leaves_no_recording(tmp_path, capsys, how):
+    from mcap.writer import IndexType, Writer
+
+    mcap = tmp_path / f"{how.replace(' ', '_')}.mcap"
+    kind = {"no message index": {"index_types": IndexType.CHUNK}, "unchunked": {"use_chunking": False}}.get(how, {})
+    with open(mcap, "wb") as f:
+        w = Writer(f, compression="none" if how == "damaged chunk" else "zstd", **kind)
+        w.start()
+        schema = w.register_schema("gliderlog.ScalarSample", "protobuf", ScalarSample.DESCRIPTOR.file.serialized_pb)
+        channel = w.register_channel("/sensors/m_depth", "protobuf", schema)
+        for i in range(100):
+            data = _ts(ScalarSample(value=i, units="m"), i).SerializeToString()
+            w.add_message(channel, log_time=i, data=data, publish_time=i)
+        w.finish()
+    if how == "damaged chunk":  # one message's last field made to run past it: "units" said 100 bytes long
+        raw = bytearray(mcap.read_bytes())
+        at = raw.index(b"\x1a\x01m")
+        raw[at + 1] = 100
+        mcap.write_bytes(bytes(raw))
+    rrd = tmp_path / "x.rrd"
+    assert main(["view", str(mcap), "--save", str(rrd)]) == 1
+    err = capsys.readouterr().err
+    assert str(mcap) in err and {"no message index": "no message index", "unchunked": "no chunk index",
+                                 "damaged chunk": "runs past the message"}[how] in err, err
+    assert not rrd.exists()
+
+
 # --- the recording against Rerun's own MCAP loader ------------------------------------------------
 
 

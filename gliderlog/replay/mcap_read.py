@@ -49,7 +49,10 @@ def read_summary(path: Path):
             raise McapError("no summary section (the file is not a finished, indexed MCAP)")
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     if summary.statistics is not None and summary.statistics.message_count and not summary.chunk_indexes:
-        raise McapError("messages outside chunks (an unchunked MCAP)")
+        raise McapError("messages outside chunks, or no chunk index")
+    for ci in summary.chunk_indexes:
+        if ci.uncompressed_size > 0 and not ci.message_index_offsets:
+            raise McapError(f"chunk at {ci.chunk_start_offset} has no message index")
     return summary, metadata
 
 
@@ -100,8 +103,6 @@ def batches(path: Path, summary) -> Iterator[Batch]:
     with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
         group, size = [], 0
         for k, ci in enumerate(chunks):
-            if ci.uncompressed_size > 0 and not ci.message_index_offsets:
-                raise McapError(f"chunk at {ci.chunk_start_offset} has no message index")
             group.append(ci)
             size += ci.uncompressed_size
             if size >= _GROUP_BYTES or k == len(chunks) - 1:

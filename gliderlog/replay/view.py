@@ -103,6 +103,7 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     when the input is missing or unreadable, or when no display is available for a viewer.
     """
     import rerun as rr
+    from google.protobuf.message import DecodeError as ProtobufDecodeError
 
     mcap = find_mcap(mcap_path)
     try:
@@ -129,7 +130,10 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     try:
         try:
             collect.send_messages(mcap, summary)
-        except (McapError, DecodeError) as exc:
+        except (McapError, DecodeError, ProtobufDecodeError) as exc:
+            if save is not None:  # no half recording left behind
+                rec.disconnect()
+                save.unlink(missing_ok=True)
             raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
         collect.send_mcap_records(summary, metadata)
         collect.send_derived()
