@@ -10,7 +10,7 @@ ends and log times, with no Python work per message. A chunked file without mess
 
 from __future__ import annotations
 
-import mmap
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -74,9 +74,14 @@ def _u64(b: memoryview, at: int) -> int:
     return int.from_bytes(b[at:at + 8], "little")
 
 
-def _records(mm: mmap.mmap, ci) -> bytes:
-    """A chunk's records, decompressed."""
-    rec = memoryview(mm)[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
+def _read_chunk(fd: int, ci) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray]]]:
+    """A chunk's records, decompressed, and per channel its messages' (log times, offsets in
+    them), from one read of the chunk and its message index records (which follow it). Read, not
+    mapped: a mapped file's pages would count in the view's memory as it goes through them."""
+    region = os.pread(fd, ci.chunk_length + ci.message_index_length, ci.chunk_start_offset)
+    if len(region) != ci.chunk_length + ci.message_index_length:
+        raise McapError(f"chunk at {ci.chunk_start_offset}: the file ends inside it")
+    rec = memoryview(region)
     at = 9 + 8 + 8 + 8 + 4  # opcode, length, start/end time, uncompressed size, crc
     name_len = int.from_bytes(rec[at:at + 4], "little")
     at += 4 + name_len
@@ -84,51 +89,49 @@ def _records(mm: mmap.mmap, ci) -> bytes:
     data = _decompress(rec[at + 8:at + 8 + size], ci.compression, ci.uncompressed_size)
     if len(data) != ci.uncompressed_size:
         raise McapError(f"chunk at {ci.chunk_start_offset}: {len(data)} bytes decompressed, {ci.uncompressed_size} said")
-    return data
-
-
-def _message_index(mm: mmap.mmap, offset: int) -> tuple[np.ndarray, np.ndarray]:
-    """(log times, offsets in the chunk) of one message index record."""
-    rec = memoryview(mm)
-    if rec[offset] != 0x07:
-        raise McapError(f"no message index record at {offset}")
-    size = int.from_bytes(rec[offset + 11:offset + 15], "little")
-    pairs = np.frombuffer(mm, "<u8", count=size // 8, offset=offset + 15).reshape(-1, 2)
-    return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    index = {}
+    for channel, offset in ci.message_index_offsets.items():
+        at = offset - ci.chunk_start_offset
+        if not ci.chunk_length <= at < len(region) - 15 or rec[at] != 0x07:
+            raise McapError(f"no message index record at {offset}")
+        count = int.from_bytes(rec[at + 11:at + 15], "little") // 8
+        pairs = np.frombuffer(region, "<u8", count=count, offset=at + 15).reshape(-1, 2)
+        index[channel] = (pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64))
+    return data, index
 
 
 def batches(path: Path, summary) -> Iterator[Batch]:
     """The file's messages, a group of chunks (in file order) at a time."""
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+    with open(path, "rb") as f:
         group, size = [], 0
         for k, ci in enumerate(chunks):
             group.append(ci)
             size += ci.uncompressed_size
             if size >= _GROUP_BYTES or k == len(chunks) - 1:
-                yield _batch(mm, group)
+                yield _batch(f.fileno(), group)
                 group, size = [], 0
 
 
-def _batch(mm: mmap.mmap, group) -> Batch:
+def _batch(fd: int, group) -> Batch:
     buf = np.zeros(sum(ci.uncompressed_size for ci in group) + PAD_BYTES, np.uint8)
     base, per_channel = 0, {}
     for ci in group:
-        data = _records(mm, ci)
+        data, index = _read_chunk(fd, ci)
         buf[base:base + len(data)] = np.frombuffer(data, np.uint8)
-        for channel, offset in ci.message_index_offsets.items():
-            t, at = _message_index(mm, offset)
-            per_channel.setdefault(channel, []).append((t, at + base))
+        for channel, (t, at) in index.items():
+            if len(at) and (at.min() < 0 or at.max() + _MESSAGE_HEADER > len(data)):
+                raise McapError(f"chunk at {ci.chunk_start_offset}: a message index points outside it")
+            per_channel.setdefault(channel, []).append((t, at + base, np.full(len(at), base + len(data))))
         base += len(data)
     channels = {}
     for channel, pieces in per_channel.items():
-        t = np.concatenate([p[0] for p in pieces])
-        at = np.concatenate([p[1] for p in pieces])
-        if len(at) and (at.max() + _MESSAGE_HEADER > base or (buf[at] != 0x05).any()):
+        t, at, chunk_end = (np.concatenate([p[k] for p in pieces]) for k in range(3))
+        if (buf[at] != 0x05).any():
             raise McapError("a message index points at no message record")
         length = protobuf_decode.at(buf, at + 1, "<u8").astype(np.int64)
         start, end = at + _MESSAGE_HEADER, at + 9 + length
-        if len(at) and (end.max() > base or (length < _MESSAGE_HEADER - 9).any()):
+        if ((end > chunk_end) | (length < _MESSAGE_HEADER - 9)).any():
             raise McapError("a message record runs past its chunk")
         channels[channel] = (start, end, t)
     return Batch(buf, channels)
