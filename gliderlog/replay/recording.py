@@ -264,10 +264,13 @@ class RecordingBuilder:
             return None
         tg, g = (np.concatenate(a) for a in zip(*self.geo))
         tl, p = (np.concatenate(a) for a in zip(*self.local))
-        _, ig, il = np.intersect1d(tg, tl, assume_unique=False, return_indices=True)
-        if len(ig) == 0:
-            return None
-        g, p = g[ig], p[il, :2]
+        if len(tg) == len(tl) and np.array_equal(tg, tl) and (np.diff(tg) > 0).all():
+            p = p[:, :2]  # one position of each per record (the replay's tracks): no sort to pair them
+        else:
+            _, ig, il = np.intersect1d(tg, tl, assume_unique=False, return_indices=True)
+            if len(ig) == 0:
+                return None
+            g, p = g[ig], p[il, :2]
         design = np.column_stack([np.ones(len(g)), g[:, 0], g[:, 1]])
         coef, _, rank, _ = np.linalg.lstsq(design, p, rcond=None)
         if rank == 3:
