@@ -41,6 +41,8 @@ def _descriptor(kind: str):
 
 
 def _fields(kind: str, buf, start, end, names: tuple[str, ...]) -> dict[str, pd.Found]:
+    """Where the singular fields `names` of `kind` are (a packed repeated field's wire type would
+    not be its element type's)."""
     from google.protobuf.descriptor import FieldDescriptor
 
     type_name = {v: k for k, v in vars(FieldDescriptor).items() if k.startswith("TYPE_")}
@@ -53,8 +55,7 @@ def _fields(kind: str, buf, start, end, names: tuple[str, ...]) -> dict[str, pd.
 def location_fixes(buf, start, end, log_ns) -> tuple[np.ndarray, np.ndarray]:
     """foxglove.LocationFix: (time ns, (n, 2) latitude/longitude in degrees)."""
     f = _fields("fix", buf, start, end, ("latitude", "longitude"))
-    return log_ns, np.column_stack([pd.doubles(buf, f["latitude"]),
-                                                                           pd.doubles(buf, f["longitude"])])
+    return log_ns, np.column_stack([pd.doubles(buf, f["latitude"]), pd.doubles(buf, f["longitude"])])
 
 
 def point_clouds(buf, start, end, log_ns) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
