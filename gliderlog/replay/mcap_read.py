@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+from mcap.opcode import Opcode
 
 from gliderlog.replay import protobuf_decode
 from gliderlog.replay.protobuf_decode import PAD_BYTES
@@ -92,7 +93,7 @@ def _read_chunk(fd: int, ci) -> tuple[bytes, dict[int, tuple[np.ndarray, np.ndar
     index = {}
     for channel, offset in ci.message_index_offsets.items():
         at = offset - ci.chunk_start_offset
-        if not ci.chunk_length <= at < len(region) - 15 or rec[at] != 0x07:
+        if not ci.chunk_length <= at < len(region) - 15 or rec[at] != Opcode.MESSAGE_INDEX:
             raise McapError(f"no message index record at {offset}")
         count = int.from_bytes(rec[at + 11:at + 15], "little") // 8
         pairs = np.frombuffer(region, "<u8", count=count, offset=at + 15).reshape(-1, 2)
@@ -127,7 +128,7 @@ def _batch(fd: int, group) -> Batch:
     channels = {}
     for channel, pieces in per_channel.items():
         t, at, chunk_end = (np.concatenate([p[k] for p in pieces]) for k in range(3))
-        if (buf[at] != 0x05).any():
+        if (buf[at] != Opcode.MESSAGE).any():
             raise McapError("a message index points at no message record")
         length = protobuf_decode.at(buf, at + 1, "<u8").astype(np.int64)
         start, end = at + _MESSAGE_HEADER, at + 9 + length
