@@ -129,3 +129,31 @@ def test_sigterm_during_a_pass_stops_cleanly_and_the_next_pass_completes(mission
     assert res.returncode == 0, res.stderr[-2000:]
     assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--quiet"]) == 0
     assert_same_outputs(out, ref)
+
+
+SWALLOWED_STOP = r"""
+import os, signal, sys
+from gliderlog.cli import main
+fired = []
+def stop_inside_an_at_fork_callback():  # Python prints "Exception ignored" and drops what it raises
+    if not fired:
+        fired.append(1)
+        os.kill(os.getpid(), signal.SIGTERM)
+os.register_at_fork(after_in_parent=stop_inside_an_at_fork_callback)
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_stop_that_python_swallows_still_ends_the_loop(mission, tmp_path):
+    """SIGTERM handled where Python ignores exceptions (here an at-fork callback as the pass starts
+    its workers; in the field logging's own at-fork lock release): the interrupt is lost, but the
+    loop still ends after that pass with its status instead of running on."""
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    inbox.mkdir()
+    for f in sorted((mission / "dbd").iterdir()):
+        _drop(f, inbox)
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED_STOP, "watch", str(inbox), "--out", str(out), "--interval",
+                           "1", "--settle", "0", "--cache-dir", str(mission / "cache"), "--quiet"],
+                          cwd=REPO, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert "Exception ignored" in proc.stderr  # the interrupt was indeed swallowed
+    assert proc.returncode == 0, proc.stderr[-2000:]

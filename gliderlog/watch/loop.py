@@ -78,18 +78,31 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
 
 def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool, kw: dict) -> int:
     wake = threading.Event()
+    stop = threading.Event()
     observer = _wake_on_events(inbox, wake)
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # systemd stop: exit like Ctrl-C
+
+    def on_term(signum, frame):  # systemd stop: exit like Ctrl-C
+        # The interrupt can land where Python ignores exceptions (an at-fork callback of logging
+        # as the pool forks a worker printed "Exception ignored in _releaseLock" and the loop ran
+        # on for ever): the flag ends the loop after that pass all the same.
+        stop.set()
+        wake.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     status = 0
     try:
-        while True:
+        while not stop.is_set():
             wake.clear()
             result = one_pass(inbox, out, wait=wait, **kw)
             status = pass_status(result)
+            if stop.is_set():
+                break
             # A deferred file is looked at again once it may have settled.
             timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
             if wake.wait(timeout):
                 wake.wait(min(1.0, settle_s))  # let a burst of events go by
+        return status
     except KeyboardInterrupt:
         return status
     finally:
