@@ -84,7 +84,8 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
     def on_term(signum, frame):  # systemd stop: exit like Ctrl-C
         # The interrupt can land where Python ignores exceptions (an at-fork callback of logging
         # as the pool forks a worker printed "Exception ignored in _releaseLock" and the loop ran
-        # on for ever): the flag ends the loop after that pass all the same.
+        # on for ever): the flag ends the loop after that pass all the same (`wake` is set too, so
+        # the wait after it returns at once).
         stop.set()
         wake.set()
         raise KeyboardInterrupt
@@ -96,8 +97,6 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
             wake.clear()
             result = one_pass(inbox, out, wait=wait, **kw)
             status = pass_status(result)
-            if stop.is_set():
-                break
             # A deferred file is looked at again once it may have settled.
             timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
             if wake.wait(timeout):

@@ -21,11 +21,10 @@ __all__ = ["Factor", "factor"]
 @dataclass(frozen=True)
 class Factor:
     """H = [[Hb, Hbg], [Hgb, Hgg]] with Hb banded (in `perm` order): Hb's banded Cholesky `cb`,
-    Y = Hb^-1 Hbg and the Cholesky of S = Hgg - Hgb Y."""
+    Y = Hb^-1 Hbg (so that Hgb Hb^-1 r = Y' r) and the Cholesky of S = Hgg - Hgb Y."""
 
     perm: np.ndarray  # the banded unknowns (the first nb of H) in time order
     cb: np.ndarray
-    Hbg: np.ndarray
     Y: np.ndarray
     S: tuple
     nb: int
@@ -44,22 +43,21 @@ class Factor:
     def solve(self, rhs):
         """H^-1 rhs (a vector in H's own order)."""
         nb, perm = self.nb, self.perm
-        rb = self.solve_band(rhs[:nb][perm])
-        xg = cho_solve(self.S, rhs[nb:] - self.Hbg.T @ rb) if len(rhs) > nb else rhs[nb:]
-        xb = rb - self.Y @ xg
+        lb = rhs[:nb][perm]
+        xg = cho_solve(self.S, rhs[nb:] - self.Y.T @ lb)
+        xb = self.solve_band(lb) - self.Y @ xg
         x = np.empty_like(rhs, dtype="float64")
         x[perm] = xb
         x[nb:] = xg
         return x
 
     def logdet(self) -> float:
-        s = 2.0 * float(np.sum(np.log(self.S[0].diagonal()))) if self.S[0].size else 0.0
-        return 2.0 * float(np.sum(np.log(self.cb[0]))) + s
+        return 2.0 * float(np.sum(np.log(self.cb[0])) + np.sum(np.log(self.S[0].diagonal())))
 
 
 def factor(H, unknown_time, ng: int) -> Factor:
-    """The factorisation of the symmetric positive definite sparse H whose last `ng` unknowns are
-    the dense border; unknown_time orders the others (their band)."""
+    """The factorisation of the symmetric positive definite sparse H whose last `ng` (> 0)
+    unknowns are the dense border; unknown_time orders the others (their band)."""
     nb = H.shape[0] - ng
     perm = np.argsort(unknown_time, kind="stable")
     Hc = H.tocsr()
@@ -72,5 +70,5 @@ def factor(H, unknown_time, ng: int) -> Factor:
     cb = cholesky_banded(ab, lower=True)
     Hbg = Hp[:, nb:].toarray()
     Y = cho_solve_banded((cb, True), Hbg)
-    S = cho_factor(Hc[nb:, nb:].toarray() - Hbg.T @ Y, lower=True) if ng else (np.zeros((0, 0)), True)
-    return Factor(perm, cb, Hbg, Y, S, nb)
+    S = cho_factor(Hc[nb:, nb:].toarray() - Hbg.T @ Y, lower=True)
+    return Factor(perm, cb, Y, S, nb)
