@@ -90,28 +90,32 @@ class DeadReckoning:
     """True-heading dead reckoning. Per record, for the step (t_{i-1}, t_i] that ends at it
     (`deadreckon.moving_steps`): moving (the glider swims), ve/vn_mps (through water, 0 where
     unknown), heading_mag_rad (the compass reading, for the smoother's deviation); cumulative
-    cum_east/north_m and cum_moving_s (a current c moves the glider c x a difference). Per dive:
-    blind (too much of it without a known speed and heading: no current, no corrected track)."""
+    `cum_east_north_m` and `cum_moving_s` when asked for (a current c moves the glider c x a
+    difference; only the anchor methods read them, so they are not three more arrays per record
+    held while the smoother runs). Per dive: blind (too much of it without a known speed and
+    heading: no current, no corrected track)."""
 
     time_s: np.ndarray
     moving: np.ndarray
     ve_mps: np.ndarray
     vn_mps: np.ndarray
     heading_mag_rad: np.ndarray
-    cum_east_m: np.ndarray
-    cum_north_m: np.ndarray
-    cum_moving_s: np.ndarray
     through_water_m: float
     blind: np.ndarray
     speed_source: str  # the one used: "pitch" where m_speed is absent
     warnings: list[str] = field(default_factory=list)
 
+    def cum_east_north_m(self) -> tuple[np.ndarray, np.ndarray]:
+        return cumulative_displacement_m(self.time_s, self.ve_mps, self.vn_mps, self.moving)
+
+    def cum_moving_s(self) -> np.ndarray:
+        return underwater_time_s(self.time_s, self.moving)
+
     def without_steps(self) -> DeadReckoning:
         """This DR with its per-step arrays emptied: the method is their only reader, and the
         stages after it (currents, tables, report) need the times, blind dives and totals."""
         empty = np.zeros(0)
-        return replace(self, moving=np.zeros(0, bool), ve_mps=empty, vn_mps=empty, heading_mag_rad=empty,
-                       cum_east_m=empty, cum_north_m=empty, cum_moving_s=empty)
+        return replace(self, moving=np.zeros(0, bool), ve_mps=empty, vn_mps=empty, heading_mag_rad=empty)
 
 
 def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> DeadReckoning:
@@ -139,7 +143,6 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> De
     moving, step_known, _ = moving_steps(under, known.astype(float), known.astype(float), params.dr_step)
     unknown_s = underwater_time_s(t, moving & (step_known < 0.5))  # moving steps of unknown velocity
     moving, ve, vn = moving_steps(under, ve, vn, params.dr_step)
-    cum_e, cum_n = cumulative_displacement_m(t, ve, vn, moving)
     cum_s = underwater_time_s(t, moving)
     step_m = np.where(moving, np.hypot(ve, vn) * np.diff(t, prepend=t[:1]), 0.0) if len(t) else np.zeros(0)
     through_water = float(np.sum(step_m)) if len(t) else 0.0
@@ -152,7 +155,7 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> De
         before, end = dive_step_bounds(dives.i_start.to_numpy(), dives.i_end.to_numpy(), len(t), params.dr_step)
         frac = (unknown_s[end] - unknown_s[before]) / np.maximum(cum_s[end] - cum_s[before], 1e-9)
         blind = frac > params.max_unknown_dr_fraction
-    return DeadReckoning(t, moving, ve, vn, heading_mag, cum_e, cum_n, cum_s, through_water, blind, source, warnings)
+    return DeadReckoning(t, moving, ve, vn, heading_mag, through_water, blind, source, warnings)
 
 
 @dataclass(frozen=True)

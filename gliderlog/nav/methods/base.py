@@ -51,14 +51,16 @@ def from_anchors(anchors: Anchors, phases: Phases, fixes: Fixes, dr: DeadReckoni
     anchor, its discrepancy at the next spread linearly in time; after the last anchor, DR with
     the last dive's rate (the glider's practice)."""
     t = dr.time_s
-    disc = span_discrepancies(t, dr.cum_east_m, dr.cum_north_m, anchors)
+    cum_e, cum_n = dr.cum_east_north_m()
+    cum_s = dr.cum_moving_s()
+    disc = span_discrepancies(t, cum_e, cum_n, anchors)
     df_e, df_n, dur, _ = disc
     span_of_dive = np.searchsorted(anchors.index, phases.dives.i_start.to_numpy(), side="right") - 1
     k0 = span_of_dive[(span_of_dive >= 0) & (span_of_dive < len(df_e))]
     tail = (float(df_e[k0[-1]] / dur[k0[-1]]), float(df_n[k0[-1]] / dur[k0[-1]])) if len(k0) else (0.0, 0.0)
-    sp = spread(t, dr.cum_east_m, dr.cum_north_m, phases.underwater, anchors, cum_under_s=dr.cum_moving_s,
+    sp = spread(t, cum_e, cum_n, phases.underwater, anchors, cum_under_s=cum_s,
                 tail_current_mps=tail, frame_deg=fixes.origin, discrepancies=disc)
     a = anchors.index
-    span_moving_s = dr.cum_moving_s[a[1:]] - dr.cum_moving_s[a[:-1]] if len(a) > 1 else np.zeros(0)
+    span_moving_s = cum_s[a[1:]] - cum_s[a[:-1]] if len(a) > 1 else np.zeros(0)
     outliers = list((anchors.info or {}).get("fit_outlier_records", []))
     return Correction(sp, span_of_dive, span_moving_s, np.full(len(t), np.nan), outliers)

@@ -48,8 +48,10 @@ def correct(phases: Phases, fixes: Fixes, dr: DeadReckoning, params: NavParams) 
     used = fixes.valid & (f.surfacing.to_numpy() >= 0)  # the fixes it is given: valid ones of a surfacing
     conv = _convergence_rad(t, phases.dives, fixes, used)
     given = used if origin is not None else np.zeros_like(used)
+    # int32 and the float steps dropped: per-record arrays held while the smoother runs
     dive_step = moving_steps(phases.underwater, phases.dive + 1.0, phases.dive + 1.0, params.dr_step)[1]
-    sm = smooth(t, dr.moving, dr.ve_mps, dr.vn_mps, dr.heading_mag_rad, dive_step.astype(np.int64) - 1, phases.dives,
+    dive_step = dive_step.astype(np.int32) - 1
+    sm = smooth(t, dr.moving, dr.ve_mps, dr.vn_mps, dr.heading_mag_rad, dive_step, phases.dives,
                 phases.surfacings, dr.blind, t[fixes.record[given]], f.east_m.to_numpy()[given],
                 f.north_m.to_numpy()[given], f.accuracy_m.to_numpy(dtype="float64")[given],
                 f.surfacing.to_numpy()[given], conv, step_shift=1 if params.dr_step == "forward" else 0,

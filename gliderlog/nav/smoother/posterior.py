@@ -143,15 +143,21 @@ def _blind_none(sb, sa):
     return ((sb < 0) & (sa < 0))[:, None]
 
 
-def quadratic_forms(H, L, unknown_time, ng: int = NG, chunk: int = 1024, factor: Factor | None = None) -> np.ndarray:
+_BLOCK_BYTES = 1 << 24  # of each dense block of right-hand sides (and of its solution)
+
+
+def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = None) -> np.ndarray:
     """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
 
     With H factored as `banded` does (its band in time order, the last `ng` unknowns a dense
     border; `factor` if already done), many right-hand sides are solved at once (SuperLU solves
     them one by one, ~100x slower here) and the border enters by its Schur complement:
-    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg."""
+    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg.
+    The right-hand sides go in blocks of _BLOCK_BYTES: a block is dense over all nb band unknowns,
+    so a fixed count of columns grows with the deployment (1,024 were 70 MiB, twice, on 90 days)."""
     F = factor if factor is not None else factorise(H, unknown_time, ng)
     nb = F.nb
+    chunk = max(1, _BLOCK_BYTES // (8 * max(nb, 1)))
     Lb = L[:, F.perm].T.tocsc() if nb else None
     Lg = L[:, nb:].toarray()
     out = np.empty(L.shape[0])

@@ -152,7 +152,7 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     n = len(t)
     mv = np.asarray(moving, bool)
     dt = np.where(mv, np.diff(t, prepend=t[:1]) if n else t, 0.0)
-    dstep = np.where(mv, np.asarray(dive_of_step, np.int64), -1)
+    dstep = np.where(mv, np.asarray(dive_of_step, np.int32), np.int32(-1))  # int32: per record, like kj, st
     nd, ns = len(dives), len(surfacings)
     blind = np.asarray(blind, bool) if nd else np.zeros(0, bool)
     dstep = np.where((dstep >= 0) & ~blind[np.maximum(dstep, 0)] if nd else False, dstep, -1)
@@ -186,9 +186,9 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     else:
         k_t0, nk = (float(t[0]) if n else 0.0), 2
     u = (tm - k_t0) / cfg.knot_s
-    kj = np.clip(np.floor(u), 0, nk - 2).astype(np.int64)
+    kj = np.clip(np.floor(u), 0, nk - 2).astype(np.int32)
     kf = np.clip(u - kj, 0.0, 1.0)
-    st = np.flatnonzero(ok_step)
+    st = np.flatnonzero(ok_step).astype(np.int32)
     # tidal harmonics of the current (cos, sin per constituent resolved by the record length): the
     # tide is the fastest part of the current; as a free curve it would swallow the calibration
     length_d = (float(tm[ok_step].max() - tm[ok_step].min()) / 86400.0) if ok_step.any() else 0.0

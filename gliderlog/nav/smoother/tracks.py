@@ -45,52 +45,60 @@ def tracks(p: Problem, x, steps) -> Tracks:
     Pa = P[np.maximum(sa, 0)] if ns else np.zeros((nd, 2))
 
     # underwater: the calibrated DR and current from the dive's start, its misfit at the end
-    # spread in proportion to moving time
+    # spread in proportion to moving time. Per axis, the cumulative sums over all records; what
+    # is made of them per dive record, a block of records at a time.
     under = np.zeros(n, bool)
-    rec_dive = np.full(n, -1, np.int64)
+    rec_dive = np.full(n, -1, np.int32)
     if nd:
         lens = p.i1 - p.i0 + 1
-        rec_dive_idx = np.repeat(np.arange(nd), lens)
+        rec_dive_idx = np.repeat(np.arange(nd, dtype=np.int32), lens)
         recs = np.repeat(p.i0, lens) + np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
         rec_dive[recs] = rec_dive_idx
         under[recs] = True
         del rec_dive_idx, recs
     r = np.flatnonzero(under)
-    k = rec_dive[r]
-    del rec_dive
-    phi = _phi(k, sb, sa, p.cu[r] - p.cu[start[k]], T)
-    none = (sb[k] < 0) & (sa[k] < 0)
-    after = sb[k] >= 0  # raw DR from the dive's start; else back from its end
-    tide = np.empty((n, 2))
-    for a in range(0, n, _CHUNK):  # the tidal basis a chunk of records at a time
-        tide[a:a + _CHUNK] = p.tide_basis(slice(a, a + _CHUNK)) @ C[nk:]
-    v = steps["v"]
+    blocks = [slice(a, a + _CHUNK) for a in range(0, len(r), _CHUNK)]
+    ck = np.empty((n, 2))  # the current at each step: its knots' and the tides' part
+    for a in range(0, n, _CHUNK):
+        rows = slice(a, a + _CHUNK)
+        kj, kf = p.kj[rows], p.kf[rows]
+        tide = p.tide_basis(rows) @ C[nk:]
+        for ax in (0, 1):
+            ck[rows, ax] = C[kj, ax] * (1 - kf) + C[np.minimum(kj + 1, nk - 1), ax] * kf + tide[:, ax]
+    v = list(steps["v"])
     pos, dr_pos = [np.full(n, np.nan), np.full(n, np.nan)], [np.full(n, np.nan), np.full(n, np.nan)]
     Dk, raw_k = np.zeros((nd, 2)), np.zeros((nd, 2))
     for ax in (0, 1):
-        ck = C[p.kj, ax] * (1 - p.kf) + C[np.minimum(p.kj + 1, nk - 1), ax] * p.kf + tide[:, ax]
-        cum_c = np.cumsum(np.where(p.ok_step, ck * p.dt, 0.0))
-        del ck
+        cum_c = np.where(p.ok_step, ck[:, ax] * p.dt, 0.0)
+        np.cumsum(cum_c, out=cum_c)
         cum_d = np.cumsum(v[ax])
+        v[ax] = None
         Ck = cum_c[end] - cum_c[start] if nd else np.zeros(0)
         Dk[:, ax] = cum_d[end] - cum_d[start] if nd else np.zeros(0)
-        at = ((1 - phi) * B[k, ax] + phi * Pa[k, ax] + (cum_d[r] - cum_d[start[k]]) - phi * Dk[k, ax]
-              + (cum_c[r] - cum_c[start[k]]) - phi * Ck[k])
-        del cum_c, cum_d
-        at[none] = np.nan
-        pos[ax][r] = at
-        del at
-        raw = np.cumsum((p.ve if ax == 0 else p.vn) * p.dt)  # raw DR restarted at each dive's start
+        raw = (p.ve if ax == 0 else p.vn) * p.dt  # raw DR restarted at each dive's start
+        np.cumsum(raw, out=raw)
         raw_k[:, ax] = raw[end] - raw[start] if nd else np.zeros(0)
-        dr = np.where(after, B[k, ax] + raw[r] - raw[start[k]], Pa[k, ax] - (raw[end[k]] - raw[r]))
-        del raw
-        dr[none] = np.nan
-        dr_pos[ax][r] = dr
-        del dr
-    del tide, v
+        for j in blocks:
+            rj = r[j]
+            k = rec_dive[rj]
+            phi = _phi(k, sb, sa, p.cu[rj] - p.cu[start[k]], T)
+            none = (sb[k] < 0) & (sa[k] < 0)
+            at = ((1 - phi) * B[k, ax] + phi * Pa[k, ax] + (cum_d[rj] - cum_d[start[k]]) - phi * Dk[k, ax]
+                  + (cum_c[rj] - cum_c[start[k]]) - phi * Ck[k])
+            at[none] = np.nan
+            pos[ax][rj] = at
+            after = sb[k] >= 0  # raw DR from the dive's start; else back from its end
+            dr = np.where(after, B[k, ax] + raw[rj] - raw[start[k]], Pa[k, ax] - (raw[end[k]] - raw[rj]))
+            dr[none] = np.nan
+            dr_pos[ax][rj] = dr
+        del cum_c, cum_d, raw
+    del ck, v
     (east, north), (dr_e, dr_n) = pos, dr_pos
     kind = np.full(n, 3, np.int8)
-    kind[r] = np.where(p.blind[k], 4, np.where(p.closed[k], 2, 3))
+    for j in blocks:
+        k = rec_dive[r[j]]
+        kind[r[j]] = np.where(p.blind[k], 4, np.where(p.closed[k], 2, 3))
+    del rec_dive
 
     # at the surface: the surfacing's position and drift
     srf = np.flatnonzero(~under)
