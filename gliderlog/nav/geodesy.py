@@ -191,7 +191,8 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     run_start[j]:run_start[j + 1] (the last run to the end) are in the plane of origin j.
     east_m, north_m: shape (n,) or (n, k) (k sets of points in the same planes). Returns (lat_deg,
     lon_deg, frame_east_m, frame_north_m): the last two are the result in the plane of frame_deg =
-    (lat, lon) (as `geodetic_to_enu_m` would give), NaN when no frame is given. Agrees with pymap3d
+    (lat, lon) (as `geodetic_to_enu_m` would give), NaN when no frame is given (read-only: nothing
+    is held for them, as for the products in between). Agrees with pymap3d
     to `tol_m` (metres; checked).
 
     Per run: a polynomial in (e, n) over the box of the largest run (one `_plane_surrogate` for
@@ -205,13 +206,14 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
     lat0, lon0 = np.asarray(origin_lat_deg, "float64"), np.asarray(origin_lon_deg, "float64")
     starts = np.asarray(run_start, np.int64)
     nrec, nrun = len(e), len(starts)
-    out = np.full((4,) + e.shape, np.nan)
+    out = np.full((4 if frame_deg is not None else 2,) + e.shape, np.nan)  # lat, lon[, frame east, north]
     if nrec == 0 or nrun == 0:
-        return tuple(out.reshape((4,) + shape))
+        return _with_frame(out, shape)
     lens = np.diff(starts, append=nrec)
     run = np.repeat(np.arange(nrun), lens)
     finite = np.isfinite(e) & np.isfinite(n)
-    mag = np.fmax(np.abs(e), np.abs(n))  # fmax: NaN only where both are
+    mag = np.abs(e)
+    np.fmax(mag, np.abs(n), out=mag)  # fmax: NaN only where both are
     mag = np.fmax.reduce(mag.T) if mag.shape[1] > 1 else mag[:, 0]  # (a reduction along rows is slow)
     width = np.nan_to_num(np.fmax.reduceat(mag, np.minimum(starts, nrec - 1)))
     width[lens == 0] = 0.0
@@ -242,11 +244,11 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
             for a in range(starts[j], starts[j] + lens[j], _CHUNK):  # the monomials of a chunk only:
                 b = min(a + _CHUNK, starts[j] + lens[j])  # a deployment's at once were 28 x its records
                 m = _monomials(e[a:b], n[a:b], degree)
-                out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])
+                out[:, a:b] = (cc[row[j]].T @ m.reshape(len(m), -1)).reshape((4,) + m.shape[1:])[:len(out)]
         short = np.flatnonzero((row >= 0)[run] & (lens < _SMALL_RUN)[run])
         if len(short):  # one batched matrix product, each point with its run's coefficients
             m = _monomials(e[short], n[short], degree).transpose(1, 0, 2)
-            out[:, short] = np.matmul(cc[row[run[short]]].transpose(0, 2, 1), m).transpose(1, 0, 2)
+            out[:, short] = np.matmul(cc[row[run[short]]].transpose(0, 2, 1), m).transpose(1, 0, 2)[:len(out)]
     rec_shape = (-1, 1)
     still = np.flatnonzero(at_origin)
     if len(still):
@@ -263,9 +265,14 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
-    if frame_deg is None:
-        out[2:] = np.nan
-    return tuple(out.reshape((4,) + shape))
+    return _with_frame(out, shape)
+
+
+def _with_frame(out, shape):
+    """(lat, lon, frame east, frame north) of `out`, each reshaped; a frame-less `out` (2 rows)
+    gets NaN for the last two."""
+    nan = np.broadcast_to(np.nan, shape)
+    return tuple(out.reshape((len(out),) + shape)) + (nan, nan)[:4 - len(out)]
 
 
 def magnetic_to_true(x_mps, y_mps, mag_var_rad):

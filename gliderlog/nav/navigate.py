@@ -146,8 +146,8 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     dr = dr.without_steps()  # 4 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)
     currents = estimate_currents(records, phases, dr, correction, track, params)
-    trajectory = trajectory_table(records, phases, dr, correction, track)
     report = navigation_report(params, records, phases, fixes, dr, correction, track, currents)
+    trajectory = trajectory_table(records, phases, dr, correction, track)  # last: its strings are the largest
     return NavResult(fixes.table, trajectory, currents.table, report, fixes.origin, phases)
 
 

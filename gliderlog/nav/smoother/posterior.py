@@ -66,14 +66,19 @@ def functionals(p: Problem, J, steps):
         f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
         phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
         # the partial DR derivative and the partial knot weights up to each evaluation record
-        Jp = np.stack([partial_sums(steps[q], start, rec) for q in "basl"], -1)  # (nd, nf, 2, 4)
+        Jp = np.stack([partial_sums(lambda rows, q=q: steps.of(q, rows), p.n, start, rec) for q in "basl"],
+                      -1)  # (nd, nf, 2, 4)
         # partial knot weights: each dive step to the evaluation intervals it precedes
         st = p.st
         kd = dstep[st]
-        q = (st[:, None] > rec[kd]).sum(1)  # evaluation points before the step: it counts for those after
+        # evaluation points before the step: it counts for those after (a point at a time: rec[kd]
+        # at once was nf int64 per record, 77 MiB per 90 days)
+        interval = kd * (nf + 1)
+        for m in range(nf):
+            interval += st > rec[kd, m]
         Wint = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
-                              (np.r_[kd * (nf + 1) + q, kd * (nf + 1) + q], np.r_[kj[st], kj[st] + 1])),
-                             shape=(nd * (nf + 1), nb))
+                              (np.r_[interval, interval], np.r_[kj[st], kj[st] + 1])), shape=(nd * (nf + 1), nb))
+        del interval
         # point m of dive k sums intervals 0..m
         pm, pq = np.array([(m, q) for m in range(nf) for q in range(m + 1)]).T
         ko = np.repeat(np.arange(nd), len(pm))
@@ -81,7 +86,8 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        Tp = partial_sums((p.tide_column(c) * dt for c in range(p.nt)), start, rec)  # (nd, nf, 2 nq)
+        Tp = partial_sums(lambda rows: (p.tide_column(c, rows) * dt[rows] for c in range(p.nt)), p.n, start,
+                          rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))

@@ -42,8 +42,8 @@ class Problem:
     dstep: np.ndarray  # its dive, -1 where not moving or the dive is blind
     ok_step: np.ndarray
     st: np.ndarray  # flatnonzero(ok_step)
-    ve: np.ndarray
-    vn: np.ndarray
+    ve_mps: np.ndarray  # as given (dead reckoning's own arrays, not copies): `velocity` masks them
+    vn_mps: np.ndarray
     ch: np.ndarray  # cos, sin of the magnetic heading (for the deviation)
     sh: np.ndarray
     cu: np.ndarray  # cumulative moving time, s
@@ -93,6 +93,11 @@ class Problem:
     @property
     def n(self) -> int:
         return len(self.t)
+
+    def velocity(self, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """ve, vn (m/s) of the steps `rows`, 0 where a step is no (seeing) dive's."""
+        ok = self.ok_step[rows]
+        return np.where(ok, self.ve_mps[rows], 0.0), np.where(ok, self.vn_mps[rows], 0.0)
 
     @property
     def nt(self) -> int:
@@ -157,8 +162,6 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     blind = np.asarray(blind, bool) if nd else np.zeros(0, bool)
     dstep = np.where((dstep >= 0) & ~blind[np.maximum(dstep, 0)] if nd else False, dstep, -1)
     ok_step = dstep >= 0
-    ve = np.where(ok_step, ve_mps, 0.0)
-    vn = np.where(ok_step, vn_mps, 0.0)
     hm = np.where(ok_step, np.nan_to_num(np.asarray(heading_mag_rad, "float64")), 0.0)
     ch, sh = np.cos(hm), np.sin(hm)
     cu = np.cumsum(dt)  # moving time
@@ -230,10 +233,13 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     g_sigma = np.array([math.radians(cfg.bias_sigma_deg) if calibrated else held,
                         *(2 * [math.radians(cfg.deviation_sigma_deg) if with_dev else held]),
                         cfg.speed_sigma if calibrated else held])
-    dist = np.bincount(dstep[st], np.hypot(ve[st], vn[st]) * dt[st], minlength=nd) if nd else np.zeros(0)
+    ve, vn = np.asarray(ve_mps, "float64")[st], np.asarray(vn_mps, "float64")[st]  # moving steps of seeing dives
+    dist = np.bincount(dstep[st], np.hypot(ve, vn) * dt[st], minlength=nd) if nd else np.zeros(0)
+    del ve, vn
     csig = np.where(live, np.maximum(cfg.dr_sigma_frac * dist, 1.0), _BLIND_MPS * np.maximum(T, 1.0))
     conv = np.asarray(conv_rad, "float64")
-    return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve=ve, vn=vn, ch=ch, sh=sh, cu=cu,
+    return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve_mps=np.asarray(ve_mps, "float64"),
+                   vn_mps=np.asarray(vn_mps, "float64"), ch=ch, sh=sh, cu=cu,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
                    live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, k_t0=k_t0, nk=nk,
                    kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
@@ -257,7 +263,9 @@ class Steps:
         """The raw DR steps of `rows` turned by the compass's calibration."""
         p, g = self.p, self.g
         ang = g[0] + g[1] * p.ch[rows] + g[2] * p.sh[rows] - (p.conv[p.dstep[rows]] if p.nd else 0.0)
-        return rot(p.ve[rows] * p.dt[rows], p.vn[rows] * p.dt[rows], np.where(p.ok_step[rows], ang, 0.0))
+        ve, vn = p.velocity(rows)
+        dt = p.dt[rows]
+        return rot(ve * dt, vn * dt, np.where(p.ok_step[rows], ang, 0.0))
 
     def of(self, q: str, rows, rotated=None) -> tuple[np.ndarray, np.ndarray]:
         """steps[q] of `rows` only; `rotated`: theirs, if already made."""
@@ -287,16 +295,32 @@ def dr_sums(p: Problem, g):
     return D, J, steps
 
 
-def partial_sums(columns, start, rec) -> np.ndarray:
+_CHUNK = 1 << 16
+
+
+def partial_sums(columns_of, n: int, start, rec) -> np.ndarray:
     """Per dive k and evaluation record rec[k, m], the sum of each per-record column over the
-    records (start[k], rec[k, m]]: (nd, nf, len(columns)). One column's cumulative sum is held at a
-    time (`columns` may be a generator), not the whole (n, m) array's."""
-    out = np.empty((*rec.shape, 0))
-    parts = []
-    for x in columns:
-        cs = np.cumsum(x)
-        parts.append(cs[rec] - cs[start][:, None])
-    return np.stack(parts, -1) if parts else out
+    records (start[k], rec[k, m]]: (nd, nf, columns). `columns_of(rows)` gives the columns at the
+    records `rows` (a slice): they are made and summed a chunk of records at a time, each chunk's
+    running sum continued from the last (the same sums, in the same order, as one cumulative sum
+    over all records), so no column is held whole."""
+    at_rec = at_start = carry = None
+    for a in range(0, n, _CHUNK):
+        rows = slice(a, min(a + _CHUNK, n))
+        cols = list(columns_of(rows))
+        if at_rec is None:
+            at_rec, at_start = np.empty((*rec.shape, len(cols))), np.empty((len(start), len(cols)))
+        in_rec = (rec >= rows.start) & (rec < rows.stop)
+        in_start = (start >= rows.start) & (start < rows.stop)
+        for c, x in enumerate(cols):
+            cs = np.cumsum(x) if carry is None else np.cumsum(np.r_[carry[c], x])[1:]
+            at_rec[in_rec, c] = cs[rec[in_rec] - rows.start]
+            at_start[in_start, c] = cs[start[in_start] - rows.start]
+            cols[c] = cs[-1]
+        carry = cols
+    if at_rec is None:
+        return np.zeros((*rec.shape, 0))
+    return at_rec - at_start[:, None, :]
 
 
 def assemble(p: Problem, g, wfix, D, J, noise):

@@ -58,24 +58,26 @@ def tracks(p: Problem, x, steps) -> Tracks:
         del rec_dive_idx, recs
     r = np.flatnonzero(under)
     blocks = [slice(a, a + _CHUNK) for a in range(0, len(r), _CHUNK)]
-    ck = np.empty((n, 2))  # the current at each step: its knots' and the tides' part
+    # per axis the cumulative calibrated DR and current (the current at each step: its knots'
+    # and the tides' part), made a chunk of records at a time and summed in place
+    cum_d, cum_c = np.empty((2, n)), np.empty((2, n))
     for a in range(0, n, _CHUNK):
         rows = slice(a, a + _CHUNK)
-        kj, kf = p.kj[rows], p.kf[rows]
+        cum_d[0, rows], cum_d[1, rows] = steps.of("v", rows)
+        kj, kf, ok, dt = p.kj[rows], p.kf[rows], p.ok_step[rows], p.dt[rows]
         tide = p.tide_basis(rows) @ C[nk:]
         for ax in (0, 1):
-            ck[rows, ax] = C[kj, ax] * (1 - kf) + C[np.minimum(kj + 1, nk - 1), ax] * kf + tide[:, ax]
-    v = list(steps["v"])
+            ck = C[kj, ax] * (1 - kf) + C[np.minimum(kj + 1, nk - 1), ax] * kf + tide[:, ax]
+            cum_c[ax, rows] = np.where(ok, ck * dt, 0.0)
+    for c in (*cum_d, *cum_c):
+        np.cumsum(c, out=c)
     pos, dr_pos = [np.full(n, np.nan), np.full(n, np.nan)], [np.full(n, np.nan), np.full(n, np.nan)]
     Dk, raw_k = np.zeros((nd, 2)), np.zeros((nd, 2))
     for ax in (0, 1):
-        cum_c = np.where(p.ok_step, ck[:, ax] * p.dt, 0.0)
-        np.cumsum(cum_c, out=cum_c)
-        cum_d = np.cumsum(v[ax])
-        v[ax] = None
-        Ck = cum_c[end] - cum_c[start] if nd else np.zeros(0)
-        Dk[:, ax] = cum_d[end] - cum_d[start] if nd else np.zeros(0)
-        raw = (p.ve if ax == 0 else p.vn) * p.dt  # raw DR restarted at each dive's start
+        cd, cc = cum_d[ax], cum_c[ax]
+        Ck = cc[end] - cc[start] if nd else np.zeros(0)
+        Dk[:, ax] = cd[end] - cd[start] if nd else np.zeros(0)
+        raw = p.velocity()[ax] * p.dt  # raw DR restarted at each dive's start
         np.cumsum(raw, out=raw)
         raw_k[:, ax] = raw[end] - raw[start] if nd else np.zeros(0)
         for j in blocks:
@@ -83,16 +85,16 @@ def tracks(p: Problem, x, steps) -> Tracks:
             k = rec_dive[rj]
             phi = _phi(k, sb, sa, p.cu[rj] - p.cu[start[k]], T)
             none = (sb[k] < 0) & (sa[k] < 0)
-            at = ((1 - phi) * B[k, ax] + phi * Pa[k, ax] + (cum_d[rj] - cum_d[start[k]]) - phi * Dk[k, ax]
-                  + (cum_c[rj] - cum_c[start[k]]) - phi * Ck[k])
+            at = ((1 - phi) * B[k, ax] + phi * Pa[k, ax] + (cd[rj] - cd[start[k]]) - phi * Dk[k, ax]
+                  + (cc[rj] - cc[start[k]]) - phi * Ck[k])
             at[none] = np.nan
             pos[ax][rj] = at
             after = sb[k] >= 0  # raw DR from the dive's start; else back from its end
             dr = np.where(after, B[k, ax] + raw[rj] - raw[start[k]], Pa[k, ax] - (raw[end[k]] - raw[rj]))
             dr[none] = np.nan
             dr_pos[ax][rj] = dr
-        del cum_c, cum_d, raw
-    del ck, v
+        del raw
+    del cum_d, cum_c, cd, cc
     (east, north), (dr_e, dr_n) = pos, dr_pos
     kind = np.full(n, 3, np.int8)
     for j in blocks:
