@@ -6,12 +6,15 @@ pipeline file (`pipelines/default.toml`, or another with the same shape).
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import sys
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
+
+import pyarrow as pa
 
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
@@ -87,12 +90,43 @@ def nav_params(config: dict) -> NavParams:
     return NavParams(**section)
 
 
+def _libc_function(name: str):
+    try:
+        return getattr(ctypes.CDLL(None), name)
+    except (OSError, AttributeError):  # not glibc: its own allocator's habits, left as they are
+        return None
+
+
+_MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
+_M_MMAP_THRESHOLD = -3
+
+
+def map_large_blocks() -> None:
+    """Blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises its mmap
+    threshold to the largest block freed so far (up to 32 MiB): after the first per-record array
+    (15.5 MiB per 90 days) is freed, the next ones come from the heap and what they leave there
+    when freed is not returned, so the peak RSS of a derivation was its working set plus ~150-250
+    MiB of freed heap (measured, 90 days). Fixing the threshold ends the raising."""
+    if _MALLOPT is not None:
+        _MALLOPT(_M_MMAP_THRESHOLD, 1 << 20)
+
+
+def return_freed_memory() -> None:
+    """What the last stage freed back to the system before the next: Arrow's pool keeps the pages
+    of the Parquet columns read and written, glibc the small per-segment arrays' heap pages."""
+    pa.default_memory_pool().release_unused()
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
+
+
 def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`.
 
     Returns the report's navigation section.
     """
+    map_large_blocks()
     records, used = flight_records(deployment / "raw", SENSORS)
+    return_freed_memory()
     impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
     result = navigate(records, params)
     del records  # the tables are written without the deployment's sensors held
@@ -102,7 +136,10 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
     write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
     write_frame(result.currents, out / "currents.parquet", "currents", meta)
-    return {"sources": used, "impossible_readings": impossible, **result.report}
+    report = {"sources": used, "impossible_readings": impossible, **result.report}
+    del result
+    return_freed_memory()  # the replay starts from what navigation leaves
+    return report
 
 
 def process(
