@@ -68,6 +68,10 @@ def test_runs_surrogate_matches_pymap3d(lat0, half_width_m):
     assert np.hypot(de, dn).max() < 1e-3
     ref_e, ref_n = geodetic_to_enu_m(ref_lat, ref_lon, *frame)
     assert np.hypot(fe - ref_e, fn - ref_n).max() < 1e-3
+    # without a frame (nothing held for it): the same lat/lon to the bit
+    lat2, lon2, fe2, fn2 = enu_m_to_geodetic_runs(e, n, np.r_[0, np.cumsum(lens)[:-1]], lat_o, lon_o)
+    assert np.array_equal(lat2, lat) and np.array_equal(lon2, lon)
+    assert fe2.shape == fn2.shape == lat.shape and np.isnan(fe2).all() and np.isnan(fn2).all()
 
 
 def test_runs_surrogate_edges():

@@ -9,8 +9,9 @@ import scipy.sparse as sp
 
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
-from gliderlog.nav.smoother import quadratic_forms
+from gliderlog.nav.smoother import posterior, quadratic_forms
 from gliderlog.nav.smoother.banded import factor
+from gliderlog.nav.smoother.problem import partial_sums
 from gliderlog.schemas import arrow_schema
 from gliderlog.simulate.mission import simulate_mission
 from tests.test_nav_navigate import current_errors, records_of, truth_enu
@@ -172,7 +173,10 @@ def test_outputs_follow_the_contracts():
     assert navigate(records_of(m), NavParams(method="surface")).trajectory.pos_err_m.isna().all()
 
 
-def test_posterior_variances_equal_a_dense_inverse():
+@pytest.mark.parametrize("columns_per_block", [7, None])  # several blocks, the last one short; one block
+def test_posterior_variances_equal_a_dense_inverse(columns_per_block, monkeypatch):
+    if columns_per_block:
+        monkeypatch.setattr(posterior, "_BLOCK_BYTES", 8 * 56 * columns_per_block)  # 56 band unknowns
     rng = np.random.default_rng(0)
     n = 60
     a = sp.vstack([sp.random(200, n, density=0.05, random_state=1) + sp.eye(200, n),
@@ -182,6 +186,22 @@ def test_posterior_variances_equal_a_dense_inverse():
     got = quadratic_forms(h, lin, rng.permutation(n - 4).astype(float), ng=4)
     want = np.einsum("ij,ji->i", lin.toarray(), np.linalg.solve(h.toarray(), lin.toarray().T))
     np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_partial_sums_by_chunks_are_one_cumulative_sum():
+    """Each dive's sums up to its evaluation records, made a chunk of records at a time, are the
+    very numbers (not just close) of one cumulative sum over all records, across chunk edges."""
+    rng = np.random.default_rng(5)
+    n = 3 * (1 << 16) + 123
+    cols = rng.standard_normal((3, n)) * rng.uniform(0, 1e4, n)
+    start = np.sort(rng.integers(0, n - 1, 40))
+    rec = np.sort(rng.integers(start[:, None], n, (40, 5)), axis=1)
+    got = partial_sums(lambda rows: cols[:, rows], n, start, rec)
+    cs = np.cumsum(cols, axis=1)
+    want = np.stack([c[rec] - c[start][:, None] for c in cs], -1)
+    assert got.shape == (40, 5, 3)
+    assert np.array_equal(got, want)
+    assert partial_sums(lambda rows: (), n, start, rec).shape == (40, 5, 0)
 
 
 def test_banded_factor_solves_and_gives_the_log_determinant():
