@@ -6,6 +6,7 @@ pipeline file (`pipelines/default.toml`, or another with the same shape).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import dataclasses
 import json
@@ -101,14 +102,22 @@ _MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim"
 _M_MMAP_THRESHOLD = -3
 
 
-def map_large_blocks() -> None:
-    """Blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises its mmap
-    threshold to the largest block freed so far (up to 32 MiB): after the first per-record array
-    (15.5 MiB per 90 days) is freed, the next ones come from the heap and what they leave there
-    when freed is not returned, so the peak RSS of a derivation was its working set plus ~150-250
-    MiB of freed heap (measured, 90 days). Fixing the threshold ends the raising."""
+@contextlib.contextmanager
+def large_blocks_mapped() -> Iterator[None]:
+    """Inside: blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises
+    its mmap threshold to the largest block freed so far (up to 32 MiB): after the first
+    per-record array (15.5 MiB per 90 days) is freed, the next come from the heap and what they
+    leave there when freed is not returned, so navigation's peak RSS was its working set plus
+    ~250 MiB of freed heap (measured, 90 days). After: the threshold at glibc's own ceiling, 32
+    MiB, where the replay's blocks of a few MiB are reused from the heap (fresh mapped pages cost
+    it 1.0-1.4 s more on 30 days, for the same peak)."""
     if _MALLOPT is not None:
         _MALLOPT(_M_MMAP_THRESHOLD, 1 << 20)
+    try:
+        yield
+    finally:
+        if _MALLOPT is not None:
+            _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
 
 
 def return_freed_memory() -> None:
@@ -124,20 +133,20 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
 
     Returns the report's navigation section.
     """
-    map_large_blocks()
-    records, used = flight_records(deployment / "raw", SENSORS)
-    return_freed_memory()
-    impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
-    result = navigate(records, params)
-    del records  # the tables are written without the deployment's sensors held
-    out = deployment / "navigation"
-    out.mkdir(exist_ok=True)
-    meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
-    write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
-    write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
-    write_frame(result.currents, out / "currents.parquet", "currents", meta)
-    report = {"sources": used, "impossible_readings": impossible, **result.report}
-    del result
+    with large_blocks_mapped():
+        records, used = flight_records(deployment / "raw", SENSORS)
+        return_freed_memory()
+        impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
+        result = navigate(records, params)
+        del records  # the tables are written without the deployment's sensors held
+        out = deployment / "navigation"
+        out.mkdir(exist_ok=True)
+        meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
+        write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
+        write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
+        write_frame(result.currents, out / "currents.parquet", "currents", meta)
+        report = {"sources": used, "impossible_readings": impossible, **result.report}
+        del result
     return_freed_memory()  # the replay starts from what navigation leaves
     return report
 
