@@ -149,7 +149,10 @@ def _blind_none(sb, sa):
     return ((sb < 0) & (sa < 0))[:, None]
 
 
-_BLOCK_BYTES = 1 << 24  # of each dense block of right-hand sides (and of its solution)
+# of each dense block of right-hand sides (and of its solution): smaller blocks cost time (90 days,
+# navigation's posterior: 8.5 s with 4 MiB, 4.6 s with 16, ~4 s with 32 or 64); 32 MiB stays
+# under navigation's other peaks
+_BLOCK_BYTES = 1 << 25
 
 
 def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = None) -> np.ndarray:
