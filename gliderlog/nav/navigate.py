@@ -143,11 +143,11 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     fixes = check_fixes(records, phases, params)
     dr = dead_reckon(records, phases, params)
     correction = METHODS[params.method](phases, fixes, dr, params)
-    dr = dr.without_steps()  # 7 arrays x records, not held while the tables are made
+    dr = dr.without_steps()  # 4 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)
     currents = estimate_currents(records, phases, dr, correction, track, params)
-    trajectory = trajectory_table(records, phases, dr, correction, track)
     report = navigation_report(params, records, phases, fixes, dr, correction, track, currents)
+    trajectory = trajectory_table(records, phases, dr, correction, track)  # last: its strings are the largest
     return NavResult(fixes.table, trajectory, currents.table, report, fixes.origin, phases)
 
 

@@ -66,14 +66,19 @@ def functionals(p: Problem, J, steps):
         f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
         phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
         # the partial DR derivative and the partial knot weights up to each evaluation record
-        Jp = np.stack([partial_sums(steps[q], start, rec) for q in "basl"], -1)  # (nd, nf, 2, 4)
+        Jp = np.stack([partial_sums(lambda rows, q=q: steps.of(q, rows), p.n, start, rec) for q in "basl"],
+                      -1)  # (nd, nf, 2, 4)
         # partial knot weights: each dive step to the evaluation intervals it precedes
         st = p.st
         kd = dstep[st]
-        q = (st[:, None] > rec[kd]).sum(1)  # evaluation points before the step: it counts for those after
+        # evaluation points before the step: it counts for those after (a point at a time: rec[kd]
+        # at once was nf int64 per record, 77 MiB per 90 days)
+        interval = kd * (nf + 1)
+        for m in range(nf):
+            interval += st > rec[kd, m]
         Wint = sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
-                              (np.r_[kd * (nf + 1) + q, kd * (nf + 1) + q], np.r_[kj[st], kj[st] + 1])),
-                             shape=(nd * (nf + 1), nb))
+                              (np.r_[interval, interval], np.r_[kj[st], kj[st] + 1])), shape=(nd * (nf + 1), nb))
+        del interval
         # point m of dive k sums intervals 0..m
         pm, pq = np.array([(m, q) for m in range(nf) for q in range(m + 1)]).T
         ko = np.repeat(np.arange(nd), len(pm))
@@ -81,7 +86,8 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        Tp = partial_sums((p.tide_column(c) * dt for c in range(p.nt)), start, rec)  # (nd, nf, 2 nq)
+        Tp = partial_sums(lambda rows: (p.tide_column(c, rows) * dt[rows] for c in range(p.nt)), p.n, start,
+                          rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))
@@ -143,15 +149,24 @@ def _blind_none(sb, sa):
     return ((sb < 0) & (sa < 0))[:, None]
 
 
-def quadratic_forms(H, L, unknown_time, ng: int = NG, chunk: int = 1024, factor: Factor | None = None) -> np.ndarray:
+# of each dense block of right-hand sides (and of its solution): smaller blocks cost time (90 days,
+# navigation's posterior: 8.5 s with 4 MiB, 4.6 s with 16, ~4 s with 32 or 64); 32 MiB stays
+# under navigation's other peaks
+_BLOCK_BYTES = 1 << 25
+
+
+def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = None) -> np.ndarray:
     """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
 
     With H factored as `banded` does (its band in time order, the last `ng` unknowns a dense
     border; `factor` if already done), many right-hand sides are solved at once (SuperLU solves
     them one by one, ~100x slower here) and the border enters by its Schur complement:
-    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg."""
+    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg.
+    The right-hand sides go in blocks of _BLOCK_BYTES: a block is dense over all nb band unknowns,
+    so a fixed count of columns grows with the deployment (1,024 were 70 MiB, twice, on 90 days)."""
     F = factor if factor is not None else factorise(H, unknown_time, ng)
     nb = F.nb
+    chunk = max(1, _BLOCK_BYTES // (8 * max(nb, 1)))
     Lb = L[:, F.perm].T.tocsc() if nb else None
     Lg = L[:, nb:].toarray()
     out = np.empty(L.shape[0])
