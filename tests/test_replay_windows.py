@@ -123,3 +123,22 @@ def test_a_damaged_previous_replay_is_written_anew_not_reused(full, tmp_path):
         result = write_replay(dep, sensors=SENSORS, pipeline=load_pipeline())  # as process writes it
         assert result.reused == 0
         assert mcap.read_bytes() == want
+
+
+def test_a_raw_file_that_fails_to_read_mid_replay_fails_the_replay_and_keeps_the_old_file(full, tmp_path):
+    """Windows are read and encoded a window ahead, in a thread: a failure there is the replay's
+    failure, raised where it is written, and the replay already in place is left as it was."""
+    dep = tmp_path / full.name
+    shutil.copytree(full, dep)
+    mcap = dep / "replay" / f"{dep.name}.mcap"
+    want = mcap.read_bytes()
+    raws = sorted((dep / "raw").glob("*.parquet"))
+    late = raws[-3]  # read for one of the last windows, well after the first was written
+    data = bytearray(late.read_bytes())
+    footer = int.from_bytes(data[-8:-4], "little")
+    data[4:-8 - footer] = b"\xff" * (len(data) - 12 - footer)  # its footer reads, its pages do not
+    late.write_bytes(bytes(data))
+    with pytest.raises(OSError, match="page header"):
+        write_replay(dep, sensors=SENSORS, pipeline=load_pipeline(), reuse=False)
+    assert mcap.read_bytes() == want
+    assert sorted(p.name for p in mcap.parent.iterdir()) == [mcap.name]  # no temporary left beside it

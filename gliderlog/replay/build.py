@@ -22,6 +22,8 @@ The result is the same bytes as writing every window anew.
 from __future__ import annotations
 
 import json
+import queue
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -275,36 +277,52 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
     cuts = [_LO, *(int(traj_t[i]) for i in seg_starts[segments_per_window - 1::segments_per_window]), _HI]
     writer = BulkWriter(out, channels, {"deployment": meta}, chunk_bytes=CHUNK_BYTES, zstd_level=ZSTD_LEVEL)
     written, reused = [], 0
+
+    def plan():
+        """Each window's digest and what to do: copy its old chunks, or write these parts. Sequence
+        numbers run on from the window before, so the windows are planned in order."""
+        seq = {name: 0 for name in sensor_files.present}
+        for w, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:])):
+            spans = [s.span(lo, hi) for s in sources]
+            h = new_hash()
+            h.update(f"{lo}|{hi}|{w == 0 and tf_channel is not None}|{sorted(seq.items())}".encode())
+            for s, sl in zip(sources, spans):
+                s.digest(h, sl)
+            sensor_files.digest(h, lo, hi)
+            in_window = events is not None and lo <= t0 < hi
+            if in_window:
+                events.digest(h, events.span(lo, hi))
+            digest = h.hexdigest()
+            if digest in old:
+                counts = old[digest].counts
+                yield digest, old[digest]
+            else:
+                parts = [s.part(k, sl) for k, (s, sl) in enumerate(zip(sources, spans))]
+                parts += sensor_files.parts(lo, hi, sensor_channel, seq)
+                if in_window:
+                    parts.append(events.part(events_channel, events.span(lo, hi)))
+                parts = [p for p in parts if p is not None]
+                if w == 0 and tf_channel is not None and parts:
+                    parts.append(_local_frame(tf_channel, int(min(p.log_time_ns.min() for p in parts))))
+                counts = [0] * len(channels)
+                for p in parts:
+                    counts[p.channel] += len(p.log_time_ns)
+                yield digest, parts
+            sensor_files.forget_before(hi)
+            for name, k in sensor_channel.items():
+                seq[name] += counts[k]
+
     try:
         src = open(previous.path, "rb") if old else None
         try:
-            seq = {name: 0 for name in sensor_files.present}
-            for w, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:])):
-                spans = [s.span(lo, hi) for s in sources]
-                h = new_hash()
-                h.update(f"{lo}|{hi}|{w == 0 and tf_channel is not None}|{sorted(seq.items())}".encode())
-                for s, sl in zip(sources, spans):
-                    s.digest(h, sl)
-                sensor_files.digest(h, lo, hi)
-                in_window = events is not None and lo <= t0 < hi
-                if in_window:
-                    events.digest(h, events.span(lo, hi))
-                digest = h.hexdigest()
-                if digest in old:
-                    done = writer.copy_window(src, old[digest])
+            # the next window is read and encoded in a thread while this one is assembled and
+            # compressed: Parquet reads, numpy and zstd let go of the GIL, so the two cores share it
+            for digest, todo in ahead(plan()):
+                if isinstance(todo, WindowWritten):
+                    done = writer.copy_window(src, todo)
                     reused += 1
                 else:
-                    parts = [s.part(k, sl) for k, (s, sl) in enumerate(zip(sources, spans))]
-                    parts += sensor_files.parts(lo, hi, sensor_channel, seq)
-                    if in_window:
-                        parts.append(events.part(events_channel, events.span(lo, hi)))
-                    parts = [p for p in parts if p is not None]
-                    if w == 0 and tf_channel is not None and parts:
-                        parts.append(_local_frame(tf_channel, int(min(p.log_time_ns.min() for p in parts))))
-                    done = writer.write_window(parts)
-                sensor_files.forget_before(hi)
-                for name, k in sensor_channel.items():
-                    seq[name] += done.counts[k]
+                    done = writer.write_window(todo)
                 written.append([digest, done.start, done.end, done.crc, done.counts])
         finally:
             if src is not None:
@@ -315,6 +333,48 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
         writer.abort()
         raise
     return ReplayWritten(out, len(written), reused)
+
+
+def ahead(items):
+    """`items`, each made in a thread while the one before is being used (one at a time ahead, so
+    memory holds two windows): what the thread raises is raised here, at the item it failed on."""
+    q: queue.Queue = queue.Queue(maxsize=1)
+    stop = threading.Event()
+    end = object()
+
+    def produce():
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((item, None), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put((end, None))
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer
+            q.put((end, exc))
+
+    thread = threading.Thread(target=produce, name="replay-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, exc = q.get()
+            if exc is not None:
+                raise exc
+            if item is end:
+                return
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():  # let a producer blocked on a full queue see the stop
+            try:
+                q.get_nowait()
+            except queue.Empty:
+                pass
+            thread.join(0.05)
 
 
 def new_hash_hex(data: bytes) -> str:
