@@ -59,7 +59,8 @@ def _foxglove(name: str):
 def _table(path: Path, columns: list[str] | None = None, codes: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     """A navigation table's columns as numpy (times as int64 ns; the string columns in `codes` as
     their dictionary codes, which is all that is compared of them)."""
-    t = pq.ParquetFile(path, read_dictionary=list(codes)).read(columns=columns, use_threads=False)
+    # Arrow's threads decode the columns side by side: the trajectory is tens of MB
+    t = pq.ParquetFile(path, read_dictionary=list(codes)).read(columns=columns, use_threads=True)
     out = {}
     for name in t.column_names:
         col = t.column(name)
