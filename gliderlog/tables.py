@@ -24,7 +24,10 @@ def write_frame(frame: pd.DataFrame, path: Path, schema_name: str, metadata: dic
     table = pa.Table.from_arrays(arrays, schema=schema.with_metadata(meta))
     tmp = temp_path_beside(path)
     try:
-        pq.write_table(table, tmp, compression="zstd")
+        # dictionaries for the labels and counters only: a float or time column of a trajectory
+        # has hardly a repeated value, and trying a dictionary on it first made writing 1.7x slower
+        labels = [f.name for f in schema if not (pa.types.is_floating(f.type) or pa.types.is_temporal(f.type))]
+        pq.write_table(table, tmp, compression="zstd", use_dictionary=labels)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Collection
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -75,12 +76,21 @@ def _read_sensors(source: pq.ParquetFile, meta: dict[str, str], rows: np.ndarray
 def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tuple[FlightRecords, dict[str, str]]:
     """The deployment's flight records with the given `sensors` (where logged; None: `_read_sensors`'
     default; the readings out of PHYSICAL_LIMITS are counted whether asked for or not), and for each segment the raw file they
-    came from. Segment by segment: one raw file's columns are held at a time."""
+    came from. Segment by segment: a few raw files' columns are held at a time."""
+    # science logs carry no navigation: don't even open them
+    paths = [p for p in sorted(raw_dir.glob("*.parquet")) if p.name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS]
+    # Hundreds of small files: two threads open and read them side by side (Arrow lets go of the
+    # GIL while it reads and decodes), in the order given, a few files ahead of the join.
+    pool = ThreadPoolExecutor(2, thread_name_prefix="read-back")
+    try:
+        return _flight_records(paths, sensors, pool)
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
+def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: ThreadPoolExecutor):
     best: dict[str, tuple[int, Path, pq.ParquetFile, dict[str, str]]] = {}
-    for path in sorted(raw_dir.glob("*.parquet")):
-        if path.name[: -len(".parquet")].rsplit(".", 1)[-1] in SCIENCE_EXTS:
-            continue  # science logs carry no navigation: don't even open them
-        source = pq.ParquetFile(path)  # opened once: footer, schema and columns
+    for path, source in zip(paths, pool.map(pq.ParquetFile, paths)):  # opened once: footer, schema and columns
         meta = footer_of(source.schema_arrow)
         if meta.get("gliderlog.kind") not in ("flight", "merged"):
             continue
@@ -95,12 +105,20 @@ def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tup
         return (parsed[1] if parsed else (np.inf,), segment)
 
     chosen = sorted(best.items(), key=order)
-    clocks = [_flight_rows(source, meta) for _, (_, _, source, meta) in chosen]
+    clocks = list(pool.map(lambda c: _flight_rows(c[1][2], c[1][3]), chosen))
     wanted = None if sensors is None else frozenset(sensors) | frozenset(PHYSICAL_LIMITS)
+    ahead = 4
+    pending = {}
+
+    def fetch(i: int) -> None:
+        if i < len(chosen) and i not in pending:
+            _, (_, _, source, meta) = chosen[i]
+            pending[i] = pool.submit(_read_sensors, source, meta, clocks[i][1], wanted)
 
     def read(i: int) -> dict[str, np.ndarray]:
-        _, (_, _, source, meta) = chosen[i]
-        return _read_sensors(source, meta, clocks[i][1], wanted)
+        for k in range(i, i + ahead):
+            fetch(k)
+        return pending.pop(i).result()
 
     records = join_segments([segment for segment, _ in chosen], [time_s for time_s, _ in clocks], read, keep=sensors)
     return records, {segment: path.name for segment, (_, path, _, _) in chosen}
