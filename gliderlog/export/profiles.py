@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 
 
 @dataclass(frozen=True)
@@ -52,6 +51,10 @@ def smoothed(t: np.ndarray, z: np.ndarray, window_s: float) -> np.ndarray:
 
 def _turning_points(z: np.ndarray, prominence: float) -> np.ndarray:
     """Indices of alternating maxima and minima of `z`, both ends included."""
+    # imported here: scipy.signal takes ~0.5 s to import, and every `process` and `watch` pass
+    # checks the [export] section (which imports this module) whether or not it exports
+    from scipy.signal import find_peaks
+
     tops, _ = find_peaks(-z, prominence=prominence)
     bottoms, _ = find_peaks(z, prominence=prominence)
     idx = np.r_[0, tops, bottoms, len(z) - 1]
