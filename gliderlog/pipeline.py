@@ -13,13 +13,16 @@ import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
+import pyarrow.parquet as pq
+
+from gliderlog import __version__
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
-from gliderlog.nav.inputs import flight_records
+from gliderlog.nav.inputs import flight_records, inputs_digest
 from gliderlog.nav.navigate import SENSORS, NavParams, navigate
 from gliderlog.nav.records import PHYSICAL_LIMITS
 from gliderlog.replay.build import deployment_to_mcap
@@ -87,8 +90,9 @@ def nav_params(config: dict) -> NavParams:
     return NavParams(**section)
 
 
-def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
-    """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`.
+def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "") -> dict:
+    """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`;
+    `inputs` (a digest of what they are made from) goes in their metadata.
 
     Returns the report's navigation section.
     """
@@ -98,11 +102,36 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
     del records  # the tables are written without the deployment's sensors held
     out = deployment / "navigation"
     out.mkdir(exist_ok=True)
-    meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
+    meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params)), **({"gliderlog.inputs": inputs} if inputs else {})}
     write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
     write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
     write_frame(result.currents, out / "currents.parquet", "currents", meta)
     return {"sources": used, "impossible_readings": impossible, **result.report}
+
+
+def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
+    """The report's navigation section, with the navigation tables in place: the previous
+    derivation's when what navigation reads is unchanged since (a `watch` pass bringing only a
+    science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew.
+    Its "inputs_digest" says what it was made from (`report`'s files, the version, `params`)."""
+    digest = inputs_digest(report.get("files", []), __version__, json.dumps(dataclasses.asdict(params), sort_keys=True))
+    try:
+        previous = json.loads((folder / "report.json").read_text()).get("navigation")
+    except (OSError, ValueError, AttributeError):
+        previous = None
+    if isinstance(previous, dict) and previous.get("inputs_digest") == digest and _tables_made_from(folder / "navigation", digest):
+        return previous
+    return {**raw_to_navigation(folder, params, inputs=digest), "inputs_digest": digest}
+
+
+def _tables_made_from(nav: Path, digest: str) -> bool:
+    """Each navigation table is whole and says it was made from `digest` (a pass killed between the
+    tables and the report leaves tables newer than the report)."""
+    try:
+        return all((pq.read_metadata(nav / f"{name}.parquet").metadata or {}).get(b"gliderlog.inputs") == digest.encode()
+                   for name in ("fixes", "trajectory", "currents"))
+    except (OSError, ValueError):  # absent, or not a Parquet file to its footer
+        return False
 
 
 def process(
@@ -177,7 +206,7 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
     report = dict(report)
     stage, reason = "navigation", None
     try:
-        report["navigation"] = raw_to_navigation(folder, params)
+        report["navigation"] = navigation_of(folder, report, params)
         stage = "replay"
         mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}

@@ -411,6 +411,36 @@ def test_drip_fed_inbox_ends_equal_to_one_process_run(mission, reference, tmp_pa
     assert_same_outputs(out, reference)
 
 
+def test_a_pass_bringing_only_science_logs_keeps_navigation_and_ends_equal_to_process(mission, reference, tmp_path):
+    """Navigation reads no science log: a pass that brings only science logs keeps the navigation
+    tables as they are (not written again) and still ends equal to one `process`; a pass bringing a
+    flight log navigates anew."""
+    segments, cache = mission
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    inbox.mkdir()
+    last = max(segments)
+    for n, (f, s) in segments.items():
+        if n != last:
+            drop(f, inbox), drop(s, inbox)
+    assert subprocess.run(watch_cmd(inbox, out, cache, "--quiet")).returncode == 0
+    [dep] = deployments(out)
+    nav_stat = lambda: {n: (dep / "navigation" / f"{n}.parquet").stat().st_ino for n in NAV_TABLES}  # noqa: E731
+    first = nav_stat()
+
+    drop(segments[last][0], inbox)  # the flight log: navigation again
+    assert subprocess.run(watch_cmd(inbox, out, cache, "--quiet")).returncode == 0
+    after_flight = nav_stat()
+    assert all(after_flight[n] != first[n] for n in NAV_TABLES)
+
+    drop(segments[last][1], inbox)  # its science log (the flight log's footer is rewritten for its pair)
+    assert subprocess.run(watch_cmd(inbox, out, cache, "--quiet")).returncode == 0
+    assert nav_stat() == after_flight
+    assert_same_outputs(out, reference)
+    report = json.loads((dep / "report.json").read_text())
+    assert report["navigation"]["inputs_digest"] == json.loads(
+        (deployments(reference)[0] / "report.json").read_text())["navigation"]["inputs_digest"]
+
+
 def test_a_stream_ending_mid_block_older_than_a_day_is_rejected_not_deferred(mission, tmp_path, capfd):
     segments, cache = mission
     inbox, out = tmp_path / "inbox", tmp_path / "out"

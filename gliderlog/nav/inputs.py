@@ -7,6 +7,7 @@ only the sensors it needs (column projection keeps wide files cheap).
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
@@ -73,12 +74,31 @@ def _read_sensors(source: pq.ParquetFile, meta: dict[str, str], rows: np.ndarray
     return sensors if rows is None else {k: v[rows] for k, v in sensors.items()}
 
 
+def navigation_files(raw_dir: Path) -> list[Path]:
+    """The raw files navigation may read: every one but the science logs'."""
+    return [p for p in sorted(raw_dir.glob("*.parquet")) if p.name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS]
+
+
+def inputs_digest(files: list[dict], *identity: str) -> str:
+    """A digest of what navigation reads, from a deployment report's `files` (each raw table's
+    name, the sha256 of the log it was decoded from, its record count) and of `identity` (version,
+    parameters): equal digests, equal navigation. A science log, or a flight log's footer
+    rewritten for its newly arrived partner, leaves it unchanged."""
+    h = hashlib.blake2b(digest_size=16)
+    for part in identity:
+        h.update(part.encode() + b"\0")
+    rows = sorted((str(f.get("output", "")), str(f.get("sha256", "")), str(f.get("records", ""))) for f in files)
+    for output, sha, records in rows:
+        if Path(output).name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS:
+            h.update(f"{output}|{sha}|{records}\n".encode())
+    return h.hexdigest()
+
+
 def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tuple[FlightRecords, dict[str, str]]:
     """The deployment's flight records with the given `sensors` (where logged; None: `_read_sensors`'
     default; the readings out of PHYSICAL_LIMITS are counted whether asked for or not), and for each segment the raw file they
     came from. Segment by segment: a few raw files' columns are held at a time."""
-    # science logs carry no navigation: don't even open them
-    paths = [p for p in sorted(raw_dir.glob("*.parquet")) if p.name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS]
+    paths = navigation_files(raw_dir)  # science logs carry no navigation: don't even open them
     # Hundreds of small files: two threads open and read them side by side (Arrow lets go of the
     # GIL while it reads and decodes), in the order given, a few files ahead of the join.
     pool = ThreadPoolExecutor(2, thread_name_prefix="read-back")
