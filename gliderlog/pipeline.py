@@ -6,8 +6,6 @@ pipeline file (`pipelines/default.toml`, or another with the same shape).
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import dataclasses
 import json
 import sys
@@ -15,15 +13,17 @@ import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
-import pyarrow as pa
+import pyarrow.parquet as pq
 
+from gliderlog import __version__
+from gliderlog.allocator import large_blocks_mapped, return_freed_memory
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
-from gliderlog.nav.inputs import flight_records
+from gliderlog.nav.inputs import flight_records, inputs_digest
 from gliderlog.nav.navigate import SENSORS, NavParams, navigate
 from gliderlog.nav.records import PHYSICAL_LIMITS
 from gliderlog.replay.build import deployment_to_mcap
@@ -91,45 +91,9 @@ def nav_params(config: dict) -> NavParams:
     return NavParams(**section)
 
 
-def _libc_function(name: str):
-    try:
-        return getattr(ctypes.CDLL(None), name)
-    except (OSError, AttributeError):  # not glibc: its own allocator's habits, left as they are
-        return None
-
-
-_MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
-_M_MMAP_THRESHOLD = -3
-
-
-@contextlib.contextmanager
-def large_blocks_mapped() -> Iterator[None]:
-    """Inside: blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises
-    its mmap threshold to the largest block freed so far (up to 32 MiB): after the first
-    per-record array (15.5 MiB per 90 days) is freed, the next come from the heap and what they
-    leave there when freed is not returned, so navigation's peak RSS was its working set plus
-    ~250 MiB of freed heap (measured, 90 days). After: the threshold at glibc's own ceiling, 32
-    MiB, where the replay's blocks of a few MiB are reused from the heap (fresh mapped pages cost
-    it 1.0-1.4 s more on 30 days, for the same peak)."""
-    if _MALLOPT is not None:
-        _MALLOPT(_M_MMAP_THRESHOLD, 1 << 20)
-    try:
-        yield
-    finally:
-        if _MALLOPT is not None:
-            _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
-
-
-def return_freed_memory() -> None:
-    """What the last stage freed back to the system before the next: Arrow's pool keeps the pages
-    of the Parquet columns read and written, glibc the small per-segment arrays' heap pages."""
-    pa.default_memory_pool().release_unused()
-    if _MALLOC_TRIM is not None:
-        _MALLOC_TRIM(0)
-
-
-def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
-    """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`.
+def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "") -> dict:
+    """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`;
+    `inputs` (a digest of what they are made from) goes in their metadata.
 
     Returns the report's navigation section.
     """
@@ -141,7 +105,7 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
         del records  # the tables are written without the deployment's sensors held
         out = deployment / "navigation"
         out.mkdir(exist_ok=True)
-        meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params))}
+        meta = {"gliderlog.pipeline": json.dumps(dataclasses.asdict(params)), **({"gliderlog.inputs": inputs} if inputs else {})}
         write_frame(result.fixes, out / "fixes.parquet", "fixes", meta)
         write_frame(result.trajectory, out / "trajectory.parquet", "trajectory", meta)
         write_frame(result.currents, out / "currents.parquet", "currents", meta)
@@ -149,6 +113,31 @@ def raw_to_navigation(deployment: Path, params: NavParams) -> dict:
         del result
     return_freed_memory()  # the replay starts from what navigation leaves
     return report
+
+
+def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
+    """The report's navigation section, with the navigation tables in place: the previous
+    derivation's when what navigation reads is unchanged since (a `watch` pass bringing only a
+    science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew.
+    Its "inputs_digest" says what it was made from (`report`'s files, the version, `params`)."""
+    digest = inputs_digest(report.get("files", []), __version__, json.dumps(dataclasses.asdict(params), sort_keys=True))
+    try:
+        previous = json.loads((folder / "report.json").read_text()).get("navigation")
+    except (OSError, ValueError, AttributeError):
+        previous = None
+    if isinstance(previous, dict) and previous.get("inputs_digest") == digest and _tables_made_from(folder / "navigation", digest):
+        return previous
+    return {**raw_to_navigation(folder, params, inputs=digest), "inputs_digest": digest}
+
+
+def _tables_made_from(nav: Path, digest: str) -> bool:
+    """Each navigation table is whole and says it was made from `digest` (a pass killed between the
+    tables and the report leaves tables newer than the report)."""
+    try:
+        return all((pq.read_metadata(nav / f"{name}.parquet").metadata or {}).get(b"gliderlog.inputs") == digest.encode()
+                   for name in ("fixes", "trajectory", "currents"))
+    except (OSError, ValueError):  # absent, or not a Parquet file to its footer
+        return False
 
 
 def process(
@@ -223,7 +212,7 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
     report = dict(report)
     stage, reason = "navigation", None
     try:
-        report["navigation"] = raw_to_navigation(folder, params)
+        report["navigation"] = navigation_of(folder, report, params)
         stage = "replay"
         mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}

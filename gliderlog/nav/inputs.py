@@ -7,8 +7,10 @@ only the sensors it needs (column projection keeps wide files cheap).
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Collection
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -72,15 +74,43 @@ def _read_sensors(source: pq.ParquetFile, meta: dict[str, str], rows: np.ndarray
     return sensors if rows is None else {k: v[rows] for k, v in sensors.items()}
 
 
+def navigation_files(raw_dir: Path) -> list[Path]:
+    """The raw files navigation may read: every one but the science logs'."""
+    return [p for p in sorted(raw_dir.glob("*.parquet")) if p.name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS]
+
+
+def inputs_digest(files: list[dict], *identity: str) -> str:
+    """A digest of what navigation reads, from a deployment report's `files` (each raw table's
+    name, the sha256 of the log it was decoded from, its record count) and of `identity` (version,
+    parameters): equal digests, equal navigation. A science log, or a flight log's footer
+    rewritten for its newly arrived partner, leaves it unchanged."""
+    h = hashlib.blake2b(digest_size=16)
+    for part in identity:
+        h.update(part.encode() + b"\0")
+    rows = sorted((str(f.get("output", "")), str(f.get("sha256", "")), str(f.get("records", ""))) for f in files)
+    for output, sha, records in rows:
+        if Path(output).name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS:
+            h.update(f"{output}|{sha}|{records}\n".encode())
+    return h.hexdigest()
+
+
 def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tuple[FlightRecords, dict[str, str]]:
     """The deployment's flight records with the given `sensors` (where logged; None: `_read_sensors`'
     default; the readings out of PHYSICAL_LIMITS are counted whether asked for or not), and for each segment the raw file they
-    came from. Segment by segment: one raw file's columns are held at a time."""
+    came from. Segment by segment: a few raw files' columns are held at a time."""
+    paths = navigation_files(raw_dir)  # science logs carry no navigation: don't even open them
+    # Hundreds of small files: two threads open and read them side by side (Arrow lets go of the
+    # GIL while it reads and decodes), in the order given, a few files ahead of the join.
+    pool = ThreadPoolExecutor(2, thread_name_prefix="read-back")
+    try:
+        return _flight_records(paths, sensors, pool)
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
+def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: ThreadPoolExecutor):
     best: dict[str, tuple[int, Path, pq.ParquetFile, dict[str, str]]] = {}
-    for path in sorted(raw_dir.glob("*.parquet")):
-        if path.name[: -len(".parquet")].rsplit(".", 1)[-1] in SCIENCE_EXTS:
-            continue  # science logs carry no navigation: don't even open them
-        source = pq.ParquetFile(path)  # opened once: footer, schema and columns
+    for path, source in zip(paths, pool.map(pq.ParquetFile, paths)):  # opened once: footer, schema and columns
         meta = footer_of(source.schema_arrow)
         if meta.get("gliderlog.kind") not in ("flight", "merged"):
             continue
@@ -95,12 +125,20 @@ def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tup
         return (parsed[1] if parsed else (np.inf,), segment)
 
     chosen = sorted(best.items(), key=order)
-    clocks = [_flight_rows(source, meta) for _, (_, _, source, meta) in chosen]
+    clocks = list(pool.map(lambda c: _flight_rows(c[1][2], c[1][3]), chosen))
     wanted = None if sensors is None else frozenset(sensors) | frozenset(PHYSICAL_LIMITS)
+    ahead = 4
+    pending = {}
+
+    def fetch(i: int) -> None:
+        if i < len(chosen) and i not in pending:
+            _, (_, _, source, meta) = chosen[i]
+            pending[i] = pool.submit(_read_sensors, source, meta, clocks[i][1], wanted)
 
     def read(i: int) -> dict[str, np.ndarray]:
-        _, (_, _, source, meta) = chosen[i]
-        return _read_sensors(source, meta, clocks[i][1], wanted)
+        for k in range(i, i + ahead):
+            fetch(k)
+        return pending.pop(i).result()
 
     records = join_segments([segment for segment, _ in chosen], [time_s for time_s, _ in clocks], read, keep=sensors)
     return records, {segment: path.name for segment, (_, path, _, _) in chosen}

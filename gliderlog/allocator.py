@@ -1,0 +1,50 @@
+"""The C allocator's and Arrow's habits that decide a derivation's peak RSS, set where they matter.
+
+Navigation frees and makes per-record arrays (15.5 MiB each per 90 days) in turn; what glibc and
+Arrow's pool keep of them once freed, not what is live, was a quarter of the peak.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+from collections.abc import Iterator
+
+import pyarrow as pa
+
+
+def _libc_function(name: str):
+    try:
+        return getattr(ctypes.CDLL(None), name)
+    except (OSError, AttributeError):  # not glibc: its own allocator's habits, left as they are
+        return None
+
+
+_MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
+_M_MMAP_THRESHOLD = -3
+
+
+@contextlib.contextmanager
+def large_blocks_mapped() -> Iterator[None]:
+    """Inside: blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises
+    its mmap threshold to the largest block freed so far (up to 32 MiB): after the first
+    per-record array (15.5 MiB per 90 days) is freed, the next come from the heap and what they
+    leave there when freed is not returned, so navigation's peak RSS was its working set plus
+    ~250 MiB of freed heap (measured, 90 days). After: the threshold at glibc's own ceiling, 32
+    MiB, where the replay's blocks of a few MiB are reused from the heap (fresh mapped pages cost
+    it 1.0-1.4 s more on 30 days, for the same peak)."""
+    if _MALLOPT is not None:
+        _MALLOPT(_M_MMAP_THRESHOLD, 1 << 20)
+    try:
+        yield
+    finally:
+        if _MALLOPT is not None:
+            _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
+
+
+def return_freed_memory() -> None:
+    """What the last stage freed back to the system before the next: Arrow's pool keeps the pages
+    of the Parquet columns read and written, glibc the small per-segment arrays' heap pages."""
+    pa.default_memory_pool().release_unused()
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
