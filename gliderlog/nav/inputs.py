@@ -74,9 +74,14 @@ def _read_sensors(source: pq.ParquetFile, meta: dict[str, str], rows: np.ndarray
     return sensors if rows is None else {k: v[rows] for k, v in sensors.items()}
 
 
+def _read_by_navigation(raw_name: str) -> bool:
+    """Whether navigation may read the raw table of this name: every one but the science logs'."""
+    return raw_name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS
+
+
 def navigation_files(raw_dir: Path) -> list[Path]:
-    """The raw files navigation may read: every one but the science logs'."""
-    return [p for p in sorted(raw_dir.glob("*.parquet")) if p.name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS]
+    """The raw files navigation may read."""
+    return [p for p in sorted(raw_dir.glob("*.parquet")) if _read_by_navigation(p.name)]
 
 
 def inputs_digest(files: list[dict], *identity: str) -> str:
@@ -89,7 +94,7 @@ def inputs_digest(files: list[dict], *identity: str) -> str:
         h.update(part.encode() + b"\0")
     rows = sorted((str(f.get("output", "")), str(f.get("sha256", "")), str(f.get("records", ""))) for f in files)
     for output, sha, records in rows:
-        if Path(output).name[: -len(".parquet")].rsplit(".", 1)[-1] not in SCIENCE_EXTS:
+        if _read_by_navigation(Path(output).name):
             h.update(f"{output}|{sha}|{records}\n".encode())
     return h.hexdigest()
 
