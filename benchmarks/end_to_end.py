@@ -12,7 +12,8 @@ once), per round and in this order, so that every step sees the same machine loa
 * a `watch --once` pass that adds the last segment (flight + science file) to an output folder
   already watched with all the others (restored before each round), then a pass with nothing new;
   the same pass with method `surface` (whose corrections are local, so its replay windows are
-  copied);
+  copied); the segment's flight log alone, then its science log in a pass of its own (which keeps
+  navigation: navigation reads no science log);
 * writing the replay MCAP alone (`deployment_to_mcap`, from scratch) and `gliderlog view --save`.
 
 Prints medians, each step's ratio to the bare decode, the watch pass against a full `process`,
@@ -145,7 +146,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
 
     s = Steps(work)
     outs = {(c, k): work / f"e2e-{k}-{tag}-{c}" for c in codes
-            for k in ("ingest", "default", "surface", "zstd", "watch-default", "watch-surface")}
+            for k in ("ingest", "default", "surface", "zstd", "watch-default", "watch-surface", "watch-split")}
     flight_science = [str(p) for p in logs if p.suffix in (".dbd", ".ebd")]
     for r in range(rounds):
         print(f"  round {r + 1} (load {os.getloadavg()[0]:.1f})", flush=True)
@@ -175,6 +176,18 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
                     s.run(code, "watch pass, nothing new", watch(py, out))
                 for p in new:
                     (inbox / p.name).unlink()
+        for code, py in codes.items():  # the segment's flight log in one pass, its science log in the next
+            out = outs[code, "watch-split"]
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.copytree(work / f"e2e-watched-default-{tag}-{code}", out, symlinks=True)
+            [science] = [p for p in new if p.suffix[1:2] in "etn"]  # .ebd/.tbd/.nbd and their compressed forms
+            [flight] = [p for p in new if p is not science]
+            place(flight, inbox)
+            s.run(code, "watch pass, its flight log only", watch(py, out))
+            place(science, inbox)
+            s.run(code, "watch pass, then its science log", watch(py, out))
+            for p in new:
+                (inbox / p.name).unlink()
         for code, py in codes.items():
             s.run(code, "replay MCAP alone", [py, "-c", MCAP_ALONE, str(deployment(outs[code, "default"]))])
         for code, py in codes.items():
@@ -204,6 +217,8 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
             print(f"{code}: watch pass adding a segment / process ({variant}) = "
                   f"{s.median(code, f'watch pass adding a segment ({variant})') / full:.3f} (aim <= 0.1); "
                   f"watched navigation tables byte-equal to process: {same}, MCAP: {same_mcap}")
+        print(f"{code}: watch pass bringing only a science log / process (default) = "
+              f"{s.median(code, 'watch pass, then its science log') / s.median(code, 'process (default)'):.3f}")
         print(f"{code}: view --save / replay MCAP alone = "
               f"{s.median(code, 'view --save') / s.median(code, 'replay MCAP alone'):.2f} (aim <= 1)")
         full = s.median(code, "process (default)")
