@@ -35,6 +35,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _measure import run, simulated_mission  # noqa: E402
 
+from gliderlog.ingest.base import kind_of_ext  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 BARE = r"""
 import sys, time, xarray_dbd
@@ -180,7 +182,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
             out = outs[code, "watch-split"]
             shutil.rmtree(out, ignore_errors=True)
             shutil.copytree(work / f"e2e-watched-default-{tag}-{code}", out, symlinks=True)
-            [science] = [p for p in new if p.suffix[1:2] in "etn"]  # .ebd/.tbd/.nbd and their compressed forms
+            [science] = [p for p in new if kind_of_ext(p.suffix[1:]) == "science"]
             [flight] = [p for p in new if p is not science]
             place(flight, inbox)
             s.run(code, "watch pass, its flight log only", watch(py, out))

@@ -34,7 +34,8 @@ from gliderlog import __version__
 from gliderlog.nav.geodesy import enu_m_to_geodetic_runs
 from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
-from gliderlog.replay.mcap_bulk import BulkWriter, ChannelSpec, WindowPart, WindowWritten, file_descriptor_set
+from gliderlog.replay.mcap_bulk import (BulkWriter, ChannelSpec, WindowPart, WindowWritten, channel_counts,
+                                       file_descriptor_set)
 from gliderlog.replay.sources import RawFile, SensorFiles, Source, new_hash, read_raw_file
 
 LOCAL_PARENT_FRAME = "tf#/"  # Rerun's name for the frame of entity "/" (its implicit entity frames are "tf#<path>")
@@ -305,9 +306,7 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
                 parts = [p for p in parts if p is not None]
                 if w == 0 and tf_channel is not None and parts:
                     parts.append(_local_frame(tf_channel, int(min(p.log_time_ns.min() for p in parts))))
-                counts = [0] * len(channels)
-                for p in parts:
-                    counts[p.channel] += len(p.log_time_ns)
+                counts = channel_counts(parts, len(channels))
                 yield digest, parts
             sensor_files.forget_before(hi)
             for name, k in sensor_channel.items():

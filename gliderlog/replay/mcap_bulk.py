@@ -245,6 +245,14 @@ class WindowWritten:
     counts: list[int]
 
 
+def channel_counts(parts: list[WindowPart], n_channels: int) -> list[int]:
+    """Messages per channel in `parts`."""
+    counts = [0] * n_channels
+    for p in parts:
+        counts[p.channel] += len(p.log_time_ns)
+    return counts
+
+
 class BulkWriter:
     """An MCAP file written window by window: every window's messages are in time order and
     later than the previous window's, and no chunk spans two windows, so that a window whose
@@ -347,9 +355,7 @@ class BulkWriter:
         self._drain()
         start, first_chunk, self._window_crc = self._f.tell(), len(self.chunk_indexes), 0
         parts = sorted((p for p in parts if len(p.log_time_ns)), key=lambda p: p.channel)
-        counts = [0] * len(self.channels)
-        for p in parts:
-            counts[p.channel] += len(p.log_time_ns)
+        counts = channel_counts(parts, len(self.channels))
         if parts:
             self._window_chunks(parts)
         self._drain()
