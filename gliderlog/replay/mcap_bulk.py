@@ -6,12 +6,12 @@ assembles the data section itself, with numpy:
 
 * every topic's messages are merged into one stable time order (``argsort(kind="stable")``);
 * Message records (opcode, record length, channel id, sequence, log_time, publish_time =
-  log_time, data) are laid out back to back: the 31-byte headers come from a packed structured
-  array, the payload bytes are copied into place through stride-1 ``|V<k>`` views (one
-  fancy-index copy per topic and payload length);
+  log_time, data) are laid out back to back (`mcap_records.message_records`: the 31-byte headers
+  from a packed structured array, the payload bytes copied into place through stride-1 ``|V<k>``
+  views, one fancy-index copy per topic and payload length);
 * records are cut into chunks of about `chunk_bytes` at record boundaries, each chunk is
   zstd-compressed (on worker threads: zstandard and zlib.crc32 release the GIL), followed by
-  its per-channel Message Index records (built from the same arrays);
+  its per-channel Message Index records (`mcap_records.message_indexes`, from the same arrays);
 * the non-bulk records (Header, Schema, Channel, Metadata, Chunk Index, Statistics, Metadata
   Index, Summary Offset, Footer) are the `mcap` library's record classes.
 
@@ -22,7 +22,7 @@ written to a temporary name beside `path` and renamed into place.
 `BulkWriter` writes a file window by window (a window: the messages of a time span, all topics;
 no chunk spans two windows), so memory holds one window, and a window can be copied, still
 compressed, from an earlier file (`copy_window`: the kernel copies the bytes, the data section's
-CRC is combined from the window's own without reading them). `write_mcap` is one window.
+CRC is combined from the window's own without reading them, `crc32.crc32_combine`). `write_mcap` is one window.
 """
 
 from __future__ import annotations
@@ -57,19 +57,14 @@ from mcap.writer import MCAP0_MAGIC
 
 from gliderlog import __version__
 from gliderlog.atomic import temp_path_beside
+from gliderlog.replay.crc32 import crc32_combine
+from gliderlog.replay.mcap_records import RECORD_HEADER_BYTES, as_bytes_array, message_indexes, message_records
 
 __all__ = ["TopicMessages", "write_mcap", "file_descriptor_set", "MCAPWriteSummary", "BulkWriter", "ChannelSpec",
            "WindowPart", "WindowWritten"]
 
-#: opcode u8, record length u64, channel id u16, sequence u32, log time u64, publish time u64
-_MESSAGE_HEADER = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-                            ("log_time", "<u8"), ("publish_time", "<u8")])
-assert _MESSAGE_HEADER.itemsize == 31
-_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 #: bytes of message records assembled at once (then cut into chunks and compressed)
 _BATCH_BYTES = 32 << 20
-#: more distinct payload lengths than this in one topic and batch: copy byte by byte instead
-_MAX_LENGTH_CLASSES = 48
 
 
 def file_descriptor_set(message_descriptor) -> bytes:
@@ -118,46 +113,10 @@ class MCAPWriteSummary:
     size_bytes: int
 
 
-def _as_bytes_array(payload) -> np.ndarray:
-    if isinstance(payload, np.ndarray):
-        return np.ascontiguousarray(payload).view(np.uint8).reshape(-1)
-    return np.frombuffer(payload, np.uint8)
-
-
-def _void_windows(buf: np.ndarray, width: int) -> np.ndarray:
-    return np.ndarray(shape=(buf.size - width + 1,), dtype=np.dtype((np.void, width)), buffer=buf,
-                      offset=0, strides=(1,))
-
-
-def _copy_segments(dst: np.ndarray, dst_at: np.ndarray, src: np.ndarray, src_at: np.ndarray,
-                   lengths: np.ndarray) -> None:
-    """dst[dst_at[i] : dst_at[i] + lengths[i]] = src[src_at[i] : ...] for every i, vectorised."""
-    if lengths.size == 0:
-        return
-    lo, hi = int(lengths.min()), int(lengths.max())
-    if lo == hi:
-        if lo:
-            _void_windows(dst, lo)[dst_at] = _void_windows(src, lo)[src_at]
-        return
-    classes = np.flatnonzero(np.bincount(lengths - lo)) + lo if hi - lo < 1 << 16 else np.unique(lengths)
-    if classes.size <= _MAX_LENGTH_CLASSES:
-        for k in classes.tolist():
-            if k:
-                sel = np.flatnonzero(lengths == k)
-                _void_windows(dst, k)[dst_at[sel]] = _void_windows(src, k)[src_at[sel]]
-        return
-    # many lengths (e.g. free-text messages): one index per byte
-    total = int(lengths.sum())
-    starts = np.cumsum(lengths) - lengths
-    step = np.repeat(src_at - starts, lengths) + np.arange(total)
-    dst_idx = np.repeat(dst_at - starts, lengths) + np.arange(total)
-    dst[dst_idx] = src[step]
-
-
 def _validate(t: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     times = np.ascontiguousarray(t.log_time_ns, dtype=np.int64).reshape(-1)
     offsets = np.ascontiguousarray(t.offsets, dtype=np.int64).reshape(-1)
-    payload = _as_bytes_array(t.payload)
+    payload = as_bytes_array(t.payload)
     if offsets.size != times.size + 1:
         raise ValueError(f"{t.topic}: {times.size} log times but {offsets.size} offsets (need n + 1)")
     if offsets[0] != 0 or offsets[-1] != payload.size or (times.size and np.any(np.diff(offsets) < 0)):
@@ -165,38 +124,6 @@ def _validate(t: TopicMessages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if times.size and times.min() < 0:
         raise ValueError(f"{t.topic}: log times before 1970 cannot be written (MCAP times are unsigned)")
     return times, offsets, payload
-
-
-_CRC_POLY = 0xEDB88320
-
-
-def _multmodp(a: int, b: int) -> int:
-    """a * b modulo the CRC-32 polynomial (bit-reflected), as zlib's crc32_combine does."""
-    m, p = 1 << 31, 0
-    while True:
-        if a & m:
-            p ^= b
-            if (a & (m - 1)) == 0:
-                return p
-        m >>= 1
-        b = (b >> 1) ^ _CRC_POLY if b & 1 else b >> 1
-
-
-_X2N = [1 << 30]  # x^(2^k) modulo the polynomial
-for _ in range(31):
-    _X2N.append(_multmodp(_X2N[-1], _X2N[-1]))
-
-
-def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
-    """CRC-32 of A + B from crc32(A), crc32(B) and len(B), without the bytes (zlib's crc32_combine,
-    which Python's zlib does not expose): a copied window's CRC joins the data section's."""
-    p, k = 1 << 31, 3
-    while len2:
-        if len2 & 1:
-            p = _multmodp(_X2N[k & 31], p)
-        len2 >>= 1
-        k += 1
-    return _multmodp(p, crc1) ^ crc2
 
 
 def _compress(cctx_for, data: memoryview) -> tuple[bytes, int]:
@@ -398,7 +325,7 @@ class BulkWriter:
 
     def _window_chunks(self, parts: list[WindowPart]) -> None:
         cols = [(np.ascontiguousarray(p.log_time_ns, dtype=np.int64), np.ascontiguousarray(p.offsets, dtype=np.int64),
-                 _as_bytes_array(p.payload)) for p in parts]
+                 as_bytes_array(p.payload)) for p in parts]
         counts = np.array([c[0].size for c in cols], np.int64)
         n = int(counts.sum())
         times = np.concatenate([c[0] for c in cols])
@@ -414,7 +341,7 @@ class BulkWriter:
             times, channel_of, sequence, part_of = times[order], channel_of[order], sequence[order], part_of[order]
             payload_start, payload_len = payload_start[order], payload_len[order]
             del order
-        record_len = payload_len + 31
+        record_len = payload_len + RECORD_HEADER_BYTES
         record_end = np.cumsum(record_len)
         record_start = record_end - record_len
         chunk_of = record_start // self.chunk_bytes
@@ -427,41 +354,11 @@ class BulkWriter:
             k1 = max(int(np.searchsorted(record_start[chunk_bounds[:-1]], base + _BATCH_BYTES, side="left")), k0 + 1)
             r0, r1 = int(chunk_bounds[k0]), int(chunk_bounds[k1])
             rs = record_start[r0:r1] - base
-            buf = np.empty(int(record_end[r1 - 1] - base), np.uint8)
-            head = np.empty(r1 - r0, _MESSAGE_HEADER)
-            head["op"] = Opcode.MESSAGE
-            head["length"] = record_len[r0:r1] - 9
-            head["channel"] = channel_of[r0:r1]
-            head["sequence"] = sequence[r0:r1] & 0xFFFFFFFF
-            head["log_time"] = times[r0:r1]
-            head["publish_time"] = times[r0:r1]
-            _void_windows(buf, 31)[rs] = head.view(np.dtype((np.void, 31)))
-            pt = part_of[r0:r1]
-            for k, (_, _, payload) in enumerate(cols):
-                sel = np.flatnonzero(pt == k) if len(cols) > 1 else np.arange(r1 - r0)
-                if sel.size:
-                    _copy_segments(buf, rs[sel] + 31, payload, payload_start[r0:r1][sel], payload_len[r0:r1][sel])
-            # message indexes: per chunk, per channel, (log_time, offset in the chunk)
-            ch = channel_of[r0:r1]
-            chunk_local = np.repeat(np.arange(k1 - k0), np.diff(chunk_bounds[k0:k1 + 1]))
-            chunk_base = rs[chunk_bounds[k0:k1] - r0]
-            entries = np.empty(r1 - r0, _INDEX_ENTRY)
-            entries["log_time"] = times[r0:r1]
-            entries["offset"] = rs - chunk_base[chunk_local]
-            key = chunk_local.astype(np.int64) * (n_channels + 1) + ch
-            if key[-1] < 1 << 16:
-                key = key.astype(np.uint16)  # numpy's stable sort of 16-bit keys is a radix sort
-            by_key = np.argsort(key, kind="stable")
-            keys_sorted = key[by_key]
-            group_first = np.flatnonzero(np.r_[True, keys_sorted[1:] != keys_sorted[:-1]])
-            group_end = np.r_[group_first[1:], keys_sorted.size]
-            entry_bytes = entries[by_key].tobytes()
-            groups_by_chunk: dict[int, list] = {}
-            for g0, g1 in zip(group_first.tolist(), group_end.tolist()):
-                kk, cid = divmod(int(keys_sorted[g0]), n_channels + 1)
-                body = entry_bytes[16 * g0:16 * g1]
-                rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body)) + body
-                groups_by_chunk.setdefault(kk, []).append((cid, rec))
+            buf = message_records(rs, int(record_end[r1 - 1] - base), times[r0:r1], channel_of[r0:r1],
+                                  sequence[r0:r1], part_of[r0:r1], payload_start[r0:r1], payload_len[r0:r1],
+                                  [c[2] for c in cols])
+            groups_by_chunk = message_indexes(rs, times[r0:r1], channel_of[r0:r1], chunk_bounds[k0:k1] - r0,
+                                              n_channels)
             for k in range(k0, k1):
                 a = int(rs[chunk_bounds[k] - r0])
                 b = int(rs[chunk_bounds[k + 1] - r0]) if k + 1 < k1 else buf.size
