@@ -22,19 +22,24 @@ def _libc_function(name: str):
 
 _MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
 _M_MMAP_THRESHOLD = -3
+_MAPPED_FROM_BYTES = 8 << 20
 
 
 @contextlib.contextmanager
 def large_blocks_mapped() -> Iterator[None]:
-    """Inside: blocks of 1 MiB and more from mmap, returned to the system when freed. glibc raises
+    """Inside: blocks of 8 MiB and more from mmap, returned to the system when freed. glibc raises
     its mmap threshold to the largest block freed so far (up to 32 MiB): after the first
     per-record array (15.5 MiB per 90 days) is freed, the next come from the heap and what they
     leave there when freed is not returned, so navigation's peak RSS was its working set plus
-    ~250 MiB of freed heap (measured, 90 days). After: the threshold at glibc's own ceiling, 32
-    MiB, where the replay's blocks of a few MiB are reused from the heap (fresh mapped pages cost
-    it 1.0-1.4 s more on 30 days, for the same peak)."""
+    ~250 MiB of freed heap (measured, 90 days). A mapped block is paid for again in page faults
+    each time it is made (navigation's temporaries: ~400k faults, 1.5-2.5 s of kernel time on 30
+    days with a 1 MiB threshold); at 8 MiB the smaller blocks are reused from the heap (30 days:
+    ~140k faults, +20 MiB; 90 days: navigation 15-16 s from 17-18, +5-30 MiB at 810-840 MiB,
+    where 16 MiB cost +150 MiB and 32 MiB +200). After: the threshold at glibc's own ceiling,
+    32 MiB, where the replay's blocks of a few MiB are reused from the heap (fresh mapped pages
+    cost it 1.0-1.4 s more on 30 days, for the same peak)."""
     if _MALLOPT is not None:
-        _MALLOPT(_M_MMAP_THRESHOLD, 1 << 20)
+        _MALLOPT(_M_MMAP_THRESHOLD, _MAPPED_FROM_BYTES)
     try:
         yield
     finally:
