@@ -86,7 +86,7 @@ def functionals(p: Problem, J, steps):
                            shape=(nd * nf, nd * (nf + 1)))
         Wp = (Tm @ Wint).tocoo()
         Wk = W.tocoo()
-        Tp = partial_sums(lambda rows: (p.tide_column(c, rows) * dt[rows] for c in range(p.nt)), p.n, start,
+        Tp = partial_sums(lambda rows: (col * dt[rows] for col in p.tide_columns(rows)), p.n, start,
                           rec)  # (nd, nf, 2 nq)
         lv = live.astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))

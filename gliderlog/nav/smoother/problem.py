@@ -69,7 +69,7 @@ class Problem:
     td: np.ndarray
     tau: np.ndarray
     # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
-    # interval kj and fraction kf, its tidal columns (`tide_column`); per dive the integral of each basis
+    # interval kj and fraction kf, its tidal columns (`tide_columns`); per dive the integral of each basis
     # function over its moving steps (W, nd x nb)
     k_t0: float
     nk: int
@@ -104,15 +104,14 @@ class Problem:
         """The current's tidal columns: cos of each constituent, then sin."""
         return 2 * len(self.omega)
 
-    def tide_column(self, c: int, rows=slice(None)) -> np.ndarray:
-        """Tidal column c of the basis at the steps `rows` (0 where a step is no dive's), made when
-        asked for: the (n, nt) array held was 124 MiB per 90 days."""
-        return _tide_column(self.t, self.dt, self.ok_step, self.k_t0, self.omega, c, rows)
+    def tide_columns(self, rows=slice(None)) -> list[np.ndarray]:
+        """The tidal columns of the basis at the steps `rows` (0 where a step is no dive's), made
+        when asked for: the (n, nt) array held was 124 MiB per 90 days."""
+        return _tide_columns(self.t, self.dt, self.ok_step, self.k_t0, self.omega, rows)
 
     def tide_basis(self, rows=slice(None)) -> np.ndarray:
         """The tidal columns at the steps `rows`, (len, nt)."""
-        return np.stack([self.tide_column(c, rows) for c in range(self.nt)], 1) if self.nt \
-            else np.zeros((len(self.t[rows]), 0))
+        return np.stack(self.tide_columns(rows), 1) if self.nt else np.zeros((len(self.t[rows]), 0))
 
     def iP(self, s, ax):
         return 2 * s + ax
@@ -141,11 +140,12 @@ class Problem:
         return np.repeat(np.r_[self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
 
 
-def _tide_column(t, dt, ok_step, k_t0, omega, c, rows):
-    """cos (c < nq) or sin of tide c % nq's phase at mid-step, 0 where the step is no dive's."""
+def _tide_columns(t, dt, ok_step, k_t0, omega, rows) -> list[np.ndarray]:
+    """cos of each tide's phase at mid-step, then sin of each, 0 where the step is no dive's."""
     ok = ok_step[rows]
-    phase = np.where(ok, (t[rows] - 0.5 * dt[rows]) - k_t0, 0.0) * omega[c % len(omega)]
-    return (np.cos(phase) if c < len(omega) else np.sin(phase)) * ok
+    mid = np.where(ok, (t[rows] - 0.5 * dt[rows]) - k_t0, 0.0)
+    phases = [mid * w for w in omega]
+    return [np.cos(ph) * ok for ph in phases] + [np.sin(ph) * ok for ph in phases]
 
 
 def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
@@ -198,8 +198,8 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     tides = [name for name, (_, min_d) in TIDES.items() if length_d >= min_d and cfg.tide_sigma_mps > 0]
     omega = np.array([2 * np.pi / (TIDES[q][0] * 3600.0) for q in tides])
     nb = nk + 2 * len(omega)  # the current's basis: knots, then tidal columns
-    Wt = np.stack([np.bincount(dstep[st], _tide_column(t, dt, ok_step, k_t0, omega, c, st) * dt[st], minlength=nd)
-                   for c in range(2 * len(omega))], 1) if len(omega) else np.zeros((nd, 0))
+    Wt = np.stack([np.bincount(dstep[st], col * dt[st], minlength=nd)
+                   for col in _tide_columns(t, dt, ok_step, k_t0, omega, st)], 1) if len(omega) else np.zeros((nd, 0))
     W = sp.hstack([sp.csr_matrix((np.r_[(1 - kf[st]) * dt[st], kf[st] * dt[st]],
                                   (np.r_[dstep[st], dstep[st]], np.r_[kj[st], kj[st] + 1])), shape=(nd, nk)),
                    sp.csr_matrix(Wt)]).tocsr()
