@@ -1,7 +1,10 @@
-"""The C allocator's and Arrow's habits that decide a derivation's peak RSS, set where they matter.
+"""The C allocator's and Arrow's habits that decide a derivation's peak RSS and much of its time,
+set where they matter.
 
 Navigation frees and makes per-record arrays (15.5 MiB each per 90 days) in turn; what glibc and
-Arrow's pool keep of them once freed, not what is live, was a quarter of the peak.
+Arrow's pool keep of them once freed, not what is live, was a quarter of the peak. Decoding frees
+and makes a file's buffers in turn; what glibc gave back of them, the next file paid for again in
+page faults.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ def _libc_function(name: str):
 
 
 _MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
-_M_MMAP_THRESHOLD = -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MAPPED_FROM_BYTES = 8 << 20
 
 
@@ -45,6 +48,19 @@ def large_blocks_mapped() -> Iterator[None]:
     finally:
         if _MALLOPT is not None:
             _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
+
+
+def keep_freed_heap() -> None:
+    """From now on in this process: blocks under 32 MiB (glibc's own ceiling) from the heap, and up
+    to 64 MiB of freed heap kept for what comes next, for a process that decodes log after log.
+    With glibc's defaults each file's decoding buffers went back to the system when freed and the
+    next file's were fresh pages, paid for in page faults: xarray_dbd over the 30-day simulation's
+    679 logs (one process) took 10.6 s, 8.5 s of it in the kernel (4.2 M faults), and takes 1.7 s
+    so (27 k faults; peak RSS 154 -> 158 MiB). Either setting alone changes nothing: setting one
+    stops glibc adjusting the other."""
+    if _MALLOPT is not None:
+        _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
+        _MALLOPT(_M_TRIM_THRESHOLD, 64 << 20)
 
 
 def return_freed_memory() -> None:

@@ -25,6 +25,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from gliderlog import __version__
+from gliderlog.allocator import keep_freed_heap
 from gliderlog.atomic import UnsafePath, inside, temp_file, write_json
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
@@ -99,6 +100,7 @@ def _drop_implausible_times(decoded: DecodedLog, ident: LogIdentity) -> None:
 
 def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[str]) -> FileResult:
     """Decode one log and write its raw Parquet under `staging`; never raises for bad input."""
+    keep_freed_heap()  # a worker decodes log after log: the next reuses this one's freed buffers
     result = FileResult(ident)
     try:
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
