@@ -5,7 +5,9 @@
 For each mission length (the shared lean simulated deployment, `bench_out/sim<days>d-0x`, made
 once), per round and in this order, so that every step sees the same machine load as its baseline:
 
-* bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline);
+* bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline), and the
+  same with glibc keeping its freed heap between files as ingest's workers do (what decoding costs
+  without the page faults of glibc's defaults);
 * `gliderlog ingest`;
 * `gliderlog process` with the default pipeline (navigation `smoother`), then with method `surface`,
   then the default with `[ingest] raw_compression = "zstd"` (raw Parquet size against the input);
@@ -46,6 +48,10 @@ for f in files:
     n += xarray_dbd.read_dbd_file(f, cache_dir=cache)["n_records"]
 print(n)
 """
+# the same decode with the heap kept between files (gliderlog.allocator.keep_freed_heap, which ingest's
+# workers call), set here through ctypes so that any code's interpreter runs it: the baseline without
+# the page faults that glibc's defaults cost a file-after-file decode
+BARE_KEPT = "import ctypes; ctypes.CDLL(None).mallopt(-3, 32 << 20); ctypes.CDLL(None).mallopt(-1, 64 << 20)\n" + BARE
 MCAP_ALONE = r"""
 import inspect, json, sys
 from pathlib import Path
@@ -154,6 +160,8 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -
         print(f"  round {r + 1} (load {os.getloadavg()[0]:.1f})", flush=True)
         for code, py in codes.items():  # each step for every code in turn: the same load for both
             s.run(code, "bare decode", [py, "-c", BARE, str(scratch), *flight_science])
+        for code, py in codes.items():
+            s.run(code, "bare decode, heap kept", [py, "-c", BARE_KEPT, str(scratch), *flight_science])
         for code, py in codes.items():
             shutil.rmtree(outs[code, "ingest"], ignore_errors=True)
             s.run(code, "ingest", [py, "-m", "gliderlog", "ingest", str(sim / "dbd"), "--out", str(outs[code, "ingest"]),
