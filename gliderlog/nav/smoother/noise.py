@@ -3,7 +3,6 @@ current's random walk and on the dives' DR sigma, chosen by the marginal likelih
 
 from __future__ import annotations
 
-import numpy as np
 
 from gliderlog.nav.smoother.problem import Problem, assemble, solve
 

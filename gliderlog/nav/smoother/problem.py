@@ -9,6 +9,7 @@ weights, the noise scales) is passed to `dr_sums` and `assemble`.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,14 +105,14 @@ class Problem:
         """The current's tidal columns: cos of each constituent, then sin."""
         return 2 * len(self.omega)
 
-    def tide_columns(self, rows=slice(None)) -> list[np.ndarray]:
+    def tide_columns(self, rows=slice(None)) -> Iterator[np.ndarray]:
         """The tidal columns of the basis at the steps `rows` (0 where a step is no dive's), made
-        when asked for: the (n, nt) array held was 124 MiB per 90 days."""
+        when asked for, one at a time: the (n, nt) array held was 124 MiB per 90 days."""
         return _tide_columns(self.t, self.dt, self.ok_step, self.k_t0, self.omega, rows)
 
     def tide_basis(self, rows=slice(None)) -> np.ndarray:
         """The tidal columns at the steps `rows`, (len, nt)."""
-        return np.stack(self.tide_columns(rows), 1) if self.nt else np.zeros((len(self.t[rows]), 0))
+        return np.stack(list(self.tide_columns(rows)), 1) if self.nt else np.zeros((len(self.t[rows]), 0))
 
     def iP(self, s, ax):
         return 2 * s + ax
@@ -140,12 +141,14 @@ class Problem:
         return np.repeat(np.r_[self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
 
 
-def _tide_columns(t, dt, ok_step, k_t0, omega, rows) -> list[np.ndarray]:
-    """cos of each tide's phase at mid-step, then sin of each, 0 where the step is no dive's."""
+def _tide_columns(t, dt, ok_step, k_t0, omega, rows) -> Iterator[np.ndarray]:
+    """cos of each tide's phase at mid-step, then sin of each, 0 where the step is no dive's: one
+    column at a time (all of them over a deployment's steps were 124 MiB per 90 days)."""
     ok = ok_step[rows]
     mid = np.where(ok, (t[rows] - 0.5 * dt[rows]) - k_t0, 0.0)
-    phases = [mid * w for w in omega]
-    return [np.cos(ph) * ok for ph in phases] + [np.sin(ph) * ok for ph in phases]
+    for f in (np.cos, np.sin):
+        for w in omega:
+            yield f(mid * w) * ok
 
 
 def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
