@@ -188,6 +188,52 @@ def test_posterior_variances_equal_a_dense_inverse(columns_per_block, monkeypatc
     np.testing.assert_allclose(got, want, rtol=1e-9)
 
 
+def _banded_problem(n=80, width=5, ng=3, seed=3):
+    """A normal matrix banded in the time order of its first n unknowns (shuffled in H's own order),
+    bordered by ng dense unknowns, as the smoother's is."""
+    rng = np.random.default_rng(seed)
+    t = rng.permutation(n).astype(float)  # unknown i sits at time t[i]
+    at = np.argsort(t)
+    rows = []
+    for k in range(n - width):  # each row couples width + 1 unknowns neighbouring in time, and the border
+        r = np.zeros(n + ng)
+        r[at[k:k + width + 1]] = rng.standard_normal(width + 1)
+        r[n:] = rng.standard_normal(ng)
+        rows.append(r)
+    a = np.vstack(rows + [np.eye(n + ng)])
+    return sp.csc_matrix(a.T @ a), t, at
+
+
+def test_the_band_of_the_inverse_is_the_dense_inverse_there():
+    from gliderlog.nav.smoother.banded import factor
+
+    h, t, at = _banded_problem()
+    n = len(t)
+    f = factor(h, t, 3)
+    band = f.band_of_inverse()
+    inv = np.linalg.inv(h.toarray()[:n, :n][np.ix_(f.perm, f.perm)])
+    assert band.shape[0] - 1 == 5
+    for d in range(band.shape[0]):
+        np.testing.assert_allclose(band[d, :n - d], np.diag(inv, -d), rtol=1e-10, atol=1e-14)
+
+
+def test_posterior_variances_of_local_and_wide_functionals_equal_a_dense_inverse():
+    """Rows within the band's width take the band of the inverse; the rest the triangular sweep."""
+    h, t, at = _banded_problem()
+    n = len(t)
+    rng = np.random.default_rng(4)
+    lin = np.zeros((40, n + 3))
+    for i in range(40):
+        k = rng.integers(0, n - 5)
+        span = 5 if i % 4 else 30  # one row in four reaches past the band
+        cols = at[np.unique(np.r_[k, min(k + span, n - 1), rng.integers(k, min(k + span, n - 1) + 1, 3)])]
+        lin[i, cols] = rng.standard_normal(len(cols))
+        lin[i, n + i % 3] = rng.standard_normal()
+    got = quadratic_forms(h, sp.csr_matrix(lin), t, ng=3)
+    want = np.einsum("ij,ji->i", lin, np.linalg.solve(h.toarray(), lin.T))
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
 def test_partial_sums_by_chunks_are_one_cumulative_sum():
     """Each dive's sums up to its evaluation records, made a chunk of records at a time, are the
     very numbers (not just close) of one cumulative sum over all records, across chunk edges."""

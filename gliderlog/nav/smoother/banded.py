@@ -40,6 +40,27 @@ class Factor:
             raise np.linalg.LinAlgError(f"dtbtrs: {info}")
         return x
 
+    def band_of_inverse(self) -> np.ndarray:
+        """Hb^-1 inside the band of Hb, in the same storage as `cb`: out[d, j] = (Hb^-1)[j + d, j].
+        Takahashi's recursion up the Cholesky factor (from L' Hb^-1 = L^-1, whose upper part is
+        its diagonal): each column of the band needs only the band's columns after it, so it costs
+        O(n bw^2) where the whole inverse (or a triangular sweep per functional) costs O(n^2)."""
+        cb = self.cb
+        p, n = cb.shape[0] - 1, cb.shape[1]
+        out = np.zeros((p + 1, n))
+        W = np.zeros((p, p))  # Hb^-1 over the p unknowns after column j's
+        for j in range(n - 1, -1, -1):
+            m = min(p, n - 1 - j)
+            l, d = cb[1:m + 1, j], cb[0, j]
+            v = W[:m, :m] @ l
+            out[1:m + 1, j] = -v / d
+            out[0, j] = (1.0 + l @ v) / (d * d)
+            if p:
+                W[1:, 1:] = W[:-1, :-1].copy()
+                W[0, 0] = out[0, j]
+                W[1:, 0] = W[0, 1:] = out[1:p, j]
+        return out
+
     def solve(self, rhs):
         """H^-1 rhs (a vector in H's own order)."""
         nb, perm = self.nb, self.perm

@@ -1,8 +1,9 @@
 """The smoother's posterior: exact variances of the linear functionals its outputs need.
 
 `functionals` builds them (per dive its mean current x duration, positions at points along each
-surfacing and dive, the globals); `quadratic_forms` evaluates diag(L H^-1 L^T) by a banded
-Cholesky in time order with a Schur complement for the unknowns that touch every dive;
+surfacing and dive, the globals); `quadratic_forms` evaluates diag(L H^-1 L^T) from a banded
+Cholesky in time order (the inverse inside its band) with a Schur complement for the unknowns
+that touch every dive;
 `posterior_errors` turns them into the outputs' err_mps and pos_err_m.
 """
 
@@ -149,9 +150,9 @@ def _blind_none(sb, sa):
     return ((sb < 0) & (sa < 0))[:, None]
 
 
-# of each dense block of right-hand sides (and of its solution): smaller blocks cost time (90 days,
-# navigation's posterior: 8.5 s with 4 MiB, 4.6 s with 16, ~4 s with 32 or 64); 32 MiB stays
-# under navigation's other peaks
+# of each dense block of right-hand sides (and of its solution) for the rows the band cannot take:
+# smaller blocks cost time (90 days, when every row went this way: 8.5 s with 4 MiB, 4.6 s with 16,
+# ~4 s with 32 or 64); 32 MiB stays under navigation's other peaks
 _BLOCK_BYTES = 1 << 25
 
 
@@ -159,20 +160,43 @@ def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = No
     """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
 
     With H factored as `banded` does (its band in time order, the last `ng` unknowns a dense
-    border; `factor` if already done), many right-hand sides are solved at once (SuperLU solves
-    them one by one, ~100x slower here) and the border enters by its Schur complement:
-    var = |C^-1 lb|^2 + z' S^-1 z (Hb = C C'), z = lg - Hgb Hb^-1 lb, S = Hgg - Hgb Hb^-1 Hbg.
-    The right-hand sides go in blocks of _BLOCK_BYTES: a block is dense over all nb band unknowns,
-    so a fixed count of columns grows with the deployment (1,024 were 70 MiB, twice, on 90 days)."""
+    border; `factor` if already done), var = lb' Hb^-1 lb + z' S^-1 z, z = lg - Hgb Hb^-1 lb =
+    lg - Y' lb, S = Hgg - Hgb Hb^-1 Hbg. A functional whose band unknowns lie within the band's
+    width (every one the smoother makes: a point of a dive touches that dive's surfacings and
+    knots) needs only the entries of Hb^-1 inside the band (`Factor.band_of_inverse`), summed over
+    its pairs of unknowns. Any other row is solved as before: a triangular sweep, |C^-1 lb|^2 (Hb =
+    C C'), many right-hand sides at once in blocks of _BLOCK_BYTES (dense over all band unknowns,
+    so that sweep costs O(n) per functional: 4.3 s of navigation's posterior on 90 days)."""
     F = factor if factor is not None else factorise(H, unknown_time, ng)
     nb = F.nb
-    chunk = max(1, _BLOCK_BYTES // (8 * max(nb, 1)))
-    Lb = L[:, F.perm].T.tocsc() if nb else None
-    Lg = L[:, nb:].toarray()
-    out = np.empty(L.shape[0])
-    for a in range(0, L.shape[0], chunk):
-        blk = Lb[:, a:a + chunk].toarray()
-        z = Lg[a:a + chunk].T - F.Y.T @ blk  # lg - Hgb Hb^-1 lb
-        X = F.half_band(blk)
-        out[a:a + chunk] = np.einsum("ij,ij->j", X, X) + np.einsum("ij,ij->j", z, cho_solve(F.S, z))
+    Lb = L[:, :nb][:, F.perm].tocsr() if nb else sp.csr_matrix((L.shape[0], 0))
+    Lb.sort_indices()
+    z = L[:, nb:].toarray() - (Lb @ F.Y if nb else 0.0)
+    out = np.einsum("ij,ij->i", z, cho_solve(F.S, z.T).T)
+    if not nb:
+        return out
+    width = F.cb.shape[0] - 1
+    k = np.diff(Lb.indptr)
+    row = np.repeat(np.arange(L.shape[0]), k)
+    first, last = np.full(L.shape[0], 0), np.full(L.shape[0], 0)
+    has = k > 0
+    first[has], last[has] = Lb.indices[Lb.indptr[:-1][has]], Lb.indices[Lb.indptr[1:][has] - 1]
+    local = (last - first) <= width
+    # every pair (a, b) of a local row's entries: Hb^-1[a, b] from the band, |a - b| below
+    pick = local[row]
+    e = np.flatnonzero(pick)
+    reps = k[row[e]]
+    ea = np.repeat(e, reps)
+    eb = Lb.indptr[row[ea]] + (np.arange(len(ea)) - np.repeat(np.cumsum(reps) - reps, reps))
+    ia, ib = Lb.indices[ea], Lb.indices[eb]
+    band = F.band_of_inverse()
+    out += np.bincount(row[ea], Lb.data[ea] * Lb.data[eb] * band[np.abs(ia - ib), np.minimum(ia, ib)],
+                       minlength=L.shape[0])
+    wide = np.flatnonzero(~local)
+    if len(wide):
+        Lw = Lb[wide].T.tocsc()
+        chunk = max(1, _BLOCK_BYTES // (8 * nb))
+        for a in range(0, len(wide), chunk):
+            X = F.half_band(Lw[:, a:a + chunk].toarray())
+            out[wide[a:a + chunk]] += np.einsum("ij,ij->j", X, X)
     return out
