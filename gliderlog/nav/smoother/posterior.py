@@ -67,8 +67,12 @@ def functionals(p: Problem, J, steps):
         f = np.where(T[:, None] > 0, (cu[rec] - cu[start][:, None]) / np.where(T > 0, T, 1.0)[:, None], 0.0)
         phi = np.where((sb < 0)[:, None], 1.0, np.where((sa < 0)[:, None], 0.0, f))
         # the partial DR derivative and the partial knot weights up to each evaluation record
-        Jp = np.stack([partial_sums(lambda rows, q=q: steps.of(q, rows), p.n, start, rec) for q in "basl"],
-                      -1)  # (nd, nf, 2, 4)
+        def calibration_columns(rows):  # both axes of each derivative, from one rotation of the steps
+            turned = steps.rotated(rows)
+            return [c for q in "basl" for c in steps.of(q, rows, turned)]
+
+        Jp = partial_sums(calibration_columns, p.n, start, rec).reshape(nd, nf, 4, 2)
+        Jp = Jp.transpose(0, 1, 3, 2)  # (nd, nf, 2, 4): axis, then derivative
         # partial knot weights: each dive step to the evaluation intervals it precedes
         st = p.st
         kd = dstep[st]
