@@ -26,6 +26,7 @@ def _libc_function(name: str):
 _MALLOPT, _MALLOC_TRIM = _libc_function("mallopt"), _libc_function("malloc_trim")
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MAPPED_FROM_BYTES = 8 << 20
+_GLIBC_MMAP_CEILING = 32 << 20  # the most glibc's own adjustment ever sets
 
 
 @contextlib.contextmanager
@@ -47,7 +48,7 @@ def large_blocks_mapped() -> Iterator[None]:
         yield
     finally:
         if _MALLOPT is not None:
-            _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
+            _MALLOPT(_M_MMAP_THRESHOLD, _GLIBC_MMAP_CEILING)
 
 
 def keep_freed_heap() -> None:
@@ -59,7 +60,7 @@ def keep_freed_heap() -> None:
     so (27 k faults; peak RSS 154 -> 158 MiB). Either setting alone changes nothing: setting one
     stops glibc adjusting the other."""
     if _MALLOPT is not None:
-        _MALLOPT(_M_MMAP_THRESHOLD, 32 << 20)
+        _MALLOPT(_M_MMAP_THRESHOLD, _GLIBC_MMAP_CEILING)
         _MALLOPT(_M_TRIM_THRESHOLD, 64 << 20)
 
 

@@ -8,6 +8,8 @@ import struct
 import numpy as np
 from mcap.opcode import Opcode
 
+from gliderlog.replay.protobuf_columns import void_windows
+
 __all__ = ["RECORD_HEADER_BYTES", "as_bytes_array", "copy_segments", "message_records", "message_indexes"]
 
 #: opcode u8, record length u64, channel id u16, sequence u32, log time u64, publish time u64
@@ -27,11 +29,6 @@ def as_bytes_array(payload) -> np.ndarray:
     return np.frombuffer(payload, np.uint8)
 
 
-def _void_windows(buf: np.ndarray, width: int) -> np.ndarray:
-    return np.ndarray(shape=(buf.size - width + 1,), dtype=np.dtype((np.void, width)), buffer=buf,
-                      offset=0, strides=(1,))
-
-
 def copy_segments(dst: np.ndarray, dst_at: np.ndarray, src: np.ndarray, src_at: np.ndarray,
                   lengths: np.ndarray) -> None:
     """dst[dst_at[i] : dst_at[i] + lengths[i]] = src[src_at[i] : ...] for every i, vectorised:
@@ -41,14 +38,14 @@ def copy_segments(dst: np.ndarray, dst_at: np.ndarray, src: np.ndarray, src_at: 
     lo, hi = int(lengths.min()), int(lengths.max())
     if lo == hi:
         if lo:
-            _void_windows(dst, lo)[dst_at] = _void_windows(src, lo)[src_at]
+            void_windows(dst, lo)[dst_at] = void_windows(src, lo)[src_at]
         return
     classes = np.flatnonzero(np.bincount(lengths - lo)) + lo if hi - lo < 1 << 16 else np.unique(lengths)
     if classes.size <= _MAX_LENGTH_CLASSES:
         for k in classes.tolist():
             if k:
                 sel = np.flatnonzero(lengths == k)
-                _void_windows(dst, k)[dst_at[sel]] = _void_windows(src, k)[src_at[sel]]
+                void_windows(dst, k)[dst_at[sel]] = void_windows(src, k)[src_at[sel]]
         return
     # many lengths (e.g. free-text messages): one index per byte
     total = int(lengths.sum())
@@ -72,7 +69,7 @@ def message_records(at: np.ndarray, size: int, times: np.ndarray, channel: np.nd
     head["sequence"] = sequence & 0xFFFFFFFF
     head["log_time"] = times
     head["publish_time"] = times
-    _void_windows(buf, RECORD_HEADER_BYTES)[at] = head.view(np.dtype((np.void, RECORD_HEADER_BYTES)))
+    void_windows(buf, RECORD_HEADER_BYTES)[at] = head.view(np.dtype((np.void, RECORD_HEADER_BYTES)))
     for k, payload in enumerate(payloads):
         sel = np.flatnonzero(source == k) if len(payloads) > 1 else np.arange(at.size)
         if sel.size:

@@ -56,6 +56,7 @@ __all__ = [
     "COVARIANCE_APPROXIMATED",
     "COVARIANCE_DIAGONAL_KNOWN",
     "COVARIANCE_KNOWN",
+    "void_windows",
 ]
 
 #: foxglove.LocationFix.PositionCovarianceType
@@ -135,7 +136,7 @@ def _void_columns(mat: np.ndarray, start: int, width: int) -> np.ndarray:
                       offset=start, strides=(mat.strides[0],))
 
 
-def _void_windows(buf: np.ndarray, width: int) -> np.ndarray:
+def void_windows(buf: np.ndarray, width: int) -> np.ndarray:
     """Every `width`-byte window of a 1-D uint8 buffer as |V<width> items at stride 1 (a view)."""
     return np.ndarray(shape=(buf.size - width + 1,), dtype=np.dtype((np.void, width)), buffer=buf,
                       offset=0, strides=(1,))
@@ -149,13 +150,13 @@ def place(out: np.ndarray, positions: np.ndarray, mat: np.ndarray, start: int, w
     if m == 0 or width == 0:
         return
     if lengths is None:
-        _void_windows(out, width)[positions] = _void_columns(mat, start, width)
+        void_windows(out, width)[positions] = _void_columns(mat, start, width)
         return
     counts = np.bincount(lengths, minlength=width + 1)
     for k in np.flatnonzero(counts[1:]) + 1:
         k = int(k)
         rows = np.flatnonzero(lengths == k)
-        _void_windows(out, k)[positions[rows]] = _void_columns(mat, start, k)[rows]
+        void_windows(out, k)[positions[rows]] = _void_columns(mat, start, k)[rows]
 
 
 def flatten_into(out: np.ndarray, at: int, mat: np.ndarray, pieces: Sequence[Piece]) -> np.ndarray:
