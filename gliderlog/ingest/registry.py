@@ -7,7 +7,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from gliderlog.ingest.base import Adapter, LogIdentity, RejectedFile, check_identity
+from gliderlog.ingest.base import Adapter, LogIdentity, check_identity
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.csv import CsvAdapter
 from gliderlog.ingest.dba import DbaAdapter
