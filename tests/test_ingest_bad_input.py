@@ -74,6 +74,20 @@ def test_csv_missing_mapped_columns_is_rejected_with_the_list(tmp_path, capsys):
     assert dict((s[0], s[1]) for s in json.loads(meta["gliderlog.sensors"]))["latitude"] == "degrees_north"
 
 
+def test_csv_header_that_is_not_utf8_is_rejected_naming_the_byte(tmp_path, capsys):
+    """A damaged header row (a byte no text encoding of a sensor name has) is a named rejection, not
+    an internal error (the long fuzz run found one: exit 5), and the good log beside it goes on."""
+    rows = "1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    (tmp_path / "bad-2024-001-0-0.csv").write_bytes(b"m_present_time,\xf5_depth,m_roll\n" + rows.encode())
+    (tmp_path / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth,m_roll\n" + rows)
+    assert run(tmp_path, "--out", tmp_path / "out") == 1
+    line = next(l for l in capsys.readouterr().err.splitlines() if "bad-2024-001-0-0.csv" in l)
+    assert "header row is not UTF-8" in line and "0xf5" in line, line
+    [parquet] = (tmp_path / "out").glob("ok-*/raw/*.parquet")
+    assert pq.read_table(parquet).column("m_depth").to_pylist() == [1.5, 2.5]
+    assert not list((tmp_path / "out").glob("bad-*"))
+
+
 def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
     note = tmp_path / "notes.txt"
     note.write_text("pilot notes\n")

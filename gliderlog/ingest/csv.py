@@ -32,7 +32,13 @@ def load_mappings(folder: Path = MAPPINGS_DIR) -> list[dict]:
 
 
 def _header_row(head: bytes) -> list[str]:
-    first = head.split(b"\n", 1)[0].decode("utf-8-sig", "replace").strip()
+    line = head.split(b"\n", 1)[0]
+    try:
+        first = line.decode("utf-8-sig").strip()
+    except UnicodeDecodeError as exc:
+        # Arrow names the columns from these bytes and cannot give back a name that is not text
+        raise RejectedFile(f"the header row is not UTF-8 text: byte 0x{line[exc.start]:02x} at offset {exc.start} "
+                           "of the column names (a damaged file)") from None
     return [c.strip() for c in first.split(",")]
 
 
