@@ -128,6 +128,40 @@ def test_names_differing_only_in_case_never_share_an_output(sim, tmp_path, fmt, 
     assert "differs only in letter case" in reason
 
 
+@pytest.mark.parametrize("fmt", ["dbd", "dba", "csv"])
+def test_a_sensor_name_no_slocum_sensor_has_is_flagged_naming_it_and_the_rest_kept(sim, tmp_path, fmt):
+    """Damage in a label line (dba, dbd2csv) or a cache (dbd) can leave a name no Slocum sensor has
+    (here m_depth as m_d\u00e9pth): the file is kept under the names as read and flagged with the odd
+    name, so that an operator learns why that segment has no m_depth. (A byte that is not UTF-8 at
+    all is a rejection: Arrow and xarray-dbd name columns with text only.)"""
+    inbox = tmp_path / "inbox"
+    odd = "m_d\u00e9pth".encode()
+    if fmt == "csv":  # dbd2csv: Slocum's names in the header row
+        inbox.mkdir()
+        rows = "1746057600.0,1.5,0.01\n1746057604.0,2.5,0.02\n"
+        (inbox / "a-2025-121-0-0.csv").write_bytes(b"m_present_time," + odd + b",m_roll\n" + rows.encode())
+        (inbox / "a-2025-121-0-1.csv").write_text("m_present_time,m_depth,m_roll\n" + rows)
+    else:
+        shutil.copytree(sim / fmt, inbox / fmt)
+        if fmt == "dbd":
+            shutil.copytree(sim / "cache", inbox / "cache")
+        damaged = [p for p in (inbox / "cache").iterdir() if b" m_depth " in p.read_bytes()] if fmt == "dbd" \
+            else sorted((inbox / fmt).glob("*.dba"))[:1]
+        assert damaged
+        for p in damaged:
+            p.write_bytes(p.read_bytes().replace(b" m_depth ", b" " + odd + b" ", 1))
+    out = tmp_path / "out"
+    assert main(["ingest", str(inbox), "--out", str(out), "--quiet"]) == 0
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    files = json.loads((deployment / "report.json").read_text())["files"]
+    flagged = [f for f in files if any("a Slocum name never has" in x for x in f["flags"])]
+    assert flagged and all("pth'" in " ".join(f["flags"]) for f in flagged), [f["flags"] for f in files]
+    assert len(flagged) < len(files)  # files whose names are intact (another segment, the science log) are not
+    for f in flagged:
+        names = pq.read_schema(deployment / f["output"]).names
+        assert "m_depth" not in names and any(n.startswith("m_d") and n.endswith("pth") for n in names)
+
+
 # --- record times -----------------------------------------------------------------------------
 
 

@@ -11,7 +11,7 @@ import xarray_dbd
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
-from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, time_from_seconds
+from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, name_flags, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, parse_ascii_header, plain_bytes
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
@@ -134,6 +134,7 @@ class BinaryAdapter:
         time = time_from_seconds(seconds)
         table = sensors.add_column(0, pa.field("time", time.type, nullable=time.null_count > 0), time)
         flags.extend(clock_flags(seconds))
+        flags.extend(name_flags(names))
         return DecodedLog(
             table=table,
             sensors=list(zip(names, units, sizes)),

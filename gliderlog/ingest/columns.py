@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
 
 import numpy as np
@@ -10,6 +11,8 @@ import pyarrow as pa
 # xarray-dbd's "not updated" marks for integer sensors; floats use NaN.
 INT_FILL = {np.dtype("int8"): -127, np.dtype("int16"): -32768}
 TIME_SENSORS = ("m_present_time", "sci_m_present_time")
+# every sensor name in the masterdata and in the real logs we hold (c_bb2flsV2_on has capitals)
+SLOCUM_NAME = re.compile(r"[A-Za-z0-9_]+")
 
 
 def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Table, np.ndarray]:
@@ -82,3 +85,15 @@ def clock_flags(seconds: np.ndarray) -> list[str]:
     if not back.size:
         return []
     return [f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})"]
+
+
+def name_flags(names: list[str]) -> list[str]:
+    """A flag when sensor names hold characters no Slocum name has (a damaged label line or cache):
+    their columns are kept under the names as read, and a sensor navigation looks for by name may
+    then be missing, so the report says which."""
+    odd = [n for n in names if not SLOCUM_NAME.fullmatch(n)]
+    if not odd:
+        return []
+    shown = ", ".join(repr(n[:40]) for n in odd[:5]) + (f" and {len(odd) - 5} more" if len(odd) > 5 else "")
+    return [f"{len(odd)} sensor name(s) with characters a Slocum name never has (a damaged label line or cache), "
+            f"kept as read: {shown}"]

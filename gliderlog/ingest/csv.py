@@ -20,7 +20,7 @@ import pyarrow.csv as pacsv
 
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, name_from_stem, parse_long_name
-from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, name_flags, time_from_seconds
 from gliderlog.resources import pipelines_dir
 
 MAPPINGS_DIR = pipelines_dir() / "mappings"
@@ -139,6 +139,8 @@ class CsvAdapter:
             metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
         out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
         flags = clock_flags(seconds)
+        if mapping is None:  # dbd2csv: Slocum's names (a mapped export names its columns its own way)
+            flags += name_flags(list(table.column_names))
         garbled = {k: v for k, v in garbled.items() if v}
         if garbled:
             flags.append("values that are not numbers, kept as not updated: "

@@ -11,7 +11,7 @@ import pyarrow.csv as pacsv
 
 from gliderlog.ingest.base import (DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, name_from_stem,
                                    parse_long_name)
-from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, time_from_seconds
+from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, name_flags, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
 
 ARROW_OF_SIZE = {1: pa.int8(), 2: pa.int16(), 4: pa.float32(), 8: pa.float64()}
@@ -98,4 +98,5 @@ class DbaAdapter:
         seconds = merged_time({t: table.column(t).to_numpy(zero_copy_only=False) for t in TIME_SENSORS if t in names})
         out = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *names])
         flags = [] if ident.kind == "merged" else clock_flags(seconds)  # merged: flight rows, then science rows
+        flags += name_flags(names)
         return DecodedLog(table=out, sensors=list(zip(names, units, sizes)), header=fields, flags=flags)
