@@ -162,6 +162,21 @@ def test_a_sensor_name_no_slocum_sensor_has_is_flagged_naming_it_and_the_rest_ke
         assert "m_depth" not in names and any(n.startswith("m_d") and n.endswith("pth") for n in names)
 
 
+def test_a_cache_byte_that_is_not_text_rejects_its_logs_naming_the_cache_and_line(sim, tmp_path):
+    inbox = _inbox(sim, tmp_path, {})
+    [cac] = [p for p in (inbox / "cache").iterdir() if b" m_depth " in p.read_bytes()]
+    data = cac.read_bytes()
+    cac.write_bytes(data.replace(b" m_depth ", b" \xf5_depth ", 1))
+    line = data[:data.index(b" m_depth ")].count(b"\n") + 1
+    out = tmp_path / "out"
+    assert main(["ingest", str(inbox), "--out", str(out), "--quiet"]) == 1
+    rejects = _rejects(out)
+    assert rejects and all(n.endswith(".dbd") for n in rejects), rejects  # the science logs use the other cache
+    for reason in rejects.values():
+        assert reason == f"its cache {cac.name} has a byte that is not text (0xf5, line {line} of its sensor list): " \
+                         "a damaged cache", reason
+
+
 # --- record times -----------------------------------------------------------------------------
 
 

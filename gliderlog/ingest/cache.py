@@ -95,6 +95,12 @@ def check_sensor_list(listing: bytes, total: int, per_cycle: int, where: str) ->
     increasing order below total, in-file indices 0..per_cycle-1 once each (-1: not in the file),
     sizes of 1, 2, 4 or 8 bytes. The decoder sizes its buffers from these numbers: a garbled line
     reading index 99999999 had it allocate 22 GiB."""
+    try:
+        listing.decode("utf-8")
+    except UnicodeDecodeError as exc:  # the decoder names its columns with text only
+        line = listing.count(b"\n", 0, exc.start) + 1
+        raise RejectedFile(f"{where} has a byte that is not text (0x{listing[exc.start]:02x}, line {line} of its "
+                           "sensor list): a damaged cache") from None
     lines = [line.split() for line in listing.decode("latin-1").splitlines() if line.startswith("s:")]
     if len(lines) not in (total, per_cycle):
         raise RejectedFile(f"{where} has {len(lines)} sensor lines but the header says total_num_sensors {total} "
