@@ -88,6 +88,16 @@ def test_csv_header_that_is_not_utf8_is_rejected_naming_the_byte(tmp_path, capsy
     assert not list((tmp_path / "out").glob("bad-*"))
 
 
+def test_csv_header_with_quoted_names_reads_as_unquoted(tmp_path):
+    """Spreadsheets and pandas quote header names; the row is read as Arrow reads it (it had been
+    rejected as naming no Slocum clock)."""
+    rows = "1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    (tmp_path / "q-2024-001-0-0.csv").write_text('"m_present_time","m_depth",m_roll\n' + rows)
+    assert run(tmp_path, "--out", tmp_path / "out") == 0
+    [parquet] = (tmp_path / "out").glob("q-*/raw/*.parquet")
+    assert pq.read_table(parquet).column_names == ["time", "m_present_time", "m_depth", "m_roll"]
+
+
 def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
     note = tmp_path / "notes.txt"
     note.write_text("pilot notes\n")

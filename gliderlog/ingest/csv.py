@@ -7,6 +7,7 @@ CSV's own names and values; the mapping travels in the Parquet metadata.
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import tomllib
@@ -39,7 +40,8 @@ def _header_row(head: bytes) -> list[str]:
         # Arrow names the columns from these bytes and cannot give back a name that is not text
         raise RejectedFile(f"the header row is not UTF-8 text: byte 0x{line[exc.start]:02x} at offset {exc.start} "
                            "of the column names (a damaged file)") from None
-    return [c.strip() for c in first.split(",")]
+    # the csv module reads the row as Arrow will: quoted names ("m_depth"), commas inside quotes
+    return [c.strip() for c in next(csv.reader([first]), [])]
 
 
 def _choose(columns: list[str]) -> dict | None:
