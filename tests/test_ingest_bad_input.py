@@ -98,6 +98,13 @@ def test_csv_header_with_quoted_names_reads_as_unquoted(tmp_path):
     assert pq.read_table(parquet).column_names == ["time", "m_present_time", "m_depth", "m_roll"]
 
 
+def test_csv_with_another_delimiter_is_rejected_saying_so(tmp_path, capsys):
+    (tmp_path / "s-2024-001-0-0.csv").write_text("m_present_time;m_depth\n1700000000,0;1,5\n")
+    assert run(tmp_path, "--out", tmp_path / "out") == 1
+    line = next(l for l in capsys.readouterr().err.splitlines() if "s-2024-001-0-0.csv" in l)
+    assert "one column holding ';'" in line and "comma-separated" in line, line
+
+
 def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
     note = tmp_path / "notes.txt"
     note.write_text("pilot notes\n")
