@@ -177,6 +177,19 @@ def test_a_cache_byte_that_is_not_text_rejects_its_logs_naming_the_cache_and_lin
                          "a damaged cache", reason
 
 
+def test_a_dba_written_on_windows_reads_as_its_unix_twin(sim, tmp_path):
+    """CRLF line ends (dbd2asc on Windows, a transfer in text mode) had left each data line's trailing
+    space before the '\\r', unseen: every file was rejected with one column too many."""
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    for name, data in (("unix", source.read_bytes()), ("windows", source.read_bytes().replace(b"\n", b"\r\n"))):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / source.name).write_bytes(data)
+        assert main(["ingest", str(tmp_path / name), "--out", str(tmp_path / f"out-{name}"), "--quiet"]) == 0
+    unix, windows = (pq.read_table(next((tmp_path / f"out-{n}").glob("*/raw/*.parquet"))) for n in ("unix", "windows"))
+    assert windows.num_rows == unix.num_rows > 100 and windows.column_names == unix.column_names
+    pd.testing.assert_frame_equal(windows.to_pandas(), unix.to_pandas(), check_exact=True)
+
+
 # --- record times -----------------------------------------------------------------------------
 
 

@@ -76,9 +76,10 @@ class DbaAdapter:
         if not any(t in names for t in TIME_SENSORS):
             raise RejectedFile("no m_present_time or sci_m_present_time column")
         types = {n: ARROW_OF_SIZE.get(s, pa.float64()) for n, s in zip(names, sizes)}
-        # Lines end with a space, which the CSV reader sees as one more, empty, column.
+        # Lines end with a space, which the CSV reader sees as one more, empty, column (before the
+        # '\r' of a file written on Windows, which the reader takes as part of the line end)
         body = data[start:]
-        trailing = body[: body.find(b"\n")].endswith(b" ") if b"\n" in body else body.endswith(b" ")
+        trailing = (body[: body.find(b"\n")] if b"\n" in body else body).rstrip(b"\r").endswith(b" ")
         column_names = names + (["__trailing__"] if trailing else [])
         try:
             table = pacsv.read_csv(
