@@ -190,6 +190,31 @@ def test_a_dba_written_on_windows_reads_as_its_unix_twin(sim, tmp_path):
     pd.testing.assert_frame_equal(windows.to_pandas(), unix.to_pandas(), check_exact=True)
 
 
+@pytest.mark.parametrize("command", ["process", "watch"])
+def test_deployments_that_come_to_one_name_are_one_deployment(sim, tmp_path, command):
+    """A damaged open time 19 days on splits a glider's logs in two, yet the second part's first
+    record (a CSV export of the first segment, filed under a later name) falls in the first part's
+    minute: both are `sim_unit_01-20250501T0000`, one folder. They are one deployment, every file in
+    its report. (process had placed, navigated and reported the folder twice, the second report
+    losing the first part's file; watch raised KeyError: found by benchmarks/fuzz.py --seed 7.)"""
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    first, second = sorted((sim / "dba").glob("*.dba"))[:2]
+    shutil.copy(first, inbox / first.name)
+    damaged = with_header(second.read_bytes(), "filename", "sim_unit_01-2025-140-0-0")
+    (inbox / "sim_unit_01-2025-140-0-0.dba").write_bytes(with_header(damaged, "fileopen_time", "Wed_May_20_00:00:00_2025"))
+    shutil.copy(sorted((sim / "csv").glob("*.csv"))[0], inbox / "sim_unit_01-2025-140-0-1.csv")
+    out = tmp_path / "out"
+    args = ["process", str(inbox)] if command == "process" else ["watch", str(inbox), "--once", "--settle", "0"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 0
+    [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    report = json.loads((deployment / "report.json").read_text())
+    assert sorted(Path(f["source"]).name for f in report["files"]) == sorted(p.name for p in inbox.iterdir())
+    assert sorted(p.name for p in (deployment / "raw").iterdir()) == sorted(f["output"][len("raw/"):] for f in report["files"])
+    assert report["counts"]["files"] == 3
+    assert (deployment / "navigation" / "trajectory.parquet").is_file()
+
+
 # --- record times -----------------------------------------------------------------------------
 
 

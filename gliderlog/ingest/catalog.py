@@ -32,6 +32,10 @@ class Deployment:
     glider: str
     logs: list[LogIdentity] = field(default_factory=list)  # in segment order, flight before science
 
+    def joined(self, other: "Deployment") -> "Deployment":
+        """One deployment of both's logs, in segment order."""
+        return Deployment(self.glider, sorted(self.logs + other.logs, key=_sort_key))
+
     def segments(self) -> dict[str, list[LogIdentity]]:
         """Files per segment, in order: a flight file and a science file of one segment are a pair."""
         out: dict[str, list[LogIdentity]] = {}

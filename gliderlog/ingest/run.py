@@ -150,6 +150,18 @@ def deployment_name(dep: Deployment, results: dict[Path, FileResult]) -> str:
     return f"{dep.glider}-{stamp}"
 
 
+def named_deployments(deps: list[Deployment], results: dict[Path, FileResult]) -> dict[str, Deployment]:
+    """The deployments by name. Deployments that come to one name (a glider's logs split by damaged
+    open times, or logs of no known glider, whose first records fall in the same minute) share one
+    folder, so they are one deployment: placed, reported and navigated together, by `process` and
+    `watch` alike."""
+    named: dict[str, Deployment] = {}
+    for dep in deps:
+        name = deployment_name(dep, results)
+        named[name] = named[name].joined(dep) if name in named else dep
+    return named
+
+
 def pairs(dep: Deployment) -> dict[Path, list[str]]:
     out = {}
     for logs in dep.segments().values():
@@ -225,7 +237,8 @@ def raw_parquet_of(
     results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet,
                                    raw_compression=raw_compression)
     try:
-        deployments = [_place(dep, results, out) for dep in catalog.deployments]
+        deployments = [_place(name, dep, results, out)
+                       for name, dep in named_deployments(catalog.deployments, results).items()]
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
@@ -246,9 +259,8 @@ def _size(path: Path) -> int:
         return 0
 
 
-def _place(dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
+def _place(name: str, dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
     """Rename a deployment's staged files into place; its report is made, not written."""
-    name = deployment_name(dep, results)
     folder = inside(out, name)
     files, rejects = place_files(dep, results, folder / "raw")
     return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects))

@@ -31,7 +31,7 @@ from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
-from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, deployment_name, file_sha256, reject_json,
+from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, file_sha256, named_deployments, reject_json,
                                   ingest_report, pairs, place_files)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
@@ -238,7 +238,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     idents = known()
     results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
     deps = group_deployments(list(idents.values()), gap_s)
-    named = {deployment_name(d, results): d for d in deps}
+    named = named_deployments(deps, results)
     target = {str(log.path): name for name, d in named.items() for log in d.logs}
 
     # Intent: dirty deployments and moves, in one transaction, before any file moves.
