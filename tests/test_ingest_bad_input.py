@@ -105,6 +105,27 @@ def test_csv_with_another_delimiter_is_rejected_saying_so(tmp_path, capsys):
     assert "one column holding ';'" in line and "comma-separated" in line, line
 
 
+def test_a_log_inside_gzip_bzip2_or_zip_is_rejected_saying_how_to_unpack_it(tmp_path, capsys):
+    """Passed over in silence, a compressed log looked like a mission with a gap."""
+    import bz2, gzip, zipfile
+    log = "m_present_time,m_depth,m_roll\n1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    (tmp_path / "ok-2024-001-0-0.csv").write_text(log)
+    (tmp_path / "a-2024-001-0-1.csv.gz").write_bytes(gzip.compress(log.encode()))
+    (tmp_path / "a-2024-001-0-2.csv.bz2").write_bytes(bz2.compress(log.encode()))
+    with zipfile.ZipFile(tmp_path / "a-2024-001-0-3.csv.zip", "w") as z:
+        z.writestr("a-2024-001-0-3.csv", log)
+    (tmp_path / "notes.txt.gz").write_bytes(gzip.compress(b"pilot notes"))  # not a log: skipped, as notes are
+    assert run(tmp_path, "--out", tmp_path / "out") == 1
+    err = capsys.readouterr().err
+    for name, tool in (("a-2024-001-0-1.csv.gz", "gunzip"), ("a-2024-001-0-2.csv.bz2", "bunzip2"),
+                       ("a-2024-001-0-3.csv.zip", "unzip")):
+        line = next(l for l in err.splitlines() if name in l)
+        assert "compressed" in line and f"({tool} {name})" in line, line
+    assert "notes.txt.gz" not in err
+    [parquet] = (tmp_path / "out").glob("ok-*/raw/*.parquet")
+    assert pq.read_table(parquet).num_rows == 2
+
+
 def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
     note = tmp_path / "notes.txt"
     note.write_text("pilot notes\n")

@@ -7,13 +7,14 @@ import dataclasses
 import time
 from pathlib import Path
 
+from gliderlog.ingest.archive import ArchiveAdapter
 from gliderlog.ingest.base import Adapter, LogIdentity, check_identity
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.csv import CsvAdapter
 from gliderlog.ingest.dba import DbaAdapter
 from gliderlog.ingest.timecheck import AFTER_OPEN_S, BEFORE_OPEN_S, plausible_epoch
 
-ADAPTERS: dict[str, Adapter] = {a.name: a for a in (BinaryAdapter(), DbaAdapter(), CsvAdapter())}
+ADAPTERS: dict[str, Adapter] = {a.name: a for a in (BinaryAdapter(), DbaAdapter(), CsvAdapter(), ArchiveAdapter())}
 HEAD_BYTES = 1 << 16  # enough for any header and label lines, and the first LZ4 block
 
 
