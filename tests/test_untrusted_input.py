@@ -215,6 +215,35 @@ def test_deployments_that_come_to_one_name_are_one_deployment(sim, tmp_path, com
     assert (deployment / "navigation" / "trajectory.parquet").is_file()
 
 
+@pytest.mark.parametrize("command", ["process", "watch"])
+def test_logs_whose_records_are_years_apart_are_two_deployments(sim, tmp_path, command):
+    """With its open time damaged, nothing in a header keeps a log of three years before apart from
+    the others: its records do. (One deployment of both had the smoother's band span the years:
+    17.6 GiB asked for, found by benchmarks/fuzz.py --seed 97.)"""
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    first, second = sorted((sim / "dba").glob("*.dba"))[:2]
+    shutil.copy(first, inbox / first.name)
+    head, names, rows = _dba_rows(with_header(second.read_bytes(), "fileopen_time", "damaged"))
+    shift = 3 * 365 * 86400.0
+    for col in ("m_present_time", "sci_m_present_time"):
+        i = names.index(col)
+        for r in rows:
+            if r[i] != "NaN":
+                r[i] = repr(float(r[i]) - shift)
+    (inbox / second.name).write_bytes(_dba_bytes(head, rows))
+    out = tmp_path / "out"
+    args = ["process", str(inbox)] if command == "process" else ["watch", str(inbox), "--once", "--settle", "0"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 0
+    deployments = sorted(d.name for d in out.iterdir() if d.is_dir() and not d.name.startswith("."))
+    assert len(deployments) == 2 and deployments[0].startswith("sim_unit_01-2022"), deployments
+    assert deployments[1] == "sim_unit_01-20250501T0000"
+    for name in deployments:
+        report = json.loads((out / name / "report.json").read_text())
+        assert report["counts"]["files"] == 1 and "error" not in report["navigation"], report["navigation"]
+        assert (out / name / "navigation" / "trajectory.parquet").is_file()
+
+
 # --- record times -----------------------------------------------------------------------------
 
 

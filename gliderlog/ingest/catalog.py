@@ -49,6 +49,7 @@ class Catalog:
     deployments: list[Deployment]
     rejects: list[Reject]  # files claimed by an adapter whose header cannot be read
     skipped: list[Path]  # files no adapter claims (caches, notes, ...)
+    gap_s: float = DEPLOYMENT_GAP_S  # what split the deployments; their records split them again once decoded
 
 
 def walk(inputs: list[Path]) -> tuple[list[Path], list[Reject]]:
@@ -100,7 +101,7 @@ def build_catalog(inputs: list[Path], explicit: set[Path] | None = None, gap_s: 
                 skipped.append(path)
             continue
         by_glider[ident.glider or "unknown"].append(ident)
-    return Catalog(group_deployments([i for logs in by_glider.values() for i in logs], gap_s), rejects, skipped)
+    return Catalog(group_deployments([i for logs in by_glider.values() for i in logs], gap_s), rejects, skipped, gap_s)
 
 
 def group_deployments(idents: list[LogIdentity], gap_s: float = DEPLOYMENT_GAP_S) -> list[Deployment]:

@@ -150,16 +150,35 @@ def deployment_name(dep: Deployment, results: dict[Path, FileResult]) -> str:
     return f"{dep.glider}-{stamp}"
 
 
-def named_deployments(deps: list[Deployment], results: dict[Path, FileResult]) -> dict[str, Deployment]:
-    """The deployments by name. Deployments that come to one name (a glider's logs split by damaged
-    open times, or logs of no known glider, whose first records fall in the same minute) share one
-    folder, so they are one deployment: placed, reported and navigated together, by `process` and
-    `watch` alike."""
+def named_deployments(deps: list[Deployment], results: dict[Path, FileResult], gap_s: float) -> dict[str, Deployment]:
+    """The deployments by name, as `process` and `watch` both make them from the catalog's.
+
+    Headers group logs before decoding; their records then split a deployment again where a log
+    lies more than `gap_s` from the others (open times missing or damaged: logs years apart had
+    made one deployment, and navigation a problem the size of the years between). Deployments
+    that come to one name (parts whose first records fall in the same minute) share one folder, so
+    they are one deployment: placed, reported and navigated together."""
     named: dict[str, Deployment] = {}
-    for dep in deps:
+    for dep in (part for d in deps for part in _split_by_records(d, results, gap_s)):
         name = deployment_name(dep, results)
         named[name] = named[name].joined(dep) if name in named else dep
     return named
+
+
+def _split_by_records(dep: Deployment, results: dict[Path, FileResult], gap_s: float) -> list[Deployment]:
+    """`dep` cut, in segment order, before each log whose records begin more than `gap_s` after all
+    those so far end, or end more than `gap_s` before they begin (logs without records stay put)."""
+    parts, lo, hi = [Deployment(dep.glider)], None, None
+    for log in dep.logs:
+        r = results.get(log.path)
+        t0, t1 = (r.t_first, r.t_last) if r is not None and r.reason is None else (None, None)
+        if t0 is not None and t1 is not None:
+            if lo is not None and (t0 - hi > gap_s or lo - t1 > gap_s):
+                parts.append(Deployment(dep.glider))
+                lo = hi = None
+            lo, hi = (t0, t1) if lo is None else (min(lo, t0), max(hi, t1))
+        parts[-1].logs.append(log)
+    return [p for p in parts if p.logs]
 
 
 def pairs(dep: Deployment) -> dict[Path, list[str]]:
@@ -238,7 +257,7 @@ def raw_parquet_of(
                                    raw_compression=raw_compression)
     try:
         deployments = [_place(name, dep, results, out)
-                       for name, dep in named_deployments(catalog.deployments, results).items()]
+                       for name, dep in named_deployments(catalog.deployments, results, catalog.gap_s).items()]
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 

@@ -238,7 +238,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     idents = known()
     results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
     deps = group_deployments(list(idents.values()), gap_s)
-    named = named_deployments(deps, results)
+    named = named_deployments(deps, results, gap_s)
     target = {str(log.path): name for name, d in named.items() for log in d.logs}
 
     # Intent: dirty deployments and moves, in one transaction, before any file moves.
