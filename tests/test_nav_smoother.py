@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
-from gliderlog.nav.smoother import posterior, quadratic_forms
+from gliderlog.nav.smoother import SmootherConfig, posterior, quadratic_forms
 from gliderlog.nav.smoother.banded import factor
 from gliderlog.nav.smoother.problem import partial_sums
 from gliderlog.schemas import arrow_schema
@@ -292,3 +292,27 @@ def test_the_deployment_sets_its_own_dead_reckoning_noise(calibration):
     sig = noisy_res.trajectory.pos_err_m.to_numpy()[under]
     share = np.mean(err <= sig)
     assert 0.6 <= share <= 0.9, share
+
+
+def test_surfacings_further_apart_than_max_tie_tie_nothing(meridian):
+    """A clock that jumps 100 days during a surfacing (records kept: they are plausible) must not tie
+    the surfacings either side: that row had the normal matrix's band span the 2,400 knots between
+    them (5 minutes and 0.9 GiB for a day of logs). The dive after the jump is left unclosed (no current, dead-reckoned from its start) and every other dive is as exact as ever."""
+    assert 100 * 86400.0 > SmootherConfig().max_tie_s
+    jump = 100 * 86400.0
+    half = len(meridian.segments) // 2
+
+    def later(r):
+        k = np.searchsorted(r.time_s, float(meridian.segments[half].flight.columns["m_present_time"][0]))
+        r.time_s[k:] += jump
+        r.sensors["m_present_time"][k:] += jump
+
+    r = with_errors(meridian, edit=later)
+    res = navigate(r, NavParams(method="smoother"))
+    c = res.currents
+    t0 = (c.t_start.astype("int64") / 1e9).to_numpy()
+    t1 = (c.t_end.astype("int64") / 1e9).to_numpy()
+    across = np.flatnonzero(t0[1:] - t1[:-1] > jump / 2) + 1  # the dive from the surfacing the jump is in
+    assert len(across) == 1 and np.isnan(c.u_mps.iloc[across[0]]), c[["dive", "t_start", "t_end", "u_mps"]]
+    rest = np.setdiff1d(np.arange(len(c)), across)
+    assert np.nanmax(np.hypot(c.u_mps.to_numpy()[rest] - 0.0, c.v_mps.to_numpy()[rest] - 0.1)) < 1e-3

@@ -28,6 +28,9 @@ class SmootherConfig:
     deviation_sigma_deg: float = 2.0
     deviation_max_r2: float = 0.5  # |mean exp(2ih)| above this: no deviation estimated
     speed_sigma: float = 0.1
+    # surfacings further apart tie nothing, not a dive's DR nor the drift's change: a gap in the
+    # records (a clock jump mid-file) whose knots the normal matrix's band would otherwise span
+    max_tie_s: float = 5 * 86400.0
     max_iter: int = 30
     noise_passes: int = 2  # re-solves with the current's and DR's noise scaled by their marginal likelihood
     noise_scale_min: float = 1.0  # the priors are the least noise believed in

@@ -225,6 +225,7 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     ftau = ftime - ta[fs] if len(fs) else np.zeros(0)
 
     closed = (sb >= 0) & (sa >= 0)
+    closed &= (ta[sa] - ta[sb] <= cfg.max_tie_s) if nd and ns else closed
     live = closed & ~blind & (T > 0)
     # a calibration needs many dives: from a handful the compass bias and speed factor only trade
     # against the current within their priors (osu684's two dives moved its current by 2 cm/s
@@ -364,10 +365,11 @@ def assemble(p: Problem, g, wfix, D, J, noise):
     for ax in (0, 1):
         rows = R.new(ns)
         R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
-        if ns > 1:
-            rows = R.new(ns - 1)
-            R.add(rows, iD(np.arange(1, ns), ax), 1.0 / cfg.drift_change_mps)
-            R.add(rows, iD(np.arange(ns - 1), ax), -1.0 / cfg.drift_change_mps)
+        tied = np.flatnonzero(np.diff(p.ta) <= cfg.max_tie_s) if ns > 1 else np.zeros(0, np.int64)
+        if len(tied):
+            rows = R.new(len(tied))
+            R.add(rows, iD(tied + 1, ax), 1.0 / cfg.drift_change_mps)
+            R.add(rows, iD(tied, ax), -1.0 / cfg.drift_change_mps)
         rows = R.new(nk - 1)
         R.add(rows, iC(np.arange(1, nk), ax), wq)
         R.add(rows, iC(np.arange(nk - 1), ax), -wq)
