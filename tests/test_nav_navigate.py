@@ -296,3 +296,16 @@ def test_no_fixes_surface_only_and_a_missing_segment(short_mission):
     # nothing at all
     res = navigate(concat_segments([]))
     assert len(res.trajectory) == 0 and len(res.currents) == 0
+
+
+@pytest.mark.parametrize("method", ["linear", "surface", "smoother"])
+def test_a_deployment_of_one_record_under_water_is_navigated(method):
+    """A log whose tail is corrupt and whose other record has no time leaves one record, logged
+    underwater (x_dr_state 1): a dive of that one record. Placing its current had indexed past it
+    (an internal error, benchmarks/fuzz.py --seed 211)."""
+    t = np.array([1746066524.65])
+    cols = {"m_present_time": t, "m_depth": np.array([0.08]), "m_heading": np.array([0.2]),
+            "m_pitch": np.array([-0.02]), "m_speed": np.array([0.01]), "x_dr_state": np.array([1.0])}
+    res = navigate(concat_segments([("sim_unit_01-2025-121-0-1", t, cols)]), NavParams(method=method))
+    assert len(res.trajectory) == 1 and len(res.currents) == 1
+    assert np.isnan(res.currents.u_mps.iloc[0])  # no fix: no current

@@ -116,10 +116,13 @@ def dive_currents(time_s, dives: pd.DataFrame, span_of_dive, df_e_m, df_n_m, dur
     err = np.where(ok, np.asarray(sigma_m)[kk] / dur if ns else np.nan, np.nan)
     closing = np.where(ok, np.hypot(np.asarray(df_e_m)[kk], np.asarray(df_n_m)[kk]) if ns else np.nan, np.nan)
     t_uv = 0.5 * (t[i0] + t[i1]) if nd else np.zeros(0)
-    j = np.clip(np.searchsorted(t, t_uv), 1, max(len(t) - 1, 1)) if nd else np.zeros(0, np.int64)
-    w = (t_uv - t[j - 1]) / np.where(t[j] > t[j - 1], t[j] - t[j - 1], 1.0) if nd else np.zeros(0)
-    lat_uv = lat[j - 1] + w * (lat[j] - lat[j - 1]) if nd else np.zeros(0)
-    lon_uv = lon[j - 1] + w * (lon[j] - lon[j - 1]) if nd else np.zeros(0)
+    if nd and len(t) > 1:
+        j = np.clip(np.searchsorted(t, t_uv), 1, len(t) - 1)
+        w = (t_uv - t[j - 1]) / np.where(t[j] > t[j - 1], t[j] - t[j - 1], 1.0)
+        lat_uv = lat[j - 1] + w * (lat[j] - lat[j - 1])
+        lon_uv = lon[j - 1] + w * (lon[j] - lon[j - 1])
+    else:  # no dive, or a deployment of one record (all its others dropped as impossible)
+        lat_uv, lon_uv = np.asarray(lat, "float64")[i0], np.asarray(lon, "float64")[i0]
     gu, gv = glider_uv if glider_uv is not None else (np.full(nd, np.nan), np.full(nd, np.nan))
     fu, fv = running_field(u, v, total_track_m - np.asarray(along_track_m)[i1] if nd else np.zeros(0), total_track_m)
     return pd.DataFrame({
