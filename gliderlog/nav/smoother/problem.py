@@ -225,7 +225,8 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     ftau = ftime - ta[fs] if len(fs) else np.zeros(0)
 
     closed = (sb >= 0) & (sa >= 0)
-    closed &= (ta[sa] - ta[sb] <= cfg.max_tie_s) if nd and ns else closed
+    if nd and ns:
+        closed &= ta[sa] - ta[sb] <= cfg.max_tie_s
     live = closed & ~blind & (T > 0)
     # a calibration needs many dives: from a handful the compass bias and speed factor only trade
     # against the current within their priors (osu684's two dives moved its current by 2 cm/s
