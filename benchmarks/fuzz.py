@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     print(f"\n== {done} mutants, seed {args.seed}, {total:.0f} s "
           f"(process {sum(walls['process']):.0f} s, watch {sum(walls['watch']):.0f} s; "
           f"slowest batch {max(walls['process']):.0f} / {max(walls['watch']):.0f} s); peak RSS of one process {peak / 2**20:.0f} MiB")
-    states = ("ingested", "flagged", "rejected", "not accounted", "twice")
+    states = ("ingested", "flagged", "copy", "rejected", "not accounted", "twice")
     for label in ("process", "watch"):
         print(f"\n-- {label}: outcome of each mutant's log, per input kind and mutation")
         print(f"   {'kind':6} {'mutation':22} {'n':>6} " + " ".join(f"{s:>13}" for s in states))

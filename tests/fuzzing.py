@@ -903,6 +903,8 @@ def accounting(out: Path, run: str = "") -> tuple[dict[str, list[Outcome]], list
             state = "flagged" if f.get("flags") else "ingested"
             outcome = Outcome(state, dep.name, "; ".join(f.get("flags", [])))
             seen.setdefault(os.path.realpath(f["source"]), []).append(outcome)
+        for c in report.get("copies_skipped", []):  # a mutant that came out byte-identical to another log
+            seen.setdefault(os.path.realpath(c["source"]), []).append(Outcome("copy", dep.name, c["same_as"]))
         for r in report.get("rejects", []):
             if not r.get("reason"):
                 problems.append(Problem(run, "report", f"{dep.name}: reject without a reason: {r}"))

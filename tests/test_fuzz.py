@@ -177,7 +177,8 @@ def test_a_damaged_copy_leaves_a_processed_deployment_unchanged(target, sim_root
 
 def unchanged_problems(dep: Path, before: dict, report_before: dict, topics_before: collections.Counter,
                        copies: dict[str, str], seen: dict) -> list[str]:
-    """How the deployment processed before the damaged copies arrived differs from what it was, beyond new rejects."""
+    """How the deployment processed before the damaged copies arrived differs from what it was, beyond new rejects
+    (and copies skipped, for a mutation that changed nothing)."""
     if not dep.is_dir():
         return [f"{dep.name} is gone (renamed or removed): now {sorted(p.name for p in dep.parent.iterdir())}"]
     problems = []
@@ -198,9 +199,15 @@ def unchanged_problems(dep: Path, before: dict, report_before: dict, topics_befo
     if not all(r in report_after["rejects"] for r in report_before["rejects"]):
         problems.append("rejects lost")
 
+    # a mutation that left the file as it was makes a byte-identical copy: skipped, and listed
+    skipped = [c for c in report_after.get("copies_skipped", []) if c not in report_before.get("copies_skipped", [])]
+    strays = [c for c in skipped if os.path.realpath(c["source"]) not in copies]
+    if strays:
+        problems.append(f"copies skipped that are not damaged copies: {strays}")
+
     def comparable(r: dict) -> dict:
-        r = {k: v for k, v in r.items() if k not in ("generated_utc", "rejects")}
-        r["counts"] = {k: v for k, v in r["counts"].items() if k != "rejected"}
+        r = {k: v for k, v in r.items() if k not in ("generated_utc", "rejects", "copies_skipped")}
+        r["counts"] = {k: v for k, v in r["counts"].items() if k not in ("rejected", "copies_skipped")}
         return r
 
     a, b = comparable(report_after), comparable(report_before)

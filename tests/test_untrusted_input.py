@@ -128,6 +128,50 @@ def test_names_differing_only_in_case_never_share_an_output(sim, tmp_path, fmt, 
     assert "differs only in letter case" in reason
 
 
+def _raw_bytes(out: Path) -> dict[str, bytes]:
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in out.glob("*/raw/*.parquet")}
+
+
+@pytest.mark.parametrize("command", ["process", "watch"])
+def test_a_byte_identical_copy_is_read_once_and_is_not_a_reject(sim, tmp_path, command):
+    """A backup copy beside the original (here in a folder that sorts first) is the same file: the
+    run succeeds, the report names the copy and what it copies, the raw tables are those of a run
+    without it. A copy with other content is still a conflict: rejected, naming both."""
+    inbox = _inbox(sim, tmp_path, {})
+    original = sorted((inbox / "dbd").glob("*.dbd"))[1]
+    clean = tmp_path / "clean"
+    assert main(["process", str(inbox), "--out", str(clean), "--quiet"]) == 0
+    out = tmp_path / "out"
+    run = (lambda: main(["process", str(inbox), "--out", str(out), "--quiet"])) if command == "process" else \
+        (lambda: main(["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--quiet"]))
+    if command == "watch":  # the original processed in an earlier pass, the copy arriving later
+        assert run() == 0
+    backup = inbox / "0backup"
+    backup.mkdir()
+    copy = backup / original.name
+    shutil.copy2(original, copy)
+    assert run() == 0
+    assert _raw_bytes(out) == _raw_bytes(clean)
+    (report,) = [json.loads(r.read_text()) for r in out.glob("*/report.json")]
+    assert report["rejects"] == [] and report["counts"]["copies_skipped"] == 1
+    (skipped,) = report["copies_skipped"]
+    if command == "watch":  # the log in place stays the source; process reads the first it finds
+        original, copy = original.resolve(), copy.resolve()
+        assert skipped == {"source": str(copy), "same_as": str(original)}
+    else:
+        assert {skipped["source"], skipped["same_as"]} == {str(copy), str(original)}
+    assert skipped["source"] not in {f["source"] for f in report["files"]}
+    assert skipped["same_as"] in {f["source"] for f in report["files"]}
+    data = bytearray(original.read_bytes())
+    data[-100] ^= 0xFF
+    copy.write_bytes(bytes(data))
+    assert run() == 1
+    (reason,) = _rejects(out).values()
+    assert "with other content" in reason and original.name in reason
+    if command == "watch":
+        assert _raw_bytes(out) == _raw_bytes(clean)  # the log in place is kept, not replaced by the other
+
+
 @pytest.mark.parametrize("fmt", ["dbd", "dba", "csv"])
 def test_a_sensor_name_no_slocum_sensor_has_is_flagged_naming_it_and_the_rest_kept(sim, tmp_path, fmt):
     """Damage in a label line (dba, dbd2csv) or a cache (dbd) can leave a name no Slocum sensor has

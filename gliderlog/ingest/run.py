@@ -50,6 +50,8 @@ class FileResult:
     reason: str | None = None  # set when rejected
     sha256: str = ""
     traceback: str | None = None  # set when the failure is ours (a bug), not the input's
+    same_as: Path | None = None  # the log this is a byte-identical copy of, placed instead (not a reject)
+    placed: bool = False  # its output is in place from an earlier pass (watch), not staged now
 
 
 @dataclass
@@ -281,26 +283,41 @@ def _size(path: Path) -> int:
 def _place(name: str, dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
     """Rename a deployment's staged files into place; its report is made, not written."""
     folder = inside(out, name)
-    files, rejects = place_files(dep, results, folder / "raw")
-    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects))
+    files, rejects, copies = place_files(dep, results, folder / "raw")
+    for c in copies:
+        print(f"gliderlog: skipped {c.ident.path}: a byte-identical copy of {c.same_as}", file=sys.stderr)
+    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies))
 
 
-def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> tuple[list[FileResult], list[Reject]]:
+def place_files(dep: Deployment, results: dict[Path, FileResult],
+                raw: Path) -> tuple[list[FileResult], list[Reject], list[FileResult]]:
     """Rename each staged file of `dep` into `raw/`; a result without a staged file is already in place.
+    A byte-identical copy of a log placed before it is neither placed nor rejected: its result's
+    `same_as` names that log.
 
-    Returns the deployment's files and rejects in segment order, as its report lists them.
+    Returns the deployment's files, rejects and copies in segment order, as its report lists them.
     """
     raw.mkdir(parents=True, exist_ok=True)
-    files, rejects, taken = [], [], {}
-    for log in dep.logs:
+    files, rejects, copies, taken = [], [], [], {}
+    # a log in place from an earlier watch pass keeps its output: a copy arriving later is the copy
+    for log in sorted(dep.logs, key=lambda log: not results[log.path].placed):
         r = results[log.path]
         # keyed without case: two names differing only in case would be one file on a
         # case-insensitive file system (macOS, Windows shares), the second silently replacing the first
         key = log.output_name.casefold()
         if r.reason is None and key in taken:
             first, name = taken[key]
+            if name == log.output_name and r.sha256 and r.sha256 == results[first].sha256:
+                # a backup copy of the same file, often beside it: nothing to choose between
+                r.same_as = first
+                if r.staged is not None:
+                    r.staged.unlink(missing_ok=True)
+                    r.staged = None
+                copies.append(r)
+                continue
             if name == log.output_name:
-                r.reason = f"same segment and extension as {first}: {name} is written once"
+                r.reason = (f"same segment and extension as {first}, with other content: {name} is written "
+                            "once (remove the copy that is not the glider's)")
             else:
                 r.reason = (f"{log.output_name} differs only in letter case from {name} of {first} "
                             "(one file on a case-insensitive file system): written once")
@@ -319,9 +336,14 @@ def place_files(dep: Deployment, results: dict[Path, FileResult], raw: Path) -> 
                 continue
             os.replace(r.staged, dest)
             r.staged = None
+        r.same_as = None
         taken[key] = (log.path, log.output_name)
         files.append(r)
-    return files, rejects
+    at = {log.path: i for i, log in enumerate(dep.logs)}
+    files.sort(key=lambda r: at[r.ident.path])
+    rejects.sort(key=lambda r: at[r.path])
+    copies.sort(key=lambda r: at[r.ident.path])
+    return files, rejects, copies
 
 
 def reject_json(r: Reject) -> dict:
@@ -332,7 +354,8 @@ def _iso(t: float | None) -> str | None:
     return None if t is None else datetime.fromtimestamp(t, timezone.utc).isoformat().replace("+00:00", "Z")
 
 
-def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject]) -> dict:
+def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject],
+                  copies: list[FileResult] = ()) -> dict:
     done = {f.ident.path for f in files}
     segments = []
     for seg, logs in dep.segments().items():
@@ -353,6 +376,7 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
             "files": len(files),
             "records": int(np.sum([f.records for f in files])) if files else 0,
             "rejected": len(rejects),
+            "copies_skipped": len(copies),
             "flagged": sum(1 for f in files if f.flags),
             "segments": len(segments),
         },
@@ -375,4 +399,6 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
             for f in files
         ],
         "rejects": [reject_json(r) for r in rejects],
+        # byte-identical copies of a log read once (a backup beside the original, the same file in two folders)
+        "copies_skipped": [{"source": str(c.ident.path), "same_as": str(c.same_as)} for c in copies],
     }

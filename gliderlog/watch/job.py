@@ -46,6 +46,7 @@ class PassResult:
     decoded: list[str] = field(default_factory=list)
     deferred: dict[str, str] = field(default_factory=dict)  # path -> why
     rejected: dict[str, str] = field(default_factory=dict)  # rejected in this pass: path -> reason
+    copies: dict[str, str] = field(default_factory=dict)  # byte-identical copies skipped: path -> the log placed
     errors: dict[str, str] = field(default_factory=dict)  # of those, failures of ours (bugs): path -> reason
     derived: list[str] = field(default_factory=list)  # deployments re-derived
     failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
@@ -256,19 +257,23 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         if name in named:
             lists[name] = place_files(named[name], results, inside(out, name) / "raw")
     placed = []
+    owned = {f"{name}/raw/{f.ident.output_name}" for name, (files, _, _) in lists.items() for f in files}
     for key, r in staged_results.items():
         old = rows.get(key)
         name = target[key]
         st = stats[key]
         row = FileRow(key, st.st_size, st.st_mtime_ns, status="done" if r.reason is None else "rejected",
                       sha256=r.sha256 or _sha_or_none(r.ident.path), reason=r.reason, deployment=name,
-                      outputs=[] if r.reason else [f"{name}/raw/{r.ident.output_name}"], identity=identity_json(r.ident),
+                      outputs=[] if r.reason or r.same_as else [f"{name}/raw/{r.ident.output_name}"],
+                      identity=identity_json(r.ident),
                       records=r.records, columns=r.columns, t_first=r.t_first, t_last=r.t_last, flags=list(r.flags),
                       pair=paired[key], ctime_ns=st.st_ctime_ns)
-        if old and old.status == "done" and old.outputs and old.outputs != row.outputs:
+        if old and old.status == "done" and old.outputs and old.outputs != row.outputs and old.outputs[0] not in owned:
             (out / old.outputs[0]).unlink(missing_ok=True)  # a changed file whose output name changed
         if r.reason is None:
             result.decoded.append(key)
+            if r.same_as is not None:
+                result.copies[key] = str(r.same_as)
         else:
             result.rejected[key] = r.reason
             if r.traceback:

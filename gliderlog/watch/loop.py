@@ -23,6 +23,8 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
                                   executor=executor)
     for path, reason in result.rejected.items():
         print(f"gliderlog: rejected {path}: {reason}", file=sys.stderr)
+    for path, same_as in result.copies.items():
+        print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
     if not quiet:
         if result.nothing_new:
             extra = f" ({len(result.deferred)} file(s) deferred: still arriving)" if result.deferred else ""
