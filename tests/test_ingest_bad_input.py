@@ -127,11 +127,34 @@ def test_a_log_inside_gzip_bzip2_or_zip_is_rejected_saying_how_to_unpack_it(tmp_
 
 
 def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(tmp_path, capsys):
-    note = tmp_path / "notes.txt"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    note = logs / "notes.txt"
     note.write_text("pilot notes\n")
-    assert run(tmp_path, "--out", tmp_path / "out1") == 0
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    assert run(logs, "--out", tmp_path / "out1") == 0
+    assert "notes.txt" not in capsys.readouterr().err
     assert run(note, "--out", tmp_path / "out2") == 1
     assert "notes.txt" in capsys.readouterr().err
+
+
+def test_a_folder_holding_no_log_is_named_not_passed_as_done(tmp_path, capsys):
+    """The wrong folder in a scheduled command (an empty one, or one of notes) exits 1 naming it,
+    and the logs of the other inputs are still read."""
+    notes, empty, logs = tmp_path / "notes", tmp_path / "empty", tmp_path / "logs"
+    for d in (notes, empty, logs):
+        d.mkdir()
+    (notes / "pilot.txt").write_text("pilot notes\n")
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    assert run(notes, empty, logs, "--out", tmp_path / "out") == 1
+    err = capsys.readouterr().err.splitlines()
+    assert any("notes" in l and "no glider logs in this folder (1 other file" in l for l in err), err
+    assert any("empty" in l and "no glider logs in this folder (no files" in l for l in err), err
+    assert not any("logs" in l.split(":")[1] for l in err if l.startswith("gliderlog: rejected")), err
+    [parquet] = (tmp_path / "out").glob("ok-*/raw/*.parquet")
+    assert pq.read_table(parquet).num_rows == 2
+    # a folder of logs named again inside another input is not empty: its logs were read
+    assert run(logs, logs / ".", "--out", tmp_path / "out2") == 0
 
 
 def test_truncated_binary_is_rejected_and_earlier_outputs_survive(real_logs, tmp_path):

@@ -101,7 +101,26 @@ def build_catalog(inputs: list[Path], explicit: set[Path] | None = None, gap_s: 
                 skipped.append(path)
             continue
         by_glider[ident.glider or "unknown"].append(ident)
+    rejects += _folders_without_logs(inputs, [i.path for logs in by_glider.values() for i in logs]
+                                     + [r.path for r in rejects], skipped)
     return Catalog(group_deployments([i for logs in by_glider.values() for i in logs], gap_s), rejects, skipped, gap_s)
+
+
+def _folders_without_logs(inputs: list[Path], claimed: list[Path], skipped: list[Path]) -> list[Reject]:
+    """A folder given as input holding no log (none read, none rejected) is named: the wrong folder
+    in a scheduled command should not pass as a run with nothing to do."""
+    out = []
+    for item in (i for i in inputs if i.is_dir()):
+        root = item.resolve()
+        def under(p: Path) -> bool:
+            return p.is_relative_to(item) or p.resolve().is_relative_to(root)
+        if any(under(p) for p in claimed):
+            continue
+        others = sum(1 for p in skipped if under(p))
+        what = f"{others} other file{'s' if others != 1 else ''}" if others else "no files"
+        out.append(Reject(item, f"no glider logs in this folder ({what}; gliderlog reads Slocum binary logs "
+                                ".dbd/.ebd/.sbd/.tbd/.mbd/.nbd and their compressed .?cd, DBA and CSV)"))
+    return out
 
 
 def group_deployments(idents: list[LogIdentity], gap_s: float = DEPLOYMENT_GAP_S) -> list[Deployment]:
