@@ -45,7 +45,8 @@ def _process(args) -> int:
     if not args.quiet:
         for d in ingest.deployments:
             state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
-            print(f"{d.folder}: {len(d.files)} files, {len(d.rejects)} rejected; {state}")
+            n = len(d.files)
+            print(f"{d.folder}: {n} file{'' if n == 1 else 's'}, {len(d.rejects)} rejected; {state}")
     return _status(ingest, failed)
 
 

@@ -186,3 +186,34 @@ def test_clock_going_backwards_is_flagged_and_kept(tmp_path):
     assert flags == ["clock goes backwards 1 times (first after record 1)"]
     report = json.loads((parquet.parents[1] / "report.json").read_text())
     assert report["counts"]["flagged"] == 1
+
+
+def test_a_deployment_folder_holding_tables_of_other_logs_is_left_as_it_was(tmp_path, capsys):
+    """Navigation and replay read every table in raw/: a second mission whose first record falls in
+    the same minute (a simulator run again with fewer days, a log removed from the input) would
+    have been navigated with the first one's leftover tables. The run names the folder and leaves it."""
+    rows = "m_present_time,m_depth\n{t},1.5\n{t2},2.5\n"
+    first, second = tmp_path / "first", tmp_path / "second"
+    for d in (first, second):
+        d.mkdir()
+    (first / "g-2024-001-0-0.csv").write_text(rows.format(t=1700000000.0, t2=1700000004.0))
+    (first / "g-2024-001-0-1.csv").write_text(rows.format(t=1700000600.0, t2=1700000604.0))
+    (second / "g-2024-001-0-0.csv").write_text(rows.format(t=1700000000.0, t2=1700000008.0))
+    out = tmp_path / "out"
+    assert run(first, "--out", out) == 0
+    [folder] = [p for p in out.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    before = {p.name: p.read_bytes() for p in (folder / "raw").iterdir()}
+    assert len(before) == 2
+
+    assert run(second, "--out", out) == 1
+    line = next(l for l in capsys.readouterr().err.splitlines() if folder.name in l)
+    assert "g-2024-001-0-1.csv.parquet" in line and "not among this run's inputs" in line, line
+    assert {p.name: p.read_bytes() for p in (folder / "raw").iterdir()} == before
+    assert json.loads((out / "report.json").read_text())["rejects"][0]["source"] == str(folder)
+
+    # the same logs again are not other logs; the stale reject's report goes with it
+    assert run(first, "--out", out) == 0
+    assert not (out / "report.json").exists()
+    shutil.rmtree(folder)
+    assert run(second, "--out", out) == 0
+    assert pq.read_table(next((folder / "raw").glob("*.parquet"))).column("m_present_time").to_pylist()[1] == 1700000008.0

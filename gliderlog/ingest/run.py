@@ -9,6 +9,7 @@ known; a run that is killed leaves every earlier output whole.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import sys
@@ -211,7 +212,7 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     try:
         ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression)
         tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
-        with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet, file=sys.stderr) as progress, \
+        with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet or not tasks, file=sys.stderr) as progress, \
                 (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
             results = {}
             for r in run.map_unordered(ingest_one, tasks, on_crash=_decoder_crashed):
@@ -257,20 +258,55 @@ def raw_parquet_of(
         logs.update({log.path: (log, paired[log.path]) for log in dep.logs})
     results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet,
                                    raw_compression=raw_compression)
+    deployments, unplaced = [], []
     try:
-        deployments = [_place(name, dep, results, out)
-                       for name, dep in named_deployments(catalog.deployments, results, catalog.gap_s).items()]
+        for name, dep in named_deployments(catalog.deployments, results, catalog.gap_s).items():
+            stale = stale_raw(inside(out, name) / "raw", dep)
+            if stale:
+                unplaced.append(Reject(inside(out, name), _stale_reason(stale)))
+            else:
+                deployments.append(_place(name, dep, results, out))
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
-    all_rejects = list(catalog.rejects)
+    outside = list(catalog.rejects) + unplaced
+    all_rejects = list(outside)
     for d in deployments:
         all_rejects.extend(d.rejects)
-    if catalog.rejects:  # no deployment could be told for these
-        write_json(out / "report.json", {"rejects": [reject_json(r) for r in catalog.rejects]})
+    top = out / "report.json"
+    if outside:  # no deployment could be told for these, or theirs was left as it was
+        write_json(top, {"rejects": [reject_json(r) for r in outside]})
+    elif top.exists() and is_unassigned_report(top):  # an earlier run's, no longer true
+        top.unlink()
     for reject in all_rejects:
         print(f"gliderlog: rejected {reject.path}: {reject.reason}", file=sys.stderr)
     return IngestResult(deployments, all_rejects)
+
+
+def is_unassigned_report(path: Path) -> bool:
+    """`out/report.json` as written for rejects of no deployment (and only that: never another file)."""
+    try:
+        return set(json.loads(path.read_text())) == {"rejects"}
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def stale_raw(raw: Path, dep: Deployment) -> list[str]:
+    """The raw tables in `raw/` that no log of `dep` writes: left by an earlier run over other
+    logs (another mission whose first record fell in the same minute, a log since removed from
+    the input). Navigation and replay read every table there, so they would mix them in."""
+    if not raw.is_dir():
+        return []
+    ours = {log.output_name.casefold() for log in dep.logs}
+    return sorted(p.name for p in raw.glob("*.parquet") if p.name.casefold() not in ours)
+
+
+def _stale_reason(stale: list[str]) -> str:
+    shown = ", ".join(stale[:3]) + (f" and {len(stale) - 3} more" if len(stale) > 3 else "")
+    return (f"left as it was: its raw/ holds {len(stale)} table(s) of logs not among this run's inputs "
+            f"({shown}), which would be navigated with them (an earlier run over other logs, or another "
+            "mission starting the same minute). Process into another --out, or remove the folder, or "
+            "those tables, first")
 
 
 def _size(path: Path) -> int:

@@ -31,8 +31,8 @@ from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
-from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, file_sha256, named_deployments, reject_json,
-                                  ingest_report, pairs, place_files)
+from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, file_sha256, ingest_report,
+                                  is_unassigned_report, named_deployments, pairs, place_files, reject_json)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, raw_compression, release_workers
@@ -347,17 +347,10 @@ def _write_unassigned(out: Path, rows: dict[str, FileRow], order: list[str]) -> 
                   key=lambda r: (rank.get(r.path, len(rank)), r.path))
     path = out / "report.json"
     if not lost:
-        if path.exists() and _ours(path):  # the rejects it listed have since been read
+        if path.exists() and is_unassigned_report(path):  # the rejects it listed have since been read
             path.unlink()
         return
     report = {"rejects": [reject_json(Reject(Path(r.path), r.reason)) for r in lost]}
     text = json.dumps(report, indent=2, default=str) + "\n"
     if not path.exists() or path.read_text() != text:
         write_json(path, report)
-
-
-def _ours(path: Path) -> bool:
-    try:
-        return set(json.loads(path.read_text())) == {"rejects"}
-    except (OSError, ValueError):
-        return False
