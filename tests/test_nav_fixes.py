@@ -131,3 +131,19 @@ def test_origin_is_the_first_fix_that_passes_every_check():
     assert df.north_m.iat[1] == pytest.approx(0.0, abs=1e-9) and df.east_m.iat[1] == pytest.approx(0.0, abs=1e-9)
     assert df.attrs["origin"] == (df.lat.iat[1], df.lon.iat[1])
     assert df.east_m.iat[0] == pytest.approx(1600.0 - 6.0, abs=0.05)  # rejected fixes keep a position
+
+
+def test_a_stale_first_fix_of_a_short_surfacing_is_blamed_not_its_one_good_successor():
+    """Surfacings of a minute or two give two fixes: the pair's neighbours across the dives either
+    side (hours away) are consistent with both, so they cannot tell which is wrong; the stale one is
+    the first (it had been a coin toss: the good fix was rejected and the stale one kept)."""
+    pts = []
+    for k in range(6):
+        t0, e0, n0 = 7200.0 * k, 900.0 * k, -400.0 * k
+        pts += _surfacing(t0, n=2, e0=e0, n0=n0)
+    stale = [2, 6, 10]  # the first fix of surfacings 1, 3 and 5, 300-450 m off
+    for i, off in zip(stale, (300.0, 450.0, 380.0)):
+        pts[i] = (pts[i][0], pts[i][1] + off, pts[i][2] - 0.3 * off, 0, 1.0)
+    t, lat, lon, st, hd = _records(pts)
+    df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd)
+    assert np.flatnonzero(df.reject_reason == "speed").tolist() == stale

@@ -7,9 +7,13 @@ Checks, in the order their reason is reported: position ("missing", "sentinel", 
 (`m_gps_uncertainty` above `hdop_max`, for HDOP-only inputs), "underwater" (logged underwater too
 long after the last surfacing to be that surfacing's late fix), then "speed": the implied speed over
 ground between consecutive surviving fixes must not exceed `max_speed_mps`. For each pair that
-does, the fix blamed is the one less consistent with its neighbourhood (the median implied speed to
-up to `neighbours` surviving fixes on each side; ties blame the later fix); removal is iterated
-until every consecutive pair is consistent, so one outlier never condemns its good neighbours.
+does, the fix blamed is the one less consistent with its neighbourhood: the median implied speed to
+up to `neighbours` surviving fixes on each side, counting only those within `NEIGHBOUR_WINDOW_S`
+(the fixes of its own surfacing: a fix hours away, across a dive, is consistent with anything); a tie
+there blames the earlier fix, as a stale first fix after surfacing is the usual culprit (SLOCUM.md).
+A pair with no such neighbourhood (fixes a dive apart) is judged by all its neighbours, ties
+blaming the later. Removal is iterated until every consecutive pair is consistent, so one outlier
+never condemns its good neighbours.
 `reject_reason` is the first failed check, "" for a valid fix.
 """
 
@@ -30,8 +34,14 @@ FIX_COLUMNS = ["time", "lat", "lon", "north_m", "east_m", "status", "hdop", "acc
                "reject_reason"]
 
 
-def _neighbour_scores(t: np.ndarray, e: np.ndarray, n: np.ndarray, k: int) -> np.ndarray:
-    """Median implied speed (m/s) from each point to up to k points on each side."""
+#: neighbours further apart in time than this do not judge a fix: beyond one surfacing's fixes
+#: (minutes apart), the glider has dived between, and any position is consistent with a dive
+NEIGHBOUR_WINDOW_S = 900.0
+
+
+def _neighbour_scores(t: np.ndarray, e: np.ndarray, n: np.ndarray, k: int, window_s: float = np.inf) -> np.ndarray:
+    """Median implied speed (m/s) from each point to up to k points on each side, those within
+    window_s of it (NaN: none)."""
     m = len(t)
     speeds = []
     for off in [o for j in range(1, k + 1) for o in (-j, j)]:
@@ -40,7 +50,7 @@ def _neighbour_scores(t: np.ndarray, e: np.ndarray, n: np.ndarray, k: int) -> np
         j = np.clip(idx, 0, m - 1)
         dt = np.abs(t[j] - t)
         sp = np.hypot(e[j] - e, n[j] - n) / np.where(dt > 0, dt, np.nan)
-        speeds.append(np.where(ok, sp, np.nan))
+        speeds.append(np.where(ok & (dt <= window_s), sp, np.nan))
     if m == 0:
         return np.zeros(0)
     with warnings.catch_warnings():
@@ -65,9 +75,12 @@ def speed_outliers(time_s, east_m, north_m, max_speed_mps: float = 3.0, neighbou
         pairs = np.flatnonzero(~(sp <= max_speed_mps))
         if len(pairs) == 0:
             return bad
-        score = _neighbour_scores(tk, ek, nk, neighbours)
         first, second = pairs, pairs + 1
-        blame = np.where(score[first] > score[second], first, second)
+        near = _neighbour_scores(tk, ek, nk, neighbours, NEIGHBOUR_WINDOW_S)
+        score = _neighbour_scores(tk, ek, nk, neighbours)
+        judged = np.isfinite(near[first]) & np.isfinite(near[second])
+        blame = np.where(judged, np.where(near[second] > near[first], second, first),
+                         np.where(score[first] > score[second], first, second))
         bad[keep[np.unique(blame)]] = True
 
 
