@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
@@ -217,3 +218,20 @@ def test_a_deployment_folder_holding_tables_of_other_logs_is_left_as_it_was(tmp_
     shutil.rmtree(folder)
     assert run(second, "--out", out) == 0
     assert pq.read_table(next((folder / "raw").glob("*.parquet"))).column("m_present_time").to_pylist()[1] == 1700000008.0
+
+
+def test_many_byte_identical_copies_are_counted_on_stderr_and_each_listed_in_the_report(tmp_path, capsys):
+    """A copied or moved inbox repeats every log: stderr names a few and counts the rest."""
+    logs, backup = tmp_path / "logs", tmp_path / "logs" / "backup"
+    backup.mkdir(parents=True)
+    for k in range(8):
+        text = f"m_present_time,m_depth\n{1700000000.0 + 600 * k},1.5\n{1700000004.0 + 600 * k},2.5\n"
+        (logs / f"g-2024-001-0-{k}.csv").write_text(text)
+        (backup / f"g-2024-001-0-{k}.csv").write_text(text)
+    assert run(logs, "--out", tmp_path / "out") == 0
+    err = [l for l in capsys.readouterr().err.splitlines() if l.startswith("gliderlog: skipped")]
+    assert len(err) == 6 and "3 more byte-identical copies" in err[-1], err
+    [report] = (tmp_path / "out").glob("g-*/report.json")
+    skipped = json.loads(report.read_text())["copies_skipped"]
+    assert sorted(Path(c["source"]).name for c in skipped) == sorted(f"g-2024-001-0-{k}.csv" for k in range(8))
+    assert all(Path(c["source"]).parent == backup for c in skipped)

@@ -283,6 +283,19 @@ def raw_parquet_of(
     return IngestResult(deployments, all_rejects)
 
 
+#: copies named one by one on stderr; beyond, a count (a moved or copied inbox repeats every log)
+COPIES_NAMED = 5
+
+
+def say_copies(copies: list[tuple[Path, Path]]) -> None:
+    """Name the byte-identical copies skipped on stderr, the first few of them, then how many more."""
+    for path, same_as in copies[:COPIES_NAMED]:
+        print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
+    if len(copies) > COPIES_NAMED:
+        print(f"gliderlog: skipped {len(copies) - COPIES_NAMED} more byte-identical copies of logs already read "
+              "(each in report.json: copies_skipped)", file=sys.stderr)
+
+
 def is_unassigned_report(path: Path) -> bool:
     """`out/report.json` as written for rejects of no deployment (and only that: never another file)."""
     try:
@@ -320,8 +333,7 @@ def _place(name: str, dep: Deployment, results: dict[Path, FileResult], out: Pat
     """Rename a deployment's staged files into place; its report is made, not written."""
     folder = inside(out, name)
     files, rejects, copies = place_files(dep, results, folder / "raw")
-    for c in copies:
-        print(f"gliderlog: skipped {c.ident.path}: a byte-identical copy of {c.same_as}", file=sys.stderr)
+    say_copies([(c.ident.path, c.same_as) for c in copies])
     return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies))
 
 

@@ -7,7 +7,7 @@ import sys
 import threading
 from pathlib import Path
 
-from gliderlog.ingest.run import STATE_DIR
+from gliderlog.ingest.run import STATE_DIR, say_copies
 from gliderlog.executors import make_executor
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
@@ -23,14 +23,14 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
                                   executor=executor)
     for path, reason in result.rejected.items():
         print(f"gliderlog: rejected {path}: {reason}", file=sys.stderr)
-    for path, same_as in result.copies.items():
-        print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
+    say_copies(sorted(result.copies.items()))
     if not quiet:
         if result.nothing_new:
             extra = f" ({len(result.deferred)} file(s) deferred: still arriving)" if result.deferred else ""
             print(f"nothing new{extra}")
         else:
-            print(f"{len(result.decoded)} file(s) decoded, {len(result.rejected)} rejected, "
+            copies = f" ({len(result.copies)} of them copies of logs already read)" if result.copies else ""
+            print(f"{len(result.decoded)} file(s) decoded{copies}, {len(result.rejected)} rejected, "
                   f"{len(result.deferred)} deferred; re-derived: {', '.join(result.derived) or 'none'}")
     return result
 
