@@ -473,6 +473,43 @@ def test_the_same_inbox_named_by_a_relative_path_has_nothing_new(mission, tmp_pa
     assert {r["status"] for r in ledger(out).values()} == {"done"}
 
 
+def test_a_moved_inbox_is_followed_not_decoded_again(mission, tmp_path, capfd):
+    """The ledger knows files by path: an inbox moved (or its logs moved into subfolders) holds the
+    same logs at new paths. The pass finds them by size and sha256, re-keys their rows and rewrites
+    the report with the new sources; no raw table is decoded again, and the outputs are those of one
+    `process` over the moved inbox (they had been read as byte-identical copies of the old paths)."""
+    segments, cache = mission
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    for n in sorted(segments)[:3]:
+        for p in segments[n]:
+            drop(p, inbox)
+    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    raw_before = raw_stats(out)
+    moved = tmp_path / "archive" / "2025"
+    moved.parent.mkdir()
+    inbox.rename(moved)
+    (moved / "flight").mkdir()
+    first_flight = next(p for p in sorted(moved.iterdir()) if p.suffix == ".dcd")
+    first_flight.rename(moved / "flight" / first_flight.name)  # and one log into a subfolder of its own
+    capfd.readouterr()
+    assert cli("watch", moved, "--out", out, "--once", "--settle", "0", "--cache-dir", cache) == 0
+    text = "".join(capfd.readouterr())
+    assert "6 moved" in text and "0 file(s) decoded" in text and "skipped" not in text, text[-2000:]
+    assert raw_stats(out) == raw_before
+    rows = ledger(out)
+    assert len(rows) == 6 and all(Path(r["path"]).is_relative_to(moved.resolve()) for r in rows.values()), rows
+    [dep] = deployments(out)
+    sources = {Path(f["source"]) for f in json.loads((dep / "report.json").read_text())["files"]}
+    assert sources == {Path(r["path"]) for r in rows.values()}
+    ref = tmp_path / "ref"
+    assert cli("process", moved, "--out", ref, "--cache-dir", cache, "--quiet") == 0
+    assert_same_outputs(out, ref)
+    hashes = tree_hash(out)
+    assert cli("watch", moved, "--out", out, "--once", "--settle", "0", "--cache-dir", cache) == 0
+    assert "nothing new" in "".join(capfd.readouterr()).lower()
+    assert tree_hash(out) == hashes
+
+
 def test_usage_errors_exit_2(tmp_path, capfd):
     inbox = tmp_path / "inbox"
     inbox.mkdir()

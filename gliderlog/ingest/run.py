@@ -291,9 +291,11 @@ def say_copies(copies: list[tuple[Path, Path]]) -> None:
     """Name the byte-identical copies skipped on stderr, the first few of them, then how many more."""
     for path, same_as in copies[:COPIES_NAMED]:
         print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
-    if len(copies) > COPIES_NAMED:
-        print(f"gliderlog: skipped {len(copies) - COPIES_NAMED} more byte-identical copies of logs already read "
-              "(each in report.json: copies_skipped)", file=sys.stderr)
+    more = len(copies) - COPIES_NAMED
+    if more > 0:
+        what = "copy of a log" if more == 1 else "copies of logs"
+        print(f"gliderlog: skipped {more} more byte-identical {what} already read (each in report.json: "
+              "copies_skipped)", file=sys.stderr)
 
 
 def is_unassigned_report(path: Path) -> bool:

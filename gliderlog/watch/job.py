@@ -6,7 +6,9 @@ so that a pass killed at any moment leaves a consistent state that the next pass
 
 1. stale temporary files and staging folders of a killed pass are removed;
 2. interrupted folder/file moves recorded in the ledger are finished;
-3. the inbox is listed; unsettled files are `deferred`, settled new ones decoded into staging;
+3. the inbox is listed; a known log found at a new path (its old one gone) is re-keyed with its
+   deployment dirty, in one transaction; unsettled files are `deferred`, settled new ones decoded
+   into staging;
 4. intent is recorded (one transaction): affected deployments dirty, files to move;
 5. moves are made (a whole folder is renamed when a deployment's name changes), staged raw files
    renamed into place, and only then their files marked done;
@@ -21,7 +23,7 @@ import os
 import shutil
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -51,10 +53,11 @@ class PassResult:
     derived: list[str] = field(default_factory=list)  # deployments re-derived
     failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
     removed: list[str] = field(default_factory=list)  # deployment folders removed (all their files moved)
+    moved: dict[str, str] = field(default_factory=dict)  # logs found at a new path: new path -> old
 
     @property
     def nothing_new(self) -> bool:
-        return not (self.decoded or self.rejected or self.derived or self.removed)
+        return not (self.decoded or self.rejected or self.derived or self.removed or self.moved)
 
     @property
     def ok(self) -> bool:
@@ -148,6 +151,33 @@ def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
     return candidates, quiet_rows, deferred, order
 
 
+def _moved_files(candidates, rows: dict[str, FileRow], listed: set[str]) -> dict[str, tuple[str, FileRow]]:
+    """Candidates that are a known log gone from its path: same size and sha256 as a row whose
+    path the listing no longer has (done or rejected). new path -> (old path, its row at the new
+    path). A name kept through the move is matched first, so that a log and its byte-identical
+    copy, moved together, each keep their own row."""
+    gone: dict[tuple[int, str], list[str]] = {}
+    for key, row in rows.items():
+        if key not in listed and row.status in ("done", "rejected") and row.sha256:
+            gone.setdefault((row.size, row.sha256), []).append(key)
+    sizes = {size for size, _ in gone}
+    out = {}
+    for path, st in candidates:
+        if st.st_size not in sizes:
+            continue
+        try:
+            olds = gone.get((st.st_size, file_sha256(path)))
+        except OSError:
+            continue
+        if not olds:
+            continue
+        old = next((o for o in olds if Path(o).name == path.name), olds[0])
+        olds.remove(old)
+        out[str(path)] = (old, replace(rows[old], path=str(path), mtime_ns=st.st_mtime_ns,
+                                       ctime_ns=st.st_ctime_ns))
+    return out
+
+
 def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[Path, ...] = (),
                      settle_s: float = 30.0, quiet: bool = False, workers: int | None = None,
                      executor: Executor | None = None, now: float | None = None) -> PassResult:
@@ -180,6 +210,12 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     rows = ledger.files()
     candidates, quiet_rows, result.deferred, order = _scan(inbox, rows, settle_s, now)
     ledger.put(quiet_rows)
+    moved = _moved_files(candidates, rows, set(order))
+    if moved:  # the same logs at new paths (the inbox reorganised or moved): the ledger follows them
+        ledger.rename(moved, {row.deployment for _, row in moved.values() if row.deployment})
+        result.moved = {new: old for new, (old, _) in moved.items()}
+        candidates = [(p, st) for p, st in candidates if str(p) not in moved]
+        rows = ledger.files()
 
     # Identify the candidates (headers only).
     new: dict[str, LogIdentity] = {}

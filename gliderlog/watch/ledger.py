@@ -147,24 +147,38 @@ class Ledger:
         """Insert or replace the rows, in one transaction."""
         if not rows:
             return
+        with self._tx():
+            self._insert(rows)
+
+    def rename(self, moved: dict[str, tuple[str, FileRow]], dirty: set[str]) -> None:
+        """Files found at new paths (new path -> (old path, row at the new path)) and the deployments
+        whose reports name them, dirty: one transaction, so a kill leaves the old rows or the new."""
+        with self._tx():
+            self.db.executemany("DELETE FROM files WHERE path = ?", [(old,) for old, _ in moved.values()])
+            self._insert([row for _, row in moved.values()])
+            self._mark_dirty(dirty)
+
+    def _insert(self, rows: list[FileRow]) -> None:
         now = _now_iso()
         values = [(r.path, r.size, r.mtime_ns, r.sha256, r.status, r.reason, r.deployment, json.dumps(r.outputs), now,
                    json.dumps(r.identity) if r.identity is not None else None, r.records, r.columns, r.t_first,
                    r.t_last, json.dumps(r.flags), r.moving_to, json.dumps(r.pair), r.ctime_ns) for r in rows]
-        with self._tx():
-            self.db.executemany(f"INSERT OR REPLACE INTO files({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})", values)
+        self.db.executemany(f"INSERT OR REPLACE INTO files({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})", values)
 
     def dirty(self) -> list[str]:
         return [n for (n,) in self.db.execute("SELECT name FROM deployments WHERE dirty = 1 ORDER BY name")]
 
     def mark_dirty(self, names, moves: dict[str, str] | None = None) -> None:
         """Record intent, in one transaction: these deployments need re-deriving; these files are being moved."""
-        now = _now_iso()
         with self._tx():
-            self.db.executemany("INSERT INTO deployments(name, dirty, updated_utc) VALUES (?, 1, ?) "
-                                "ON CONFLICT(name) DO UPDATE SET dirty = 1, updated_utc = excluded.updated_utc",
-                                [(n, now) for n in sorted(set(names))])
+            self._mark_dirty(names)
             self.db.executemany("UPDATE files SET moving_to = ? WHERE path = ?", [(d, p) for p, d in (moves or {}).items()])
+
+    def _mark_dirty(self, names) -> None:
+        now = _now_iso()
+        self.db.executemany("INSERT INTO deployments(name, dirty, updated_utc) VALUES (?, 1, ?) "
+                            "ON CONFLICT(name) DO UPDATE SET dirty = 1, updated_utc = excluded.updated_utc",
+                            [(n, now) for n in sorted(set(names))])
 
     def clear_dirty(self, name: str) -> None:
         with self._tx():

@@ -30,7 +30,8 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
             print(f"nothing new{extra}")
         else:
             copies = f" ({len(result.copies)} of them copies of logs already read)" if result.copies else ""
-            print(f"{len(result.decoded)} file(s) decoded{copies}, {len(result.rejected)} rejected, "
+            moved = f", {len(result.moved)} moved (the same content at a new path)" if result.moved else ""
+            print(f"{len(result.decoded)} file(s) decoded{copies}{moved}, {len(result.rejected)} rejected, "
                   f"{len(result.deferred)} deferred; re-derived: {', '.join(result.derived) or 'none'}")
     return result
 
