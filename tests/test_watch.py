@@ -242,6 +242,17 @@ def assert_same_outputs(out: Path, ref: Path) -> None:
     assert files(r_got) == files(r_want)
 
 
+def watched_first_segments(mission, tmp_path: Path, n: int) -> tuple[Path, Path]:
+    """tmp_path/inbox holding the mission's first n segments, watched once into tmp_path/out."""
+    segments, cache = mission
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    for k in sorted(segments)[:n]:
+        for p in segments[k]:
+            drop(p, inbox)
+    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    return inbox, out
+
+
 def watch_cmd(inbox: Path, out: Path, cache: Path, *extra) -> list[str]:
     return [sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--once",
             "--settle", "0", "--cache-dir", str(cache), *map(str, extra)]
@@ -456,12 +467,8 @@ def test_a_stream_ending_mid_block_older_than_a_day_is_rejected_not_deferred(mis
 
 def test_the_same_inbox_named_by_a_relative_path_has_nothing_new(mission, tmp_path, monkeypatch, capfd):
     """The ledger's files are the inbox's files however INBOX and DIR are spelled on the command line."""
-    segments, cache = mission
-    inbox, out = tmp_path / "inbox", tmp_path / "out"
-    for n in sorted(segments)[:2]:
-        for p in segments[n]:
-            drop(p, inbox)
-    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    cache = mission[1]
+    inbox, out = watched_first_segments(mission, tmp_path, 2)
     capfd.readouterr()
     hashes = tree_hash(out)
     monkeypatch.chdir(tmp_path)
@@ -478,12 +485,8 @@ def test_a_moved_inbox_is_followed_not_decoded_again(mission, tmp_path, capfd):
     same logs at new paths. The pass finds them by size and sha256, re-keys their rows and rewrites
     the report with the new sources; no raw table is decoded again, and the outputs are those of one
     `process` over the moved inbox (they had been read as byte-identical copies of the old paths)."""
-    segments, cache = mission
-    inbox, out = tmp_path / "inbox", tmp_path / "out"
-    for n in sorted(segments)[:3]:
-        for p in segments[n]:
-            drop(p, inbox)
-    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    cache = mission[1]
+    inbox, out = watched_first_segments(mission, tmp_path, 3)
     raw_before = raw_stats(out)
     moved = tmp_path / "archive" / "2025"
     moved.parent.mkdir()
