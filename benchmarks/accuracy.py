@@ -9,7 +9,10 @@ underwater records (m), RMS error of the per-dive depth-averaged current (cm/s) 
 time-mean current the glider felt, and the median prediction error at surfacing (m): where
 dead reckoning with the previous dive's current put the glider, against where it surfaced.
 Raw DR predicts with no current; the glider's own figure is its logged m_dr_x/y_ini_err.
-Not a test.
+Nowcast: the records cut just before a surfacing's first valid fix (every NOWCAST_EVERY-th
+surfacing), as a watch pass sees the glider that has just come up, and each method navigated on
+them alone: the error of its last position (the open dive's end, extrapolated with what the method
+knows) against the truth; median and RMS over the cuts. Not a test.
 """
 
 from __future__ import annotations
@@ -23,8 +26,31 @@ from gliderlog.evaluate.truth import Truth, current_error, horizontal_error_m, t
 from gliderlog.nav.arrays import ffill
 from gliderlog.nav.geodesy import enu_m_to_geodetic, nmea_to_deg
 from gliderlog.nav.navigate import NavParams, navigate
-from gliderlog.nav.records import concat_segments
+from gliderlog.nav.records import FlightRecords, concat_segments
 from gliderlog.simulate.mission import simulate_mission
+
+NOWCAST_EVERY = 6  # surfacings between nowcast cuts (~1 in 6: a dozen per 10-day seed)
+NOWCAST_BEFORE_S = 5.0  # the cut: this long before the surfacing's first valid fix
+
+
+def records_before(records: FlightRecords, t_s: float) -> FlightRecords:
+    """The deployment as logged up to t_s (a watch pass at that moment)."""
+    keep = records.time_s <= t_s
+    return FlightRecords(records.time_s[keep], records.segment[keep], records.segment_names,
+                         {k: v[keep] for k, v in records.sensors.items()})
+
+
+def nowcast_errors(records: FlightRecords, truth, fixes: pd.DataFrame, method: str) -> np.ndarray:
+    """Per cut, the distance (m) from the method's last position to the true one (module doc)."""
+    valid = fixes[fixes["valid"]]
+    firsts = valid.groupby("surfacing")["time"].min().sort_index()
+    out = []
+    for t in firsts.iloc[1::NOWCAST_EVERY]:
+        part = records_before(records, t.value / 1e9 - NOWCAST_BEFORE_S)
+        traj = navigate(part, NavParams(method=method)).trajectory
+        lat_t, lon_t = truth_positions(truth, part.time_s[-1:])
+        out.append(horizontal_error_m(traj["lat"].to_numpy()[-1:], traj["lon"].to_numpy()[-1:], lat_t, lon_t)[0])
+    return np.array(out)
 
 
 def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
@@ -43,6 +69,7 @@ def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
             "pos": err["pos_m"],
             "cur": err["current_mps"],
             "pred": per_dive["prediction_error_m"].to_numpy(float),
+            "now": nowcast_errors(records, mission.truth, res.fixes, method),
         }
         if method == "smoother":  # its posterior: the share of records / dives within 1 sigma
             pos_err = traj["pos_err_m"].to_numpy(float)[under]
@@ -86,15 +113,19 @@ def main() -> None:
             for k, v in figs.items():
                 pooled.setdefault(name, {}).setdefault(k, []).append(v)
     print(f"{len(args.seeds)} seeds x {args.days:g} days, default simulated errors")
-    print(f"{'estimator':20s} {'RMS m':>8s} {'p95 m':>8s} {'max m':>8s} {'current RMS cm/s':>17s} {'prediction median m':>20s}")
+    print(f"{'estimator':20s} {'RMS m':>8s} {'p95 m':>8s} {'max m':>8s} {'current RMS cm/s':>17s} {'prediction median m':>20s}"
+          f" {'nowcast median m':>17s} {'nowcast RMS m':>14s}")
     for name in ("raw DR", "glider m_lat/m_lon", "linear", "surface", "smoother"):
         pos = np.concatenate(pooled[name]["pos"])
         pos = pos[np.isfinite(pos)]
         cur = np.concatenate(pooled[name]["cur"])
         pred = np.concatenate(pooled[name]["pred"])
         pred = pred[np.isfinite(pred)]
+        now = np.concatenate(pooled[name]["now"]) if "now" in pooled[name] else np.zeros(0)
+        now = now[np.isfinite(now)]
+        nowcast = f"{np.median(now):17.1f} {np.sqrt(np.mean(now ** 2)):14.1f}" if len(now) else f"{'n/a':>17s} {'n/a':>14s}"
         print(f"{name:20s} {np.sqrt(np.mean(pos ** 2)):8.1f} {np.percentile(pos, 95):8.1f} {pos.max():8.1f} "
-              f"{100 * np.sqrt(np.mean(cur ** 2)):17.2f} {np.median(pred):20.1f}")
+              f"{100 * np.sqrt(np.mean(cur ** 2)):17.2f} {np.median(pred):20.1f} {nowcast}")
     sm = pooled["smoother"]
     print(f"smoother posterior: {100 * np.mean(np.concatenate(sm['pos_in'])):.0f} % of underwater records within "
           f"1 pos_err_m, {100 * np.mean(np.concatenate(sm['cur_in'])):.0f} % of dives within 1 err_mps")
