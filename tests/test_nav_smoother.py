@@ -316,3 +316,15 @@ def test_surfacings_further_apart_than_max_tie_tie_nothing(meridian):
     assert len(across) == 1 and np.isnan(c.u_mps.iloc[across[0]]), c[["dive", "t_start", "t_end", "u_mps"]]
     rest = np.setdiff1d(np.arange(len(c)), across)
     assert np.nanmax(np.hypot(c.u_mps.to_numpy()[rest] - 0.0, c.v_mps.to_numpy()[rest] - 0.1)) < 1e-3
+
+
+def test_prediction_at_surfacing_uses_the_calibrated_dr(calibration):
+    """A constant current: DR with the calibration and the previous dive's current predicts each
+    surfacing; raw DR would miss by the 5 % speed and 2 deg compass errors (~hundreds of metres).
+    (The first dive and the one after the mission restart use the glider's own current, as the
+    glider does: those miss by the current's whole drift.)"""
+    m, res = calibration
+    pred = np.array([d["prediction_error_m"] for d in res.report["per_dive"]], float)
+    closing = res.currents.closing_error_m.to_numpy(float)
+    assert np.nanmedian(closing) > 100.0  # the raw DR's miss, what the calibration removes
+    assert np.median(pred) < 2.0 and np.sum(pred > 15.0) <= 2, pred

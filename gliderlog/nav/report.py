@@ -63,7 +63,12 @@ def _last_in_surfacing(dives, surfacings, col):
 def _prediction_errors(records, phases, correction, currents, params) -> np.ndarray:
     """Per dive: how far DR with the previous dive's current misses the surfacing, as the glider
     predicts it (m_dr_*_ini_err). For the first dive and after a mission start (the glider
-    resets), the current the glider itself carried into the dive, else 0."""
+    resets), the current the glider itself carried into the dive, else 0. The DR is the one the
+    method's currents are relative to: raw for a method whose current is its span's raw
+    discrepancy rate; for one with currents of its own (the smoother's, against DR with its compass
+    and speed calibration) that DR misses by the dive's current x its moving time. The raw
+    discrepancy there would charge the calibration's error to the prediction (5 % of a 4 km dive
+    is 200 m) where the method knows and removes it."""
     dives = phases.dives
     nd = len(dives)
     sp = correction.spread
@@ -87,7 +92,11 @@ def _prediction_errors(records, phases, correction, currents, params) -> np.ndar
     if ok.any():
         kk = k0[ok]
         tu = correction.span_moving_s[kk]
-        pred[ok] = np.hypot(sp.df_e_m[kk] - pu[ok] * tu, sp.df_n_m[kk] - pv[ok] * tu)
+        if correction.currents_mps is None:
+            de, dn = sp.df_e_m[kk], sp.df_n_m[kk]
+        else:
+            de, dn = u[ok] * tu, v[ok] * tu
+        pred[ok] = np.hypot(de - pu[ok] * tu, dn - pv[ok] * tu)
     return pred
 
 
