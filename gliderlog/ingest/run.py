@@ -9,12 +9,9 @@ known; a run that is killed leaves every earlier output whole.
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 import shutil
 import sys
 import tempfile
-import time
 import traceback
 from contextlib import nullcontext
 from dataclasses import dataclass, field
@@ -25,15 +22,16 @@ import numpy as np
 import pyarrow as pa
 from tqdm import tqdm
 
-from gliderlog import __version__
 from gliderlog.allocator import keep_freed_heap
-from gliderlog.atomic import UnsafePath, inside, temp_file, write_json
+from gliderlog.atomic import inside, temp_file, write_json
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
 from gliderlog.ingest.parquet import footer, write_raw
+from gliderlog.ingest.place import DeploymentResult, place_deployment, stale_raw, stale_reason
 from gliderlog.ingest.registry import ADAPTERS
+from gliderlog.ingest.report import is_unassigned_report, reject_json
 from gliderlog.ingest.timecheck import implausible_times
 
 STATE_DIR = ".gliderlog"
@@ -53,15 +51,6 @@ class FileResult:
     traceback: str | None = None  # set when the failure is ours (a bug), not the input's
     same_as: Path | None = None  # the log this is a byte-identical copy of, placed instead (not a reject)
     placed: bool = False  # its output is in place from an earlier pass (watch), not staged now
-
-
-@dataclass
-class DeploymentResult:
-    name: str
-    folder: Path
-    files: list[FileResult]
-    rejects: list[Reject]
-    report: dict  # its ingest report, the start of report.json
 
 
 @dataclass
@@ -263,9 +252,9 @@ def raw_parquet_of(
         for name, dep in named_deployments(catalog.deployments, results, catalog.gap_s).items():
             stale = stale_raw(inside(out, name) / "raw", dep)
             if stale:
-                unplaced.append(Reject(inside(out, name), _stale_reason(stale)))
+                unplaced.append(Reject(inside(out, name), stale_reason(stale)))
             else:
-                deployments.append(_place(name, dep, results, out))
+                deployments.append(place_deployment(name, dep, results, out))
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
@@ -283,47 +272,6 @@ def raw_parquet_of(
     return IngestResult(deployments, all_rejects)
 
 
-#: copies named one by one on stderr; beyond, a count (a moved or copied inbox repeats every log)
-COPIES_NAMED = 5
-
-
-def say_copies(copies: list[tuple[Path, Path]]) -> None:
-    """Name the byte-identical copies skipped on stderr, the first few of them, then how many more."""
-    for path, same_as in copies[:COPIES_NAMED]:
-        print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
-    more = len(copies) - COPIES_NAMED
-    if more > 0:
-        what = "copy of a log" if more == 1 else "copies of logs"
-        print(f"gliderlog: skipped {more} more byte-identical {what} already read (each in report.json: "
-              "copies_skipped)", file=sys.stderr)
-
-
-def is_unassigned_report(path: Path) -> bool:
-    """`out/report.json` as written for rejects of no deployment (and only that: never another file)."""
-    try:
-        return set(json.loads(path.read_text())) == {"rejects"}
-    except (OSError, ValueError, TypeError):
-        return False
-
-
-def stale_raw(raw: Path, dep: Deployment) -> list[str]:
-    """The raw tables in `raw/` that no log of `dep` writes: left by an earlier run over other
-    logs (another mission whose first record fell in the same minute, a log since removed from
-    the input). Navigation and replay read every table there, so they would mix them in."""
-    if not raw.is_dir():
-        return []
-    ours = {log.output_name.casefold() for log in dep.logs}
-    return sorted(p.name for p in raw.glob("*.parquet") if p.name.casefold() not in ours)
-
-
-def _stale_reason(stale: list[str]) -> str:
-    shown = ", ".join(stale[:3]) + (f" and {len(stale) - 3} more" if len(stale) > 3 else "")
-    return (f"left as it was: its raw/ holds {len(stale)} table(s) of logs not among this run's inputs "
-            f"({shown}), which would be navigated with them (an earlier run over other logs, or another "
-            "mission starting the same minute). Process into another --out, or remove the folder, or "
-            "those tables, first")
-
-
 def _size(path: Path) -> int:
     try:
         return path.stat().st_size
@@ -331,124 +279,3 @@ def _size(path: Path) -> int:
         return 0
 
 
-def _place(name: str, dep: Deployment, results: dict[Path, FileResult], out: Path) -> DeploymentResult:
-    """Rename a deployment's staged files into place; its report is made, not written."""
-    folder = inside(out, name)
-    files, rejects, copies = place_files(dep, results, folder / "raw")
-    say_copies([(c.ident.path, c.same_as) for c in copies])
-    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies))
-
-
-def place_files(dep: Deployment, results: dict[Path, FileResult],
-                raw: Path) -> tuple[list[FileResult], list[Reject], list[FileResult]]:
-    """Rename each staged file of `dep` into `raw/`; a result without a staged file is already in place.
-    A byte-identical copy of a log placed before it is neither placed nor rejected: its result's
-    `same_as` names that log.
-
-    Returns the deployment's files, rejects and copies in segment order, as its report lists them.
-    """
-    raw.mkdir(parents=True, exist_ok=True)
-    files, rejects, copies, taken = [], [], [], {}
-    # a log in place from an earlier watch pass keeps its output: a copy arriving later is the copy
-    for log in sorted(dep.logs, key=lambda log: not results[log.path].placed):
-        r = results[log.path]
-        # keyed without case: two names differing only in case would be one file on a
-        # case-insensitive file system (macOS, Windows shares), the second silently replacing the first
-        key = log.output_name.casefold()
-        if r.reason is None and key in taken:
-            first, name = taken[key]
-            if name == log.output_name and r.sha256 and r.sha256 == results[first].sha256:
-                # a backup copy of the same file, often beside it: nothing to choose between
-                r.same_as = first
-                if r.staged is not None:
-                    r.staged.unlink(missing_ok=True)
-                    r.staged = None
-                copies.append(r)
-                continue
-            if name == log.output_name:
-                r.reason = (f"same segment and extension as {first}, with other content: {name} is written "
-                            "once (remove the copy that is not the glider's)")
-            else:
-                r.reason = (f"{log.output_name} differs only in letter case from {name} of {first} "
-                            "(one file on a case-insensitive file system): written once")
-            if r.staged is not None:
-                r.staged.unlink(missing_ok=True)
-        if r.reason is not None:
-            rejects.append(Reject(log.path, r.reason, r.traceback))
-            continue
-        if r.staged is not None:
-            try:
-                dest = inside(raw, log.output_name)
-            except UnsafePath as exc:
-                r.staged.unlink(missing_ok=True)
-                r.staged, r.reason = None, str(exc)
-                rejects.append(Reject(log.path, r.reason))
-                continue
-            os.replace(r.staged, dest)
-            r.staged = None
-        r.same_as = None
-        taken[key] = (log.path, log.output_name)
-        files.append(r)
-    at = {log.path: i for i, log in enumerate(dep.logs)}
-    files.sort(key=lambda r: at[r.ident.path])
-    rejects.sort(key=lambda r: at[r.path])
-    copies.sort(key=lambda r: at[r.ident.path])
-    return files, rejects, copies
-
-
-def reject_json(r: Reject) -> dict:
-    return {"source": str(r.path), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
-
-
-def _iso(t: float | None) -> str | None:
-    return None if t is None else datetime.fromtimestamp(t, timezone.utc).isoformat().replace("+00:00", "Z")
-
-
-def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject],
-                  copies: list[FileResult] = ()) -> dict:
-    done = {f.ident.path for f in files}
-    segments = []
-    for seg, logs in dep.segments().items():
-        kinds = {log.kind for log in logs if log.path in done}
-        segments.append(
-            {
-                "segment": seg,
-                "files": [f"raw/{log.output_name}" for log in logs if log.path in done],
-                "paired": {"flight", "science"} <= kinds or "merged" in kinds,
-            }
-        )
-    return {
-        "deployment": name,
-        "glider": dep.glider,
-        "gliderlog_version": __version__,
-        "generated_utc": _iso(time.time()),
-        "counts": {
-            "files": len(files),
-            "records": int(np.sum([f.records for f in files])) if files else 0,
-            "rejected": len(rejects),
-            "copies_skipped": len(copies),
-            "flagged": sum(1 for f in files if f.flags),
-            "segments": len(segments),
-        },
-        "first_record_utc": _iso(min((f.t_first for f in files if f.t_first is not None), default=None)),
-        "last_record_utc": _iso(max((f.t_last for f in files if f.t_last is not None), default=None)),
-        "segments": segments,
-        "files": [
-            {
-                "source": str(f.ident.path),
-                "output": f"raw/{f.ident.output_name}",
-                "format": f.ident.adapter,
-                "kind": f.ident.kind,
-                "records": f.records,
-                "sensors_stored": f.columns,
-                "first_record_utc": _iso(f.t_first),
-                "last_record_utc": _iso(f.t_last),
-                "sha256": f.sha256,
-                "flags": f.flags,
-            }
-            for f in files
-        ],
-        "rejects": [reject_json(r) for r in rejects],
-        # byte-identical copies of a log read once (a backup beside the original, the same file in two folders)
-        "copies_skipped": [{"source": str(c.ident.path), "same_as": str(c.same_as)} for c in copies],
-    }

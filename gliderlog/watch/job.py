@@ -33,8 +33,9 @@ from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
-from gliderlog.ingest.run import (STATE_DIR, FileResult, decode_logs, file_sha256, ingest_report,
-                                  is_unassigned_report, named_deployments, pairs, place_files, reject_json)
+from gliderlog.ingest.place import place_files
+from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
+from gliderlog.ingest.run import STATE_DIR, FileResult, decode_logs, file_sha256, named_deployments, pairs
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, raw_compression, release_workers

@@ -7,7 +7,8 @@ import sys
 import threading
 from pathlib import Path
 
-from gliderlog.ingest.run import STATE_DIR, say_copies
+from gliderlog.ingest.report import say_copies
+from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED

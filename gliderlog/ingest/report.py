@@ -1,0 +1,101 @@
+"""What ingest tells the operator about a deployment: its report (the start of report.json) and
+the lines on stderr for the copies it skipped. `ingest`, `process` and `watch` all report through here."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gliderlog import __version__
+from gliderlog.ingest.catalog import Deployment, Reject
+
+if TYPE_CHECKING:
+    from gliderlog.ingest.run import FileResult
+
+
+#: copies named one by one on stderr; beyond, a count (a moved or copied inbox repeats every log)
+COPIES_NAMED = 5
+
+
+def say_copies(copies: list[tuple[Path, Path]]) -> None:
+    """Name the byte-identical copies skipped on stderr, the first few of them, then how many more."""
+    for path, same_as in copies[:COPIES_NAMED]:
+        print(f"gliderlog: skipped {path}: a byte-identical copy of {same_as}", file=sys.stderr)
+    more = len(copies) - COPIES_NAMED
+    if more > 0:
+        what = "copy of a log" if more == 1 else "copies of logs"
+        print(f"gliderlog: skipped {more} more byte-identical {what} already read (each in report.json: "
+              "copies_skipped)", file=sys.stderr)
+
+
+def is_unassigned_report(path: Path) -> bool:
+    """`out/report.json` as written for rejects of no deployment (and only that: never another file)."""
+    try:
+        return set(json.loads(path.read_text())) == {"rejects"}
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def reject_json(r: Reject) -> dict:
+    return {"source": str(r.path), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
+
+
+def _iso(t: float | None) -> str | None:
+    return None if t is None else datetime.fromtimestamp(t, timezone.utc).isoformat().replace("+00:00", "Z")
+
+
+def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject],
+                  copies: list[FileResult] = ()) -> dict:
+    done = {f.ident.path for f in files}
+    segments = []
+    for seg, logs in dep.segments().items():
+        kinds = {log.kind for log in logs if log.path in done}
+        segments.append(
+            {
+                "segment": seg,
+                "files": [f"raw/{log.output_name}" for log in logs if log.path in done],
+                "paired": {"flight", "science"} <= kinds or "merged" in kinds,
+            }
+        )
+    return {
+        "deployment": name,
+        "glider": dep.glider,
+        "gliderlog_version": __version__,
+        "generated_utc": _iso(time.time()),
+        "counts": {
+            "files": len(files),
+            "records": int(np.sum([f.records for f in files])) if files else 0,
+            "rejected": len(rejects),
+            "copies_skipped": len(copies),
+            "flagged": sum(1 for f in files if f.flags),
+            "segments": len(segments),
+        },
+        "first_record_utc": _iso(min((f.t_first for f in files if f.t_first is not None), default=None)),
+        "last_record_utc": _iso(max((f.t_last for f in files if f.t_last is not None), default=None)),
+        "segments": segments,
+        "files": [
+            {
+                "source": str(f.ident.path),
+                "output": f"raw/{f.ident.output_name}",
+                "format": f.ident.adapter,
+                "kind": f.ident.kind,
+                "records": f.records,
+                "sensors_stored": f.columns,
+                "first_record_utc": _iso(f.t_first),
+                "last_record_utc": _iso(f.t_last),
+                "sha256": f.sha256,
+                "flags": f.flags,
+            }
+            for f in files
+        ],
+        "rejects": [reject_json(r) for r in rejects],
+        # byte-identical copies of a log read once (a backup beside the original, the same file in two folders)
+        "copies_skipped": [{"source": str(c.ident.path), "same_as": str(c.same_as)} for c in copies],
+    }
+
