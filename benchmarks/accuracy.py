@@ -12,7 +12,10 @@ Raw DR predicts with no current; the glider's own figure is its logged m_dr_x/y_
 Nowcast: the records cut just before a surfacing's first valid fix (every NOWCAST_EVERY-th
 surfacing), as a watch pass sees the glider that has just come up, and each method navigated on
 them alone: the error of its last position (the open dive's end, extrapolated with what the method
-knows) against the truth; median and RMS over the cuts. Not a test.
+knows) against the truth; median and RMS over the cuts. Lagged (smoother): each dive's underwater
+track as the smoother gave it when the N-th surfacing after the dive was in (the records cut at that
+surfacing's end), against the truth: what a watch pass shows N surfacings on, and what a fixed-lag
+smoother freezing each segment's navigation after N surfacings would write. Not a test.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from gliderlog.simulate.mission import simulate_mission
 
 NOWCAST_EVERY = 6  # surfacings between nowcast cuts (~1 in 6: a dozen per 10-day seed)
 NOWCAST_BEFORE_S = 5.0  # the cut: this long before the surfacing's first valid fix
+LAGS = (1, 2, 4, 8)  # surfacings after a dive, for the lagged figures
 
 
 def records_before(records: FlightRecords, t_s: float) -> FlightRecords:
@@ -53,6 +57,26 @@ def nowcast_errors(records: FlightRecords, truth, fixes: pd.DataFrame, method: s
     return np.array(out)
 
 
+def lagged_errors(records: FlightRecords, lat_t, lon_t, res) -> dict[int, np.ndarray]:
+    """Per lag N: the errors (m) of every closed dive's underwater records as the smoother placed
+    them with the records up to the end of the N-th surfacing after the dive (module doc)."""
+    dives, surf = res.phases.dives, res.phases.surfacings
+    under = (res.trajectory["phase"] == "underwater").to_numpy()
+    cuts = {}  # surfacing -> (lat, lon) of the records up to its end
+    out = {n: [] for n in LAGS}
+    closed = dives[(dives.surfacing_before >= 0) & (dives.surfacing_after >= 0)]
+    for i0, i1, sa in closed[["i_start", "i_end", "surfacing_after"]].itertuples(index=False):
+        for n in LAGS:
+            c = min(sa + n - 1, len(surf) - 1)
+            if c not in cuts:
+                traj = navigate(records_before(records, records.time_s[surf.i_end.iat[c]]), NavParams()).trajectory
+                cuts[c] = traj["lat"].to_numpy(), traj["lon"].to_numpy()
+            lat, lon = cuts[c]
+            r = np.arange(i0, i1 + 1)[under[i0:i1 + 1]]
+            out[n].append(horizontal_error_m(lat[r], lon[r], lat_t[r], lon_t[r]))
+    return {n: np.concatenate(v) if v else np.zeros(0) for n, v in out.items()}
+
+
 def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
     mission = simulate_mission(days, seed)
     records = concat_segments([(s.name, s.flight.columns["m_present_time"], s.flight.columns) for s in mission.segments])
@@ -72,6 +96,7 @@ def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
             "now": nowcast_errors(records, mission.truth, res.fixes, method),
         }
         if method == "smoother":  # its posterior: the share of records / dives within 1 sigma
+            out[method]["lag"] = lagged_errors(records, lat_t, lon_t, res)
             pos_err = traj["pos_err_m"].to_numpy(float)[under]
             c = res.currents
             t_mid = c["time_uv"].to_numpy()
@@ -127,6 +152,12 @@ def main() -> None:
         print(f"{name:20s} {np.sqrt(np.mean(pos ** 2)):8.1f} {np.percentile(pos, 95):8.1f} {pos.max():8.1f} "
               f"{100 * np.sqrt(np.mean(cur ** 2)):17.2f} {np.median(pred):20.1f} {nowcast}")
     sm = pooled["smoother"]
+    lagged = []
+    for n in LAGS:
+        e = np.concatenate([d[n] for d in sm["lag"]])
+        e = e[np.isfinite(e)]
+        lagged.append(f"{n}: {np.sqrt(np.mean(e ** 2)):.1f} / {np.percentile(e, 95):.1f} / {e.max():.1f}")
+    print("smoother lagged, the track as given N surfacings after its dive (RMS / p95 / max m): N = " + "; ".join(lagged))
     print(f"smoother posterior: {100 * np.mean(np.concatenate(sm['pos_in'])):.0f} % of underwater records within "
           f"1 pos_err_m, {100 * np.mean(np.concatenate(sm['cur_in'])):.0f} % of dives within 1 err_mps")
     for seed, (db, sb, dk, sk) in zip(args.seeds, np.concatenate(sm["cal"])):
