@@ -99,6 +99,15 @@ def cut_mid_block(data: bytes) -> bytes:
     raise AssertionError("no block to cut")
 
 
+def whole_blocks_half(data: bytes) -> bytes:
+    """The stream's blocks up to the one that straddles half its length: a shorter whole stream, as
+    a download stopped between blocks leaves it (decodes, with fewer records)."""
+    for off, n in lz4_blocks(data):
+        if off + 2 + n > len(data) // 2:
+            return data[: off + 2 + n]
+    raise AssertionError("no block to cut at")
+
+
 def garble_header(data: bytes, fill: int = 0xFF) -> bytes:
     """The block structure kept whole, the first block's bytes (the Slocum header) overwritten."""
     g = bytearray(data)
@@ -511,6 +520,35 @@ def test_a_moved_inbox_is_followed_not_decoded_again(mission, tmp_path, capfd):
     assert cli("watch", moved, "--out", out, "--once", "--settle", "0", "--cache-dir", cache) == 0
     assert "nothing new" in "".join(capfd.readouterr()).lower()
     assert tree_hash(out) == hashes
+
+
+def test_a_log_gone_and_its_complete_copy_put_elsewhere_replaces_it(mission, tmp_path, capfd):
+    """A partial download watched, then removed and the complete file put in another folder: other
+    content for the same segment at a new path. The new log replaces the old (as `process` over the
+    inbox reads it alone), the stderr says so, and the outputs equal that `process`. It had been
+    rejected as a second content for the segment, the vanished partial file's output kept."""
+    segments, cache = mission
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    flight = segments[sorted(segments)[1]][0]
+    for k in sorted(segments)[:3]:
+        for p in segments[k]:
+            if p != flight:
+                drop(p, inbox)
+    partial = drop(whole_blocks_half(flight.read_bytes()), inbox, flight.name).resolve()
+    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    short = raw_stats(out)
+    partial.unlink()
+    complete = drop(flight, inbox / "recovered").resolve()
+    capfd.readouterr()
+    assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache) == 0
+    err = capfd.readouterr().err
+    assert f"{complete} replaces {partial}" in err and "rejected" not in err, err
+    assert raw_stats(out) != short
+    rows = check_ledger_consistent(out)  # one row per name: the partial file's is gone
+    assert rows[flight.name]["path"] == str(complete) and rows[flight.name]["status"] == "done"
+    ref = tmp_path / "ref"
+    assert cli("process", inbox, "--out", ref, "--cache-dir", cache, "--quiet") == 0
+    assert_same_outputs(out, ref)
 
 
 def test_usage_errors_exit_2(tmp_path, capfd):

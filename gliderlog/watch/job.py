@@ -8,10 +8,12 @@ so that a pass killed at any moment leaves a consistent state that the next pass
 2. interrupted folder/file moves recorded in the ledger are finished;
 3. the inbox is listed; a known log found at a new path (its old one gone) is re-keyed with its
    deployment dirty, in one transaction; unsettled files are `deferred`, settled new ones decoded
-   into staging;
+   into staging; a log gone from the inbox whose output a new decoded log claims (other content,
+   the same segment and extension: a complete copy put elsewhere) is replaced by it;
 4. intent is recorded (one transaction): affected deployments dirty, files to move;
 5. moves are made (a whole folder is renamed when a deployment's name changes), staged raw files
-   renamed into place, and only then their files marked done;
+   renamed into place (a replaced log's output removed where the new one's is elsewhere), and only
+   then their files marked done and the replaced rows dropped, in one transaction;
 6. each dirty deployment is re-derived (report, navigation, replay, each write-then-rename), and
    marked clean only after all its outputs are in place.
 """
@@ -55,6 +57,7 @@ class PassResult:
     failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
     removed: list[str] = field(default_factory=list)  # deployment folders removed (all their files moved)
     moved: dict[str, str] = field(default_factory=dict)  # logs found at a new path: new path -> old
+    replaced: dict[str, str] = field(default_factory=dict)  # logs gone, their output now another's: new -> old
 
     @property
     def nothing_new(self) -> bool:
@@ -179,6 +182,23 @@ def _moved_files(candidates, rows: dict[str, FileRow], listed: set[str]) -> dict
     return out
 
 
+def _replaced_rows(new: dict[str, LogIdentity], ok: set[str], rows: dict[str, FileRow],
+                   listed: set[str]) -> dict[str, str]:
+    """Logs gone from the inbox whose output a new log of other content claims (the same output
+    name: segment and extension), the new one decoded: old path -> new path. A partial download
+    later replaced by the complete file put in another folder; `process` over the inbox would read
+    the new one alone. A claimant that failed to decode replaces nothing: the old output stays."""
+    claims = {new[k].output_name.casefold(): k for k in sorted(ok)}
+    out = {}
+    for key, row in rows.items():
+        if key in listed or key in new or row.status != "done" or not row.outputs or row.identity is None:
+            continue
+        claimant = claims.get(row.ident().output_name.casefold())
+        if claimant is not None:
+            out[key] = claimant
+    return out
+
+
 def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[Path, ...] = (),
                      settle_s: float = 30.0, quiet: bool = False, workers: int | None = None,
                      executor: Executor | None = None, now: float | None = None) -> PassResult:
@@ -249,8 +269,11 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         return result
 
     # Every known log, old ones from the ledger; pairing and grouping come from all of them.
+    replaced: dict[str, str] = {}
+
     def known() -> dict[str, LogIdentity]:
-        idents = {k: r.ident() for k, r in rows.items() if r.identity is not None and r.status != "deferred" and k not in new}
+        idents = {k: r.ident() for k, r in rows.items()
+                  if r.identity is not None and r.status != "deferred" and k not in new and k not in replaced}
         return idents | new
 
     staged_results: dict[str, FileResult] = {}
@@ -271,6 +294,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
                 ledger.put([FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why, ctime_ns=st.st_ctime_ns)])
                 del staged_results[key], new[key]
         rows = ledger.files()
+        replaced = _replaced_rows(new, {k for k, r in staged_results.items() if r.reason is None}, rows, set(order))
+        result.replaced = {n: o for o, n in replaced.items()}
 
     # The deployments as process would find them, named by their first record.
     idents = known()
@@ -284,6 +309,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
              if r.status != "deferred" and r.deployment and k in target and k not in new and r.deployment != target[k]}
     dirty |= {target[k] for k in new} | set(moves.values()) | {rows[k].deployment for k in moves}
     dirty |= {rows[k].deployment for k in new if k in rows and rows[k].deployment}
+    dirty |= {rows[k].deployment for k in replaced if rows[k].deployment}
     ledger.mark_dirty(dirty, moves)
     apply_moves(ledger, out)
     rows = ledger.files()
@@ -316,7 +342,10 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             if r.traceback:
                 result.errors[key] = r.reason
         placed.append(row)
-    ledger.put(placed)
+    for key in replaced:  # its output, where the new log's is not written over it (another deployment)
+        if rows[key].outputs[0] not in owned:
+            (out / rows[key].outputs[0]).unlink(missing_ok=True)
+    ledger.put(placed, forget=list(replaced))
     _repair_pairs(ledger, out, named)
 
     # Re-derive every dirty deployment; clean only once all its outputs are in place.

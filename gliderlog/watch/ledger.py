@@ -143,11 +143,12 @@ class Ledger:
                 r["moving_to"], r["updated_utc"], json.loads(r["pair"] or "[]"), r["ctime_ns"])
         return out
 
-    def put(self, rows: list[FileRow]) -> None:
-        """Insert or replace the rows, in one transaction."""
-        if not rows:
+    def put(self, rows: list[FileRow], forget: list[str] = ()) -> None:
+        """Insert or replace the rows and delete those of the paths in `forget`, in one transaction."""
+        if not rows and not forget:
             return
         with self._tx():
+            self.db.executemany("DELETE FROM files WHERE path = ?", [(p,) for p in forget])
             self._insert(rows)
 
     def rename(self, moved: dict[str, tuple[str, FileRow]], dirty: set[str]) -> None:

@@ -25,6 +25,9 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
     for path, reason in result.rejected.items():
         print(f"gliderlog: rejected {path}: {reason}", file=sys.stderr)
     say_copies(sorted(result.copies.items()))
+    for path, old in sorted(result.replaced.items()):
+        print(f"gliderlog: {path} replaces {old}, gone from the inbox: the same segment and extension with "
+              "other content (its output is now the new log's)", file=sys.stderr)
     if not quiet:
         if result.nothing_new:
             extra = f" ({len(result.deferred)} file(s) deferred: still arriving)" if result.deferred else ""
