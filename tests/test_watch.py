@@ -18,9 +18,9 @@ What is checked:
   rejected once, with its reason, in the ledger and in a report.json, and never retried until it
   changes; a pass only rewrites the raw tables of the segments it received; a pass with nothing new
   says so and leaves every output byte-for-byte as it was;
-* SIGKILL at 24 moments of a pass (from an empty DIR and from one that already holds part of the
-  mission): outputs and ledger stay consistent, and one more pass brings them to the uninterrupted
-  result;
+* SIGKILL at 30 moments of a pass (from an empty DIR, from one that already holds part of the
+  mission, and from one whose partial log is replaced by the complete file in another folder):
+  outputs and ledger stay consistent, and one more pass brings them to the uninterrupted result;
 * concurrency: two `--once --wait` passes on one DIR both succeed and the second does nothing; a
   second pass without --wait exits 3 naming the lock file and the running pass's pid.
 """
@@ -598,24 +598,44 @@ def test_a_pass_killed_at_any_moment_leaves_whole_outputs_and_the_next_pass_comp
     t_inc = timed_pass(inbox_inc, probe)
     assert summary(probe) == want
 
-    # 24 moments: a seeded random moment in each twelfth of each scenario's pass; at every other one only
+    # scenario "replace": a DIR that watched 2 segments, one flight log among them a partial download;
+    # the partial file removed, the complete one put in a subfolder, and 2 more segments
+    inbox_rep = tmp_path / "inbox_rep"
+    fill(inbox_rep, base_n)
+    part = segments[base_n[1]][0]
+    drop(whole_blocks_half(part.read_bytes()), inbox_rep, part.name)
+    base_rep = tmp_path / "base_rep"
+    assert cli("watch", inbox_rep, "--out", base_rep, "--once", "--settle", "0", "--cache-dir", cache, "--quiet") == 0
+    (inbox_rep / part.name).unlink()
+    drop(part, inbox_rep / "recovered")
+    fill(inbox_rep, new_n)
+    probe = tmp_path / "probe_rep"
+    shutil.copytree(base_rep, probe)
+    t_rep = timed_pass(inbox_rep, probe)
+    assert summary(probe) == want
+
+    # 30 moments: a seeded random moment in each twelfth of the first two scenarios' passes, each sixth
+    # of the third's; at every other one only
     # the pass's own process is killed (its worker processes, if any, are left to themselves), at the
     # others its whole process group. GLIDERLOG_KILL_SEED=<seed> replays the delays of a failed run.
     seed = int(os.environ.get("GLIDERLOG_KILL_SEED", random.SystemRandom().randrange(2**32)))
     rng = random.Random(seed)
     trials = [("empty", "pass" if k % 2 == 0 else "group", (k + rng.random()) / 12 * t_full) for k in range(12)]
     trials += [("incremental", "group" if k % 2 == 0 else "pass", (k + rng.random()) / 12 * t_inc) for k in range(12)]
+    trials += [("replace", "pass" if k % 2 == 0 else "group", (k + rng.random()) / 6 * t_rep) for k in range(6)]
     replay = (f"GLIDERLOG_KILL_SEED={seed}; delays (s): " + ", ".join(f"{d:.3f}" for _, _, d in trials)
-              + f"; uninterrupted passes {t_full:.2f} s (empty), {t_inc:.2f} s (incremental)")
+              + f"; uninterrupted passes {t_full:.2f} s (empty), {t_inc:.2f} s (incremental), {t_rep:.2f} s (replace)")
+    setups = {"empty": (inbox_full, None, t_full), "incremental": (inbox_inc, base, t_inc),
+              "replace": (inbox_rep, base_rep, t_rep)}
     failures = []
     for i, (scenario, mode, delay) in enumerate(trials):
         out = tmp_path / f"kill{i:02d}"
-        inbox = inbox_full if scenario == "empty" else inbox_inc
-        if scenario == "incremental":
-            shutil.copytree(base, out)
+        inbox, start, t_whole = setups[scenario]
+        if start is not None:
+            shutil.copytree(start, out)
         proc = subprocess.Popen(watch_cmd(inbox, out, cache, "--quiet"), cwd=REPO, start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        where = f"trial {i}: {scenario}, SIGKILL to the {mode} after {delay:.2f} s of {t_full if scenario == 'empty' else t_inc:.2f} s"
+        where = f"trial {i}: {scenario}, SIGKILL to the {mode} after {delay:.2f} s of {t_whole:.2f} s"
         try:
             time.sleep(delay)
             if mode == "pass":
