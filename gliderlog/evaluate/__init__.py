@@ -144,7 +144,8 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
                  fixes=len(p.record), valid_fixes=int(p.valid.sum()), scored_fixes=int(p.scored.sum()))
     if len(p.eligible) < min_surfacings:
         progress.update(runs - len(methods))
-        return {**entry, "skipped": f"{len(p.eligible)} surfacings with a valid fix, fewer than {min_surfacings}"}, None
+        n = len(p.eligible)
+        return {**entry, "skipped": f"{n} surfacing{'' if n == 1 else 's'} with a valid fix, fewer than {min_surfacings}"}, None
     truth_dir = find_truth(_sources(folder))
     entry["truth"] = str(truth_dir) if truth_dir else None
 
