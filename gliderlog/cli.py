@@ -43,10 +43,15 @@ def _process(args) -> int:
         print(f"gliderlog process: {exc}", file=sys.stderr)
         return USAGE
     if not args.quiet:
+        from gliderlog.nav.latest import latest_line
+
         for d in ingest.deployments:
             state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
             n = len(d.files)
             print(f"{d.folder}: {n} file{'' if n == 1 else 's'}, {len(d.rejects)} rejected; {state}")
+            line = latest_line(d.folder) if d.name not in failed else None
+            if line:
+                print(f"  {line}")
     return _status(ingest, failed)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -174,3 +175,50 @@ def test_a_deployment_whose_every_file_is_rejected_still_gets_its_outputs(real_l
     report = json.loads((deployment / "report.json").read_text())
     assert report["counts"]["rejected"] == 1 and "error" not in report["navigation"]
     assert (deployment / "replay" / f"{deployment.name}.mcap").is_file()
+
+
+_LATEST = re.compile(r"last fix (\S+ \S+) UTC at ([\d.]+)°([NS]) ([\d.]+)°([EW])(?:; dive (\d+): current ([\d.]+)"
+                     r"(?: ± ([\d.]+))? m/s toward (\d+)°)?")
+
+
+def _latest_says(line: str) -> dict:
+    m = _LATEST.search(line)
+    assert m, line
+    t, lat, ns, lon, ew, dive, speed, err, toward = m.groups()
+    return {"time": pd.Timestamp(t, tz="UTC"), "lat": float(lat) * (1 if ns == "N" else -1),
+            "lon": float(lon) * (1 if ew == "E" else -1), "dive": None if dive is None else int(dive),
+            "speed": None if speed is None else float(speed), "toward": None if toward is None else float(toward)}
+
+
+def test_process_says_where_the_glider_was_last_seen_and_its_last_current(real_logs, tmp_path, capsys):
+    """Per deployment, after its line: the latest valid fix (time, position) and the current of the
+    latest dive that has one, as the navigation tables hold them; nothing for a deployment with no fix."""
+    out = tmp_path / "out"
+    main(["process", str(REPO / "sample_logs"), str(real_logs), "--out", str(out)])
+    lines = capsys.readouterr().out.splitlines()
+    checked = 0
+    for i, line in enumerate(lines):
+        if not line.startswith(str(out)) or "written" not in line:
+            continue
+        folder = Path(line.split(":")[0])
+        fixes = pd.read_parquet(folder / "navigation" / "fixes.parquet")
+        valid = fixes[fixes["valid"]]
+        nxt = lines[i + 1] if i + 1 < len(lines) else ""
+        if valid.empty:
+            assert not nxt.startswith("  last fix"), (folder.name, nxt)
+            continue
+        said = _latest_says(nxt)
+        last = valid.loc[valid["time"].idxmax()]
+        assert said["time"] == last["time"].floor("min"), (folder.name, nxt)
+        assert abs(said["lat"] - last["lat"]) < 6e-5 and abs(said["lon"] - last["lon"]) < 6e-5, (folder.name, nxt)
+        cur = pd.read_parquet(folder / "navigation" / "currents.parquet").dropna(subset=["u_mps", "v_mps"])
+        if cur.empty:
+            assert said["dive"] is None, (folder.name, nxt)
+        else:
+            c = cur.iloc[-1]
+            assert said["dive"] == c["dive"]
+            assert said["speed"] == pytest.approx(np.hypot(c["u_mps"], c["v_mps"]), abs=6e-4)
+            toward = np.degrees(np.arctan2(c["u_mps"], c["v_mps"])) % 360
+            assert abs((said["toward"] - toward + 180) % 360 - 180) <= 0.5 + 1e-9, (folder.name, nxt)
+        checked += 1
+    assert checked >= 8

@@ -541,8 +541,11 @@ def test_a_log_gone_and_its_complete_copy_put_elsewhere_replaces_it(mission, tmp
     complete = drop(flight, inbox / "recovered").resolve()
     capfd.readouterr()
     assert cli("watch", inbox, "--out", out, "--once", "--settle", "0", "--cache-dir", cache) == 0
-    err = capfd.readouterr().err
+    cap = capfd.readouterr()
+    err = cap.err
     assert f"{complete} replaces {partial}" in err and "rejected" not in err, err
+    [dep] = deployments(out)  # the pass says where the glider was last seen, as process does
+    assert f"  {dep.name}: last fix " in cap.out and "toward" in cap.out, cap.out
     assert raw_stats(out) != short
     rows = check_ledger_consistent(out)  # one row per name: the partial file's is gone
     assert rows[flight.name]["path"] == str(complete) and rows[flight.name]["status"] == "done"

@@ -10,6 +10,7 @@ from pathlib import Path
 from gliderlog.ingest.report import say_copies
 from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
+from gliderlog.nav.latest import latest_line
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
 from gliderlog.watch.job import PassResult, inbox_to_outputs
@@ -37,6 +38,10 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
             moved = f", {len(result.moved)} moved (the same content at a new path)" if result.moved else ""
             print(f"{len(result.decoded)} file(s) decoded{copies}{moved}, {len(result.rejected)} rejected, "
                   f"{len(result.deferred)} deferred; re-derived: {', '.join(result.derived) or 'none'}")
+            for name in result.derived:
+                line = latest_line(out / name) if name not in result.failed else None
+                if line:
+                    print(f"  {name}: {line}")
     return result
 
 

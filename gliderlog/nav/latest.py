@@ -1,0 +1,46 @@
+"""Where the glider was last seen and the water it last flew through, from a deployment's navigation
+tables: the line `process` and `watch` print per deployment, what a pilot looks for first after
+each surfacing's files come in."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+__all__ = ["latest_line"]
+
+
+def _deg(value: float, pos: str, neg: str) -> str:
+    return f"{abs(value):.4f}°{pos if value >= 0 else neg}"
+
+
+def latest_line(folder: Path) -> str | None:
+    """'last fix <UTC> at <lat> <lon>; dive <n>: current <speed> ± <err> m/s toward <deg>°' (the
+    latest valid fix; the latest dive with a current) for the deployment in `folder`, each part only
+    where its table has one (None: neither)."""
+    nav = folder / "navigation"
+    parts = []
+    try:
+        fixes = pq.read_table(nav / "fixes.parquet", columns=["time", "lat", "lon", "valid"])
+        fixes = fixes.filter(pc.fill_null(fixes["valid"], False))
+        if fixes.num_rows:
+            at = int(np.argmax(fixes["time"].cast("int64").to_numpy()))
+            last = fixes.slice(at, 1).to_pylist()[0]
+            parts.append(f"last fix {last['time']:%Y-%m-%d %H:%M} UTC at {_deg(last['lat'], 'N', 'S')} "
+                         f"{_deg(last['lon'], 'E', 'W')}")
+        cur = pq.read_table(nav / "currents.parquet", columns=["dive", "u_mps", "v_mps", "err_mps"])
+        u, v, err = (cur[c].to_numpy(zero_copy_only=False).astype(float) for c in ("u_mps", "v_mps", "err_mps"))
+        dive = cur["dive"].to_numpy(zero_copy_only=False)
+    except (OSError, KeyError):  # no navigation (its stage failed) or not ours: nothing to say
+        return None
+    known = np.flatnonzero(np.isfinite(u) & np.isfinite(v))
+    if len(known):
+        k = known[-1]
+        toward = math.degrees(math.atan2(u[k], v[k])) % 360.0
+        sigma = f" ± {err[k]:.3f}" if np.isfinite(err[k]) else ""
+        parts.append(f"dive {dive[k]}: current {math.hypot(u[k], v[k]):.3f}{sigma} m/s toward {toward:03.0f}°")
+    return "; ".join(parts) or None
