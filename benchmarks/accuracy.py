@@ -106,6 +106,8 @@ def one_seed(days: float, seed: int) -> dict[str, dict[str, np.ndarray]]:
                             c["v_mps"].to_numpy(float) - tc["v_mps"].to_numpy()[idx])
             out[method]["pos_in"] = out[method]["pos"] <= pos_err
             out[method]["cur_in"] = (cerr <= c["err_mps"].to_numpy(float))[np.isfinite(cerr)]
+            given = np.array(res.report["smoother"]["err_given_calibration_mps"], float)
+            out[method]["cur_in_given"] = (cerr <= given)[np.isfinite(cerr)]
             s = res.report["smoother"]
             out[method]["cal"] = np.array([[s["compass_bias_deg"] - np.degrees(mission.params["compass_bias_rad"]),
                                             s["compass_bias_err_deg"],
@@ -159,7 +161,9 @@ def main() -> None:
         lagged.append(f"{n}: {np.sqrt(np.mean(e ** 2)):.1f} / {np.percentile(e, 95):.1f} / {e.max():.1f}")
     print("smoother lagged, the track as given N surfacings after its dive (RMS / p95 / max m): N = " + "; ".join(lagged))
     print(f"smoother posterior: {100 * np.mean(np.concatenate(sm['pos_in'])):.0f} % of underwater records within "
-          f"1 pos_err_m, {100 * np.mean(np.concatenate(sm['cur_in'])):.0f} % of dives within 1 err_mps")
+          f"1 pos_err_m, {100 * np.mean(np.concatenate(sm['cur_in'])):.0f} % of dives within 1 err_mps, "
+          f"{100 * np.mean(np.concatenate(sm['cur_in_given'])):.0f} % within 1 err_mps given the calibration "
+          "(report.json: err_given_calibration_mps)")
     for seed, (db, sb, dk, sk) in zip(args.seeds, np.concatenate(sm["cal"])):
         print(f"  seed {seed}: compass bias error {db:+.2f} deg (posterior 1-sigma {sb:.2f}), "
               f"speed factor x true scale - 1 {100 * dk:+.2f} % (1-sigma {100 * sk:.2f} %)")

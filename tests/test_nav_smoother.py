@@ -83,6 +83,19 @@ def test_known_compass_bias_and_speed_scale_are_recovered(calibration):
     assert np.nanmax(track_errors(res, m)[m.aux.underwater.to_numpy()]) < 15.0
 
 
+def test_the_current_error_given_the_calibration_is_the_dives_own_share(calibration):
+    """Per dive in the report: err_mps with the compass and speed calibration known, below err_mps
+    where the calibration is estimated; the known 2 deg / 5 % errors are recovered so well here
+    that the dives' current errors lie within it too."""
+    m, res = calibration
+    given = np.array(res.report["smoother"]["err_given_calibration_mps"], float)
+    err = res.currents["err_mps"].to_numpy(float)
+    ok = np.isfinite(err)
+    assert ok.sum() > 50 and np.array_equal(np.isfinite(given), ok)
+    assert np.all(given[ok] < err[ok]) and np.median(given[ok]) < 0.5 * np.median(err[ok])
+    assert np.median(current_errors(res, m)) < np.median(given[ok])
+
+
 def test_the_report_carries_the_calibration(calibration):
     _, res = calibration
     rep = json.loads(json.dumps(res.report))
@@ -232,6 +245,12 @@ def test_posterior_variances_of_local_and_wide_functionals_equal_a_dense_inverse
     got = quadratic_forms(h, sp.csr_matrix(lin), t, ng=3)
     want = np.einsum("ij,ji->i", lin, np.linalg.solve(h.toarray(), lin.T))
     np.testing.assert_allclose(got, want, rtol=1e-9)
+    # given the last 2 border unknowns: the inverse of H without their rows and columns
+    keep = n + 1
+    got = quadratic_forms(h, sp.csr_matrix(lin), t, ng=3, given=2)
+    want = np.einsum("ij,ji->i", lin[:, :keep], np.linalg.solve(h.toarray()[:keep, :keep], lin[:, :keep].T))
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+    assert np.all(got < np.einsum("ij,ji->i", lin, np.linalg.solve(h.toarray(), lin.T)))
 
 
 def test_partial_sums_by_chunks_are_one_cumulative_sum():

@@ -141,7 +141,7 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         noise = best
 
     tr = tracks(p, x, steps)
-    err, pos_err, gvar = posterior_errors(p, H, F, J, steps)
+    err, err_given, pos_err, gvar = posterior_errors(p, H, F, J, steps)
     unknown = ~(pos_err <= _UNKNOWN_M)
     for a in (tr.east_m, tr.north_m, tr.dr_east_m, tr.dr_north_m, pos_err):
         a[unknown] = np.nan
@@ -162,6 +162,9 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         "fixes": int(len(fs)), "fixes_downweighted": int(np.sum(wfix < 0.2)),
         "downweighted_fix_index": np.flatnonzero(wfix < 0.2).tolist(),
         "surface_drift_mps": np.hypot(d[:, 0], d[:, 1]).tolist() if p.ns else [],
+        # per dive: err_mps with the calibration known (the dive's own share; the rest is the
+        # calibration's uncertainty, common to every dive); null where a dive has no current
+        "err_given_calibration_mps": [None if not np.isfinite(e) else float(e) for e in err_given],
     }
     return SmootherResult(tr.east_m, tr.north_m, pos_err, tr.dr_east_m, tr.dr_north_m, tr.kind, tr.current_mps[:, 0],
                           tr.current_mps[:, 1], err, tr.df_m[:, 0], tr.df_m[:, 1], p.T, info)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import cho_solve
+from scipy.linalg import cho_factor, cho_solve
 
 from gliderlog.nav.smoother.banded import Factor
 from gliderlog.nav.smoother.banded import factor as factorise
@@ -131,13 +131,20 @@ def functionals(p: Problem, J, steps):
 
 def posterior_errors(p: Problem, H, F, J, steps):
     """1-sigma from the normal matrix H at the solution: per dive err_mps (NaN where it has no
-    current), per record pos_err_m (interpolated in time between evaluation points), and the
-    globals' variances (rad^2, the speed factor's unitless)."""
+    current) and the same given the calibration, per record pos_err_m (interpolated in time
+    between evaluation points), and the globals' variances (rad^2, the speed factor's unitless)."""
     cfg = p.cfg
     L = functionals(p, J, steps)
     var = quadratic_forms(H, L["matrix"], p.band_time(), ng=p.n_border, factor=F)
+    per_s = 1.0 / np.where(p.T > 0, p.T, np.nan)
     cvar = var[L["cur"]].reshape(-1, 2).sum(1) if p.nd else np.zeros(0)
-    err = np.where(p.live, np.sqrt(cvar) / np.where(p.T > 0, p.T, np.nan), np.nan)
+    err = np.where(p.live, np.sqrt(cvar) * per_s, np.nan)
+    # the same with the compass and speed calibration known: the dive's own share of err, the rest
+    # is the calibration's, shared by every dive
+    err_given = np.zeros(0)
+    if p.nd:
+        gvar = quadratic_forms(H, L["matrix"][L["cur"]], p.band_time(), ng=p.n_border, factor=F, given=NG)
+        err_given = np.where(p.live, np.sqrt(gvar.reshape(-1, 2).sum(1)) * per_s, np.nan)
     pv = var[L["pos"]].reshape(-1, 2).sum(1)
     # what the smooth current cannot follow inside a dive (the current's depth structure as the glider
     # yos through it) wanders mid-dive and is pinned at both ends: a Brownian bridge, both axes
@@ -146,7 +153,7 @@ def posterior_errors(p: Problem, H, F, J, steps):
     if len(pv):
         o = np.argsort(L["pos_t"], kind="stable")
         pos_err = np.sqrt(np.interp(p.t, L["pos_t"][o], pv[o]))
-    return err, pos_err, var[L["glob"]]
+    return err, err_given, pos_err, var[L["glob"]]
 
 
 def _blind_none(sb, sa):
@@ -160,8 +167,10 @@ def _blind_none(sb, sa):
 _BLOCK_BYTES = 1 << 25
 
 
-def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = None) -> np.ndarray:
-    """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals).
+def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = None, given: int = 0) -> np.ndarray:
+    """diag(L H^-1 L^T) for the rows of sparse L (the posterior variances of the functionals);
+    with `given`, the variances conditional on the last `given` unknowns (of the border) as known:
+    their rows and columns of H left out, L's columns for them ignored.
 
     With H factored as `banded` does (its band in time order, the last `ng` unknowns a dense
     border; `factor` if already done), var = lb' Hb^-1 lb + z' S^-1 z, z = lg - Hgb Hb^-1 lb =
@@ -176,7 +185,12 @@ def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = No
     Lb = L[:, :nb][:, F.perm].tocsr() if nb else sp.csr_matrix((L.shape[0], 0))
     Lb.sort_indices()
     z = L[:, nb:].toarray() - (Lb @ F.Y if nb else 0.0)
-    out = np.einsum("ij,ij->i", z, cho_solve(F.S, z.T).T)
+    if given:  # S's block of the other border unknowns is S of H without the given ones
+        c = np.tril(F.S[0]) if F.S[1] else np.triu(F.S[0]).T
+        z, S = z[:, :-given], (c @ c.T)[:-given, :-given]
+        out = np.einsum("ij,ij->i", z, cho_solve(cho_factor(S, lower=True), z.T).T) if len(S) else np.zeros(len(z))
+    else:
+        out = np.einsum("ij,ij->i", z, cho_solve(F.S, z.T).T)
     if not nb:
         return out
     width = F.cb.shape[0] - 1
