@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
@@ -35,7 +36,7 @@ def latest_line(folder: Path) -> str | None:
         cur = pq.read_table(nav / "currents.parquet", columns=["dive", "u_mps", "v_mps", "err_mps"])
         u, v, err = (cur[c].to_numpy(zero_copy_only=False).astype(float) for c in ("u_mps", "v_mps", "err_mps"))
         dive = cur["dive"].to_numpy(zero_copy_only=False)
-    except (OSError, KeyError):  # no navigation (its stage failed) or not ours: nothing to say
+    except (OSError, ValueError, KeyError, pa.ArrowException):  # no navigation (its stage failed), not ours
         return None
     known = np.flatnonzero(np.isfinite(u) & np.isfinite(v))
     if len(known):
