@@ -54,6 +54,9 @@ def test_report_gains_navigation_figures(sample_processed):
     assert nav["smoother"]["calibrated"] is False  # 5-6 dives: fewer than a calibration needs
     assert "error" not in nav
     assert report["counts"]["files"] == 10  # the ingest part is still there
+    # the raw tables' size against the logs' (issue 12: reported, not only benchmarked)
+    assert report["counts"]["input_bytes"] == sum(Path(f["source"]).stat().st_size for f in report["files"])
+    assert report["counts"]["raw_bytes"] == sum(p.stat().st_size for p in (deployment / "raw").glob("*.parquet"))
 
 
 def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed):

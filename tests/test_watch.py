@@ -242,7 +242,7 @@ def assert_same_outputs(out: Path, ref: Path) -> None:
                                       pd.read_parquet(dep / "navigation" / f"{name}.parquet"), obj=name)
     r_got = json.loads((out / dep.name / "report.json").read_text())
     r_want = json.loads((dep / "report.json").read_text())
-    for key in ("records", "segments", "files", "flagged"):
+    for key in ("records", "segments", "files", "flagged", "input_bytes", "raw_bytes"):
         assert r_got["counts"][key] == r_want["counts"][key], (key, r_got["counts"], r_want["counts"])
     seg = lambda r: {s["segment"]: (sorted(s["files"]), s["paired"]) for s in r["segments"]}  # noqa: E731
     assert seg(r_got) == seg(r_want)

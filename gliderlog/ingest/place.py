@@ -49,7 +49,7 @@ def place_deployment(name: str, dep: Deployment, results: dict[Path, FileResult]
     folder = inside(out, name)
     files, rejects, copies = place_files(dep, results, folder / "raw")
     say_copies([(c.ident.path, c.same_as) for c in copies])
-    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies))
+    return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies, folder / "raw"))
 
 
 def place_files(dep: Deployment, results: dict[Path, FileResult],

@@ -50,8 +50,21 @@ def _iso(t: float | None) -> str | None:
     return None if t is None else datetime.fromtimestamp(t, timezone.utc).isoformat().replace("+00:00", "Z")
 
 
+def _raw_bytes(raw: Path | None, files: list[FileResult]) -> int:
+    """The placed raw tables' size on disk (those in `raw/`; 0 without the folder)."""
+    total = 0
+    for f in files if raw is not None else ():
+        try:
+            total += (raw / f.ident.output_name).stat().st_size
+        except OSError:
+            pass
+    return total
+
+
 def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: list[Reject],
-                  copies: list[FileResult] = ()) -> dict:
+                  copies: list[FileResult] = (), raw: Path | None = None) -> dict:
+    """The deployment's ingest report (the start of report.json); `raw`, its raw/ folder, for the
+    tables' size against the logs' (`counts.raw_bytes` / `counts.input_bytes`)."""
     done = {f.ident.path for f in files}
     segments = []
     for seg, logs in dep.segments().items():
@@ -75,6 +88,8 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
             "copies_skipped": len(copies),
             "flagged": sum(1 for f in files if f.flags),
             "segments": len(segments),
+            "input_bytes": int(sum(f.size for f in files)),
+            "raw_bytes": _raw_bytes(raw, files),
         },
         "first_record_utc": _iso(min((f.t_first for f in files if f.t_first is not None), default=None)),
         "last_record_utc": _iso(max((f.t_last for f in files if f.t_last is not None), default=None)),

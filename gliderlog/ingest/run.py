@@ -49,6 +49,7 @@ class FileResult:
     reason: str | None = None  # set when rejected
     sha256: str = ""
     traceback: str | None = None  # set when the failure is ours (a bug), not the input's
+    size: int = 0  # of the input file, bytes
     same_as: Path | None = None  # the log this is a byte-identical copy of, placed instead (not a reject)
     placed: bool = False  # its output is in place from an earlier pass (watch), not staged now
 
@@ -98,7 +99,8 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
         _drop_implausible_times(decoded, ident)
         result.sha256 = file_sha256(ident.path)
-        meta = footer(decoded, ident, result.sha256, ident.path.stat().st_size, pair)
+        result.size = ident.path.stat().st_size
+        meta = footer(decoded, ident, result.sha256, result.size, pair)
         result.staged = temp_file(staging, ident.output_name + ".")
         write_raw(decoded.table, meta, result.staged, ctx.raw_compression)
     except RejectedFile as exc:

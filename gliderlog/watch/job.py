@@ -355,7 +355,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         shutil.rmtree(inside(out, name), ignore_errors=True)  # all its files now belong to another deployment
         result.removed.append(name)
         ledger.clear_dirty(name)
-    todo = [(inside(out, name), ingest_report(name, named[name], *lists[name]))
+    todo = [(inside(out, name), ingest_report(name, named[name], *lists[name], raw=inside(out, name) / "raw"))
             for name in sorted(d for d in dirty if d in named)]
     for folder, reason in derive_deployments(todo, config, params, executor):
         name = folder.name

@@ -88,7 +88,7 @@ class FileRow:
         """The decode summary as ingest's `FileResult` (already placed: no staged file)."""
         return FileResult(self.ident(), None, self.records or 0, self.columns or 0, self.t_first, self.t_last,
                           list(self.flags), self.reason if self.status == "rejected" else None, self.sha256 or "",
-                          placed=self.status == "done" and bool(self.outputs))
+                          size=self.size, placed=self.status == "done" and bool(self.outputs))
 
 
 def identity_json(ident: LogIdentity) -> dict:
