@@ -7,6 +7,7 @@ import pyarrow as pa
 import pytest
 import scipy.sparse as sp
 
+from gliderlog.evaluate.truth import horizontal_error_m, truth_positions
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
 from gliderlog.nav.smoother import SmootherConfig, posterior, quadratic_forms
@@ -347,3 +348,18 @@ def test_prediction_at_surfacing_uses_the_calibrated_dr(calibration):
     closing = res.currents.closing_error_m.to_numpy(float)
     assert np.nanmedian(closing) > 100.0  # the raw DR's miss, what the calibration removes
     assert np.median(pred) < 2.0 and np.sum(pred > 15.0) <= 2, pred
+
+
+def test_a_long_surfacing_drifts_along_a_curve_not_a_line():
+    """1-3 h at the surface, the tide turns the surface current: one constant drift per surfacing
+    missed the path most at its ends, where the dives begin and end (15.8 m median, 66 m at worst,
+    here); the drift's rate of change within a surfacing follows it."""
+    m = simulate_mission(3, 4, surface_minutes=(60.0, 180.0))
+    res = navigate(records_of(m), SMOOTHER)
+    tr = res.trajectory
+    lat_t, lon_t = truth_positions(m.truth, records_of(m).time_s)
+    err = horizontal_error_m(tr["lat"].to_numpy(), tr["lon"].to_numpy(), lat_t, lon_t)
+    s = res.phases.surfacings
+    ends = np.r_[s.i_start.to_numpy()[1:], s.i_end.to_numpy()[:-1]]  # the first surfacing starts no dive's end
+    assert len(s) >= 10
+    assert np.nanmedian(err[ends]) < 5.0 and np.nanmax(err[ends]) < 15.0, err[ends]

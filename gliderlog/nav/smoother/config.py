@@ -19,6 +19,9 @@ class SmootherConfig:
     current_sigma_mps: float = 10.0  # zero-mean prior on the current: only keeps empty knots defined
     drift_sigma_mps: float = 10.0  # likewise for the drift (its random walk does the work)
     drift_change_mps: float = 0.3  # random walk of the surface drift between surfacings
+    # the drift's change within a surfacing (m/s per s): a tide turning the surface current over a
+    # surfacing of hours (a 20 cm/s M2 turns at up to 3e-5); 2 m at the end of a 10-minute one
+    drift_rate_mps2: float = 1e-5
     fix_sigma_m: float = 15.0
     first_fix_sigma_m: float = 60.0
     dr_sigma_frac: float = 0.005  # of the distance through water, per dive

@@ -32,9 +32,10 @@ TIDES = {"M2": (12.4206012, 1.0), "K1": (23.9344697, 2.0), "S2": (12.0, 15.0), "
 
 @dataclass(frozen=True)
 class Problem:
-    """The fixed part of the problem. Unknowns in x: P (ns x 2), d (ns x 2), the current's basis
-    (nb x 2: nk knots, then the tidal columns), the NG globals; `iP`/`iD`/`iC` give the column of
-    a surfacing's / knot's axis, `iG` the first global's."""
+    """The fixed part of the problem. Unknowns in x: per surfacing its position P at arrival, its
+    drift d then and the drift's rate of change r (ns x 2 each: the glider at t is P + d s + r s^2 / 2,
+    s = t - ta), the current's basis (nb x 2: nk knots, then the tidal columns), the NG globals;
+    `iP`/`iD`/`iR`/`iC` give the column of a surfacing's / knot's axis, `iG` the first global's."""
 
     cfg: SmootherConfig
     # per record, for the step (t_{i-1}, t_i] that ends at it
@@ -120,12 +121,15 @@ class Problem:
     def iD(self, s, ax):
         return 2 * self.ns + 2 * s + ax
 
+    def iR(self, s, ax):
+        return 4 * self.ns + 2 * s + ax
+
     def iC(self, j, ax):
-        return 4 * self.ns + 2 * j + ax
+        return 6 * self.ns + 2 * j + ax
 
     @property
     def iG(self) -> int:
-        return 4 * self.ns + 2 * self.nb
+        return 6 * self.ns + 2 * self.nb
 
     @property
     def nx(self) -> int:
@@ -138,7 +142,7 @@ class Problem:
 
     def band_time(self) -> np.ndarray:
         """The time of each other unknown (per axis): a surfacing's arrival, a knot's time."""
-        return np.repeat(np.r_[self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
+        return np.repeat(np.r_[self.ta, self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
 
 
 def _tide_columns(t, dt, ok_step, k_t0, omega, rows) -> Iterator[np.ndarray]:
@@ -331,7 +335,7 @@ def partial_sums(columns_of, n: int, start, rec) -> np.ndarray:
 def assemble(p: Problem, g, wfix, D, J, noise):
     """The whitened rows at the globals g and fix weights wfix: (A, b, the sum over rows of the
     log of the weights that `noise` = (current, dr) scales, for the evidence)."""
-    cfg, ns, nk, nb, fs, iP, iD, iC, iG = p.cfg, p.ns, p.nk, p.nb, p.fs, p.iP, p.iD, p.iC, p.iG
+    cfg, ns, nk, nb, fs, iP, iD, iR, iC, iG = p.cfg, p.ns, p.nk, p.nb, p.fs, p.iP, p.iD, p.iR, p.iC, p.iG
     q_scale, r_scale = noise
     R = Rows()
     logw = 0.0
@@ -342,6 +346,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             rows = R.new(len(fs))
             R.add(rows, iP(fs, ax), sw)
             R.add(rows, iD(fs, ax), sw * p.ftau)
+            R.add(rows, iR(fs, ax), sw * 0.5 * p.ftau ** 2)
             R.rhs(rows, sw * p.fz[:, ax])
     # dives
     kc = np.flatnonzero(p.closed)
@@ -356,6 +361,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows, iP(sa, ax), w)
             R.add(rows, iP(sb, ax), -w)
             R.add(rows, iD(sb, ax), -w * p.tau[sb])
+            R.add(rows, iR(sb, ax), -w * 0.5 * p.tau[sb] ** 2)
             R.add(rows[Wc.row], iC(Wc.col, ax), -w[Wc.row] * Wc.data * lv[Wc.row])
             R.add(rows[:, None], iG + np.arange(NG)[None, :], -(w * lv)[:, None] * J[kc, ax, :])
             R.rhs(rows, w * lv * (D[kc, ax] - J[kc, ax, :] @ g))
@@ -366,6 +372,8 @@ def assemble(p: Problem, g, wfix, D, J, noise):
     for ax in (0, 1):
         rows = R.new(ns)
         R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
+        rows = R.new(ns)
+        R.add(rows, iR(np.arange(ns), ax), 1.0 / cfg.drift_rate_mps2)
         tied = np.flatnonzero(np.diff(p.ta) <= cfg.max_tie_s) if ns > 1 else np.zeros(0, np.int64)
         if len(tied):
             rows = R.new(len(tied))
