@@ -363,3 +363,16 @@ def test_a_long_surfacing_drifts_along_a_curve_not_a_line():
     ends = np.r_[s.i_start.to_numpy()[1:], s.i_end.to_numpy()[:-1]]  # the first surfacing starts no dive's end
     assert len(s) >= 10
     assert np.nanmedian(err[ends]) < 5.0 and np.nanmax(err[ends]) < 15.0, err[ends]
+
+
+def test_a_deployment_that_starts_with_ten_hours_at_the_surface():
+    """The first dive starts from a surfacing of 10 hours (a glider left drifting before its
+    mission): its drift bends, in metres at the departure, so the problem stays well conditioned
+    and the departure where the fixes put it (one straight drift missed it: 61 m track RMS)."""
+    m = simulate_mission(4, 2, start_surface_minutes=(600.0, 600.0))
+    short = simulate_mission(4, 2, start_surface_minutes=(8.0, 8.0))
+    rms = []
+    for mission in (m, short):
+        err = track_errors(navigate(records_of(mission), SMOOTHER), mission)[mission.aux.underwater.to_numpy()]
+        rms.append(np.sqrt(np.nanmean(err ** 2)))
+    assert rms[0] < 1.2 * rms[1] + 2.0, rms

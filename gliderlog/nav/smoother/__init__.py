@@ -108,7 +108,8 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
     p = build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives, surfacings, blind,
                       fix_time_s, fix_e_m, fix_n_m, fix_sigma_m, fix_surfacing, conv_rad, step_shift=step_shift,
                       config=config)
-    cfg, fs, ftau, fz, fsig, iP, iD, iR, iG = p.cfg, p.fs, p.ftau, p.fz, p.fsig, p.iP, p.iD, p.iR, p.iG
+    cfg, fs, ftau, fz, fsig, iP, iD, iQ, iG = p.cfg, p.fs, p.ftau, p.fz, p.fsig, p.iP, p.iD, p.iQ, p.iG
+    fbend = p.bend(fs, ftau)
     g = np.zeros(NG)
     wfix = np.ones(len(fs))
     x = np.zeros(p.nx)
@@ -122,8 +123,8 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
             g_new = x[iG:]
             # robust weights of the fixes (soft-L1 on each fix's 2-D residual)
             if len(fs):
-                re = x[iP(fs, 0)] + (x[iD(fs, 0)] + 0.5 * x[iR(fs, 0)] * ftau) * ftau - fz[:, 0]
-                rn = x[iP(fs, 1)] + (x[iD(fs, 1)] + 0.5 * x[iR(fs, 1)] * ftau) * ftau - fz[:, 1]
+                re = x[iP(fs, 0)] + x[iD(fs, 0)] * ftau + x[iQ(fs, 0)] * fbend - fz[:, 0]
+                rn = x[iP(fs, 1)] + x[iD(fs, 1)] * ftau + x[iQ(fs, 1)] * fbend - fz[:, 1]
                 w_new = 1.0 / np.sqrt(1.0 + (re * re + rn * rn) / (2.0 * fsig * fsig))
             else:
                 w_new = wfix

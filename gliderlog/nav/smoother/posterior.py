@@ -27,7 +27,7 @@ def functionals(p: Problem, J, steps):
     """Rows of a sparse matrix, each a linear functional of the unknowns whose posterior variance
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
     the position (east, north), the globals. J, steps: `dr_sums` at the solution's globals."""
-    ns, nk, nb, nd, iP, iD, iR, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iR, p.iC, p.iG
+    ns, nk, nb, nd, iP, iD, iQ, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iQ, p.iC, p.iG
     sb, sa, tau, T, W, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.live, p.closed
     cu, start, end, t, ta, td, kj, kf, dt, dstep = p.cu, p.start, p.end, p.t, p.ta, p.td, p.kj, p.kf, p.dt, p.dstep
     R = Rows()
@@ -42,7 +42,7 @@ def functionals(p: Problem, J, steps):
         R.add(rows[kk], iP(sa[kk], ax), 1.0)
         R.add(rows[kk], iP(sb[kk], ax), -1.0)
         R.add(rows[kk], iD(sb[kk], ax), -tau[sb[kk]])
-        R.add(rows[kk], iR(sb[kk], ax), -0.5 * tau[sb[kk]] ** 2)
+        R.add(rows[kk], iQ(sb[kk], ax), -p.bend(sb[kk], tau[sb[kk]]))
         R.add(rows[kk][:, None], iG + np.arange(NG)[None, :], -J[kk, ax, :])
     out["cur"] = np.stack(rows_cur, 1).ravel()
     # positions at the surfacings: arrival, middle, departure
@@ -55,7 +55,7 @@ def functionals(p: Problem, J, steps):
                 rows = R.new(ns)
                 R.add(rows, iP(np.arange(ns), ax), 1.0)
                 R.add(rows, iD(np.arange(ns), ax), tt - ta)
-                R.add(rows, iR(np.arange(ns), ax), 0.5 * (tt - ta) ** 2)
+                R.add(rows, iQ(np.arange(ns), ax), p.bend(np.arange(ns), tt - ta))
                 pair.append(rows)
             pos_rows.append(np.stack(pair, 1))
             pos_t.append(tt)
@@ -106,7 +106,7 @@ def functionals(p: Problem, J, steps):
             # the start (the surfacing before, at its departure) and the end (the one after)
             R.add(rows[kb, mb], iP(sb[kb], ax), 1 - phi[kb, mb])
             R.add(rows[kb, mb], iD(sb[kb], ax), (1 - phi[kb, mb]) * tau[sb[kb]])
-            R.add(rows[kb, mb], iR(sb[kb], ax), (1 - phi[kb, mb]) * 0.5 * tau[sb[kb]] ** 2)
+            R.add(rows[kb, mb], iQ(sb[kb], ax), (1 - phi[kb, mb]) * p.bend(sb[kb], tau[sb[kb]]))
             R.add(rows[ka, ma], iP(sa[ka], ax), phi[ka, ma])
             # globals: the partial DR's derivative minus phi x the whole dive's
             Jx = (Jp[:, :, ax, :] - phi[:, :, None] * J[:, None, ax, :]) * lv[:, None, None]

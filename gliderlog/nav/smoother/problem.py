@@ -24,6 +24,7 @@ __all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "Steps", "assemble", "pa
 _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix reaches feels it
 MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
 _BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
+BEND_MIN_S = 60.0  # a surfacing shorter than this bends as one of this length (by millimetres)
 # tidal constituents (period h) and the record length (days) from which each is told from the
 # ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
 # O1 from K1)
@@ -33,9 +34,10 @@ TIDES = {"M2": (12.4206012, 1.0), "K1": (23.9344697, 2.0), "S2": (12.0, 15.0), "
 @dataclass(frozen=True)
 class Problem:
     """The fixed part of the problem. Unknowns in x: per surfacing its position P at arrival, its
-    drift d then and the drift's rate of change r (ns x 2 each: the glider at t is P + d s + r s^2 / 2,
-    s = t - ta), the current's basis (nb x 2: nk knots, then the tidal columns), the NG globals;
-    `iP`/`iD`/`iR`/`iC` give the column of a surfacing's / knot's axis, `iG` the first global's."""
+    drift d then and its bend q (ns x 2 each: the glider at t is P + d s + q (s / tau)^2, s = t - ta,
+    tau the surfacing's drift time, `bend`), the current's basis (nb x 2: nk knots, then the tidal
+    columns), the NG globals; `iP`/`iD`/`iQ`/`iC` give the column of a surfacing's / knot's axis,
+    `iG` the first global's."""
 
     cfg: SmootherConfig
     # per record, for the step (t_{i-1}, t_i] that ends at it
@@ -121,8 +123,18 @@ class Problem:
     def iD(self, s, ax):
         return 2 * self.ns + 2 * s + ax
 
-    def iR(self, s, ax):
+    def iQ(self, s, ax):
         return 4 * self.ns + 2 * s + ax
+
+    def bend(self, s, s_s):
+        """The bend's weight in the position s_s seconds after surfacing s's arrival: the drift's
+        change over the surfacing (a rate r gives q = r tau^2 / 2), in metres at its departure, so
+        that a surfacing of days (a glider logging on deck) stays well conditioned."""
+        return (s_s / np.maximum(self.tau[s], BEND_MIN_S)) ** 2
+
+    def bend_sigma_m(self) -> np.ndarray:
+        """Per surfacing, the bend's prior 1-sigma (m): the drift's rate prior over its drift time."""
+        return 0.5 * self.cfg.drift_rate_mps2 * np.maximum(self.tau, BEND_MIN_S) ** 2
 
     def iC(self, j, ax):
         return 6 * self.ns + 2 * j + ax
@@ -335,7 +347,7 @@ def partial_sums(columns_of, n: int, start, rec) -> np.ndarray:
 def assemble(p: Problem, g, wfix, D, J, noise):
     """The whitened rows at the globals g and fix weights wfix: (A, b, the sum over rows of the
     log of the weights that `noise` = (current, dr) scales, for the evidence)."""
-    cfg, ns, nk, nb, fs, iP, iD, iR, iC, iG = p.cfg, p.ns, p.nk, p.nb, p.fs, p.iP, p.iD, p.iR, p.iC, p.iG
+    cfg, ns, nk, nb, fs, iP, iD, iQ, iC, iG = p.cfg, p.ns, p.nk, p.nb, p.fs, p.iP, p.iD, p.iQ, p.iC, p.iG
     q_scale, r_scale = noise
     R = Rows()
     logw = 0.0
@@ -346,7 +358,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             rows = R.new(len(fs))
             R.add(rows, iP(fs, ax), sw)
             R.add(rows, iD(fs, ax), sw * p.ftau)
-            R.add(rows, iR(fs, ax), sw * 0.5 * p.ftau ** 2)
+            R.add(rows, iQ(fs, ax), sw * p.bend(fs, p.ftau))
             R.rhs(rows, sw * p.fz[:, ax])
     # dives
     kc = np.flatnonzero(p.closed)
@@ -361,7 +373,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows, iP(sa, ax), w)
             R.add(rows, iP(sb, ax), -w)
             R.add(rows, iD(sb, ax), -w * p.tau[sb])
-            R.add(rows, iR(sb, ax), -w * 0.5 * p.tau[sb] ** 2)
+            R.add(rows, iQ(sb, ax), -w * p.bend(sb, p.tau[sb]))
             R.add(rows[Wc.row], iC(Wc.col, ax), -w[Wc.row] * Wc.data * lv[Wc.row])
             R.add(rows[:, None], iG + np.arange(NG)[None, :], -(w * lv)[:, None] * J[kc, ax, :])
             R.rhs(rows, w * lv * (D[kc, ax] - J[kc, ax, :] @ g))
@@ -373,7 +385,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
         rows = R.new(ns)
         R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
         rows = R.new(ns)
-        R.add(rows, iR(np.arange(ns), ax), 1.0 / cfg.drift_rate_mps2)
+        R.add(rows, iQ(np.arange(ns), ax), 1.0 / p.bend_sigma_m())
         tied = np.flatnonzero(np.diff(p.ta) <= cfg.max_tie_s) if ns > 1 else np.zeros(0, np.int64)
         if len(tied):
             rows = R.new(len(tied))

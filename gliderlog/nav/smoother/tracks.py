@@ -29,24 +29,24 @@ class Tracks:
 
 
 def unknowns(p: Problem, x):
-    """x as P (ns, 2), d (ns, 2), the drift's rate r (ns, 2) and the current's basis coefficients C (nb, 2)."""
+    """x as P (ns, 2), d (ns, 2), the bend q (ns, 2) and the current's basis coefficients C (nb, 2)."""
     ns = p.ns
     return (x[:2 * ns].reshape(ns, 2), x[2 * ns:4 * ns].reshape(ns, 2), x[4 * ns:6 * ns].reshape(ns, 2),
             x[6 * ns:p.iG].reshape(p.nb, 2))
 
 
-def drifted(P, d, r, s_s):
-    """Where a surfacing's drift takes the glider s_s seconds after its arrival (rows of P, d, r)."""
-    return P + (d + 0.5 * r * s_s[:, None]) * s_s[:, None]
+def drifted(p: Problem, s, P, d, q, s_s):
+    """Where surfacing s's drift takes the glider s_s seconds after its arrival (P, d, q: its rows)."""
+    return P + d * s_s[:, None] + q * p.bend(s, s_s)[:, None]
 
 
 def tracks(p: Problem, x, steps) -> Tracks:
     """The solution x per record and per dive; `steps`: `dr_sums`' per-step displacements at x's
     globals. Axis by axis, so that few per-record arrays are held at once."""
     n, nd, ns, nk, sb, sa, start, end, T = p.n, p.nd, p.ns, p.nk, p.sb, p.sa, p.start, p.end, p.T
-    P, d, rate, C = unknowns(p, x)
+    P, d, q, C = unknowns(p, x)
     before = np.maximum(sb, 0)
-    B = np.where((sb >= 0)[:, None], drifted(P[before], d[before], rate[before], p.tau[before]) if ns else 0.0, 0.0)
+    B = np.where((sb >= 0)[:, None], drifted(p, before, P[before], d[before], q[before], p.tau[before]) if ns else 0.0, 0.0)
     B = np.broadcast_to(B, (nd, 2))
     Pa = P[np.maximum(sa, 0)] if ns else np.zeros((nd, 2))
 
@@ -116,7 +116,7 @@ def tracks(p: Problem, x, steps) -> Tracks:
         ss = s_of[okr]
         sr = srf[okr]
         t, ta = p.t, p.ta
-        east[sr], north[sr] = drifted(P[ss], d[ss], rate[ss], t[sr] - ta[ss]).T
+        east[sr], north[sr] = drifted(p, ss, P[ss], d[ss], q[ss], t[sr] - ta[ss]).T
         dr_e[sr], dr_n[sr] = east[sr], north[sr]
         has_fix = np.zeros(ns, bool)
         has_fix[p.fs] = True
