@@ -321,6 +321,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             lists[name] = place_files(named[name], results, inside(out, name) / "raw")
     placed = []
     owned = {f"{name}/raw/{f.ident.output_name}" for name, (files, _, _) in lists.items() for f in files}
+    superseded = [rows[k] for k in replaced]  # rows whose output no log of theirs writes any more
     for key, r in staged_results.items():
         old = rows.get(key)
         name = target[key]
@@ -331,8 +332,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
                       identity=identity_json(r.ident),
                       records=r.records, columns=r.columns, t_first=r.t_first, t_last=r.t_last, flags=list(r.flags),
                       pair=paired[key], ctime_ns=st.st_ctime_ns)
-        if old and old.status == "done" and old.outputs and old.outputs != row.outputs and old.outputs[0] not in owned:
-            (out / old.outputs[0]).unlink(missing_ok=True)  # a changed file whose output name changed
+        if old and old.status == "done" and old.outputs and old.outputs != row.outputs:
+            superseded.append(old)  # a changed file whose output name changed
         if r.reason is None:
             result.decoded.append(key)
             if r.same_as is not None:
@@ -342,9 +343,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             if r.traceback:
                 result.errors[key] = r.reason
         placed.append(row)
-    for key in replaced:  # its output, where the new log's is not written over it (another deployment)
-        if rows[key].outputs[0] not in owned:
-            (out / rows[key].outputs[0]).unlink(missing_ok=True)
+    for old in superseded:  # its output goes, unless a log placed now wrote over it
+        if old.outputs[0] not in owned:
+            (out / old.outputs[0]).unlink(missing_ok=True)
     ledger.put(placed, forget=list(replaced))
     _repair_pairs(ledger, out, named)
 

@@ -148,18 +148,17 @@ class Ledger:
         if not rows and not forget:
             return
         with self._tx():
-            self.db.executemany("DELETE FROM files WHERE path = ?", [(p,) for p in forget])
-            self._insert(rows)
+            self._put(rows, forget)
 
     def rename(self, moved: dict[str, tuple[str, FileRow]], dirty: set[str]) -> None:
         """Files found at new paths (new path -> (old path, row at the new path)) and the deployments
         whose reports name them, dirty: one transaction, so a kill leaves the old rows or the new."""
         with self._tx():
-            self.db.executemany("DELETE FROM files WHERE path = ?", [(old,) for old, _ in moved.values()])
-            self._insert([row for _, row in moved.values()])
+            self._put([row for _, row in moved.values()], [old for old, _ in moved.values()])
             self._mark_dirty(dirty)
 
-    def _insert(self, rows: list[FileRow]) -> None:
+    def _put(self, rows: list[FileRow], forget) -> None:
+        self.db.executemany("DELETE FROM files WHERE path = ?", [(p,) for p in forget])
         now = _now_iso()
         values = [(r.path, r.size, r.mtime_ns, r.sha256, r.status, r.reason, r.deployment, json.dumps(r.outputs), now,
                    json.dumps(r.identity) if r.identity is not None else None, r.records, r.columns, r.t_first,
