@@ -189,7 +189,7 @@ def quadratic_forms(H, L, unknown_time, ng: int = NG, factor: Factor | None = No
     Lb.sort_indices()
     z = L[:, nb:].toarray() - (Lb @ F.Y if nb else 0.0)
     if given:  # S's block of the other border unknowns is S of H without the given ones
-        c = np.tril(F.S[0]) if F.S[1] else np.triu(F.S[0]).T
+        c = np.tril(F.S[0])  # `banded.factor` keeps S's Cholesky lower
         z, S = z[:, :-given], (c @ c.T)[:-given, :-given]
         out = np.einsum("ij,ij->i", z, cho_solve(cho_factor(S, lower=True), z.T).T) if len(S) else np.zeros(len(z))
     else:
