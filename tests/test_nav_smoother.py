@@ -365,14 +365,25 @@ def test_a_long_surfacing_drifts_along_a_curve_not_a_line():
     assert np.nanmedian(err[ends]) < 5.0 and np.nanmax(err[ends]) < 15.0, err[ends]
 
 
-def test_a_deployment_that_starts_with_ten_hours_at_the_surface():
-    """The first dive starts from a surfacing of 10 hours (a glider left drifting before its
-    mission): its drift bends, in metres at the departure, so the problem stays well conditioned
-    and the departure where the fixes put it (one straight drift missed it: 61 m track RMS)."""
-    m = simulate_mission(4, 2, start_surface_minutes=(600.0, 600.0))
+@pytest.mark.parametrize("hours", [10, 48])
+def test_a_deployment_that_starts_with_hours_at_the_surface(hours):
+    """The first dive starts from a surfacing of 10 or 48 hours (a glider left drifting before its
+    mission). Its drift bends, in metres at the departure, so the problem stays well conditioned
+    (one straight drift missed the departure: 61 m track RMS after 10 h); past 3 hours it drifts in
+    pieces joined in position and drift, so the surface track follows its fixes (one bend over the
+    whole surfacing: 58 m RMS at the surface after 10 h, 233 m after 48 h with most fixes set aside,
+    and 70 m underwater) and the dives are placed as after a short one."""
+    m = simulate_mission(4, 2, start_surface_minutes=(60.0 * hours, 60.0 * hours))
     short = simulate_mission(4, 2, start_surface_minutes=(8.0, 8.0))
     rms = []
     for mission in (m, short):
-        err = track_errors(navigate(records_of(mission), SMOOTHER), mission)[mission.aux.underwater.to_numpy()]
-        rms.append(np.sqrt(np.nanmean(err ** 2)))
+        res = navigate(records_of(mission), SMOOTHER)
+        err = track_errors(res, mission)
+        under = mission.aux.underwater.to_numpy()
+        rms.append(np.sqrt(np.nanmean(err[under] ** 2)))
+        if mission is m:
+            surface = err[(res.trajectory.phase == "surface").to_numpy()]
+            assert np.sqrt(np.nanmean(surface ** 2)) < 10.0, np.nanpercentile(surface, [50, 95, 100])
+            assert res.report["smoother"]["fixes_downweighted"] < 0.05 * res.report["smoother"]["fixes"]
+            assert len(res.report["smoother"]["surface_drift_mps"]) == len(res.phases.surfacings)
     assert rms[0] < 1.2 * rms[1] + 2.0, rms

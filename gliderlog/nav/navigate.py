@@ -105,6 +105,7 @@ class NavParams:
     smoother_drift_sigma_mps: float = 10.0
     smoother_drift_change_mps: float = 0.3
     smoother_drift_rate_mps2: float = 1e-5
+    smoother_drift_piece_s: float = 3600.0
     smoother_fix_sigma_m: float = 15.0
     smoother_first_fix_sigma_m: float = 60.0
     smoother_dr_sigma_frac: float = 0.005

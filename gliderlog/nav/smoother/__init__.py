@@ -2,11 +2,13 @@
 
 Unknowns (never per record: per-record dead reckoning is summed per dive first):
 
-* per surfacing s: the position P_s (east, north, m, deployment frame) when the glider came up and
-  its surface drift d_s (m/s), so the surface track is P_s + d_s (t - ta_s) between the moment
+* per surfacing s: the position P_s (east, north, m, deployment frame) when the glider came up,
+  its surface drift d_s (m/s) then and the drift's change over the surfacing (the bend q_s), so the
+  surface track is P_s + d_s (t - ta_s) + q_s ((t - ta_s) / tau_s)^2 between the moment
   through-water motion ended (ta_s) and the moment the next dive's began (td_s). The drift is not
   tied to the underwater current (real surface drift is wind- and wave-driven, 0.4-0.5 m/s, and
-  reverses between surfacings); its prior is weak, with a random walk between surfacings;
+  reverses between surfacings); its prior is weak, with a random walk between surfacings. A
+  surfacing of more than `drift_piece_s` has these per piece (`pieces`), joined in position and drift;
 * the depth-averaged current c(t), piecewise linear in time with knots every `knot_s`, with a
   random-walk prior on its change between knots (`current_change_mps` per sqrt hour) and a weak
   zero-mean prior;
@@ -162,7 +164,8 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
                                for i, q in enumerate(tides)},
         "fixes": int(len(fs)), "fixes_downweighted": int(np.sum(wfix < 0.2)),
         "downweighted_fix_index": np.flatnonzero(wfix < 0.2).tolist(),
-        "surface_drift_mps": np.hypot(d[:, 0], d[:, 1]).tolist() if p.ns else [],
+        # per surfacing, its drift on arrival (its first piece's)
+        "surface_drift_mps": np.hypot(*d[p.pieces.first].T).tolist() if p.ns else [],
         # per dive: err_mps with the calibration known (the dive's own share; the rest is the
         # calibration's uncertainty, common to every dive); null where a dive has no current
         "err_given_calibration_mps": [None if not np.isfinite(e) else float(e) for e in err_given],

@@ -22,6 +22,9 @@ class SmootherConfig:
     # the drift's change within a surfacing (m/s per s): a tide turning the surface current over a
     # surfacing of hours (a 20 cm/s M2 turns at up to 3e-5); 2 m at the end of a 10-minute one
     drift_rate_mps2: float = 1e-5
+    # a surfacing drifting longer than this drifts in pieces no longer than it (`pieces`): one
+    # bend follows an hour of a tide's turn to decimetres, three hours to a metre or two, not a half day
+    drift_piece_s: float = 3600.0
     fix_sigma_m: float = 15.0
     first_fix_sigma_m: float = 60.0
     dr_sigma_frac: float = 0.005  # of the distance through water, per dive

@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from gliderlog.nav.smoother.banded import Factor, factor
 from gliderlog.nav.smoother.config import SmootherConfig
+from gliderlog.nav.smoother.pieces import Pieces, drift_pieces
 from gliderlog.nav.smoother.rows import NG, Rows, rot
 
 __all__ = ["MIN_CALIBRATION_DIVES", "TIDES", "Problem", "Steps", "assemble", "partial_sums", "build_problem", "dr_sums", "solve"]
@@ -25,6 +26,9 @@ _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix r
 MIN_CALIBRATION_DIVES = 10  # dives between two surfacings with DR, for a compass bias and speed factor
 _BLIND_MPS = 1.0  # a dive without dead reckoning ties its surfacings this loosely per second
 BEND_MIN_S = 60.0  # a surfacing shorter than this bends as one of this length (by millimetres)
+# how tightly consecutive pieces of a surfacing's drift meet (`pieces`): a path, not two
+_JOIN_M = 0.1
+_JOIN_MPS = 1e-3
 # tidal constituents (period h) and the record length (days) from which each is told from the
 # ones before it (Rayleigh: 1 / frequency difference; M2 from the mean, K1 from M2, S2 from M2,
 # O1 from K1)
@@ -33,11 +37,12 @@ TIDES = {"M2": (12.4206012, 1.0), "K1": (23.9344697, 2.0), "S2": (12.0, 15.0), "
 
 @dataclass(frozen=True)
 class Problem:
-    """The fixed part of the problem. Unknowns in x: per surfacing its position P at arrival, its
-    drift d then and its bend q (ns x 2 each: the glider at t is P + d s + q (s / tau)^2, s = t - ta,
-    tau the surfacing's drift time, `bend`), the current's basis (nb x 2: nk knots, then the tidal
-    columns), the NG globals; `iP`/`iD`/`iQ`/`iC` give the column of a surfacing's / knot's axis,
-    `iG` the first global's."""
+    """The fixed part of the problem. Unknowns in x: per surfacing piece (`pieces`: a surfacing
+    is one unless it drifts for hours) its position P at arrival, its drift d then and its bend q
+    (ns x 2 each: the glider at t is P + d s + q (s / tau)^2, s = t - ta, tau the piece's drift
+    time, `bend`), the current's basis (nb x 2: nk knots, then the tidal columns), the NG globals;
+    `iP`/`iD`/`iQ`/`iC` give the column of a piece's / knot's axis, `iG` the first global's.
+    Surfacing indices below (sb, sa, fs, lo, hi, ta, td, tau, ns) are pieces'."""
 
     cfg: SmootherConfig
     # per record, for the step (t_{i-1}, t_i] that ends at it
@@ -72,6 +77,7 @@ class Problem:
     ta: np.ndarray
     td: np.ndarray
     tau: np.ndarray
+    pieces: Pieces  # which surfacing each piece is of, and which pieces join
     # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
     # interval kj and fraction kf, its tidal columns (`tide_columns`); per dive the integral of each basis
     # function over its moving steps (W, nd x nb)
@@ -131,6 +137,10 @@ class Problem:
         change over the surfacing (a rate r gives q = r tau^2 / 2), in metres at its departure, so
         that a surfacing of days (a glider logging on deck) stays well conditioned."""
         return (s_s / np.maximum(self.tau[s], BEND_MIN_S)) ** 2
+
+    def bend_rate(self, s, s_s):
+        """d bend / d s_s: the bend's share of the drift s_s seconds after arrival, per metre of q."""
+        return 2.0 * s_s / np.maximum(self.tau[s], BEND_MIN_S) ** 2
 
     def bend_sigma_m(self) -> np.ndarray:
         """Per surfacing, the bend's prior 1-sigma (m): the drift's rate prior over its drift time."""
@@ -198,7 +208,16 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     ta, td = t[lo].copy() if ns else np.zeros(0), t[hi].copy() if ns else np.zeros(0)
     ta[sa[sa >= 0]] = t[end[sa >= 0]]
     td[sb[sb >= 0]] = t[start[sb >= 0]]
-    tau = td - ta  # each surfacing's drift time
+    closed = (sb >= 0) & (sa >= 0)
+    if nd and ns:  # on the surfacings' own arrivals, before they are cut
+        closed &= ta[sa] - ta[sb] <= cfg.max_tie_s
+    pc = drift_pieces(t, lo, hi, ta, td, cfg.drift_piece_s)
+    lo, hi, ta, td = pc.lo, pc.hi, pc.ta, pc.td
+    if ns:  # a dive leaves a surfacing's last piece and comes up into the next one's first
+        sb = np.where(sb >= 0, pc.last[np.maximum(sb, 0)], -1)
+        sa = np.where(sa >= 0, pc.first[np.maximum(sa, 0)], -1)
+    ns = len(lo)
+    tau = td - ta  # each piece's drift time
 
     # the current's knots, and each dive's integral of c over its moving steps (sparse nd x K)
     tm = t - 0.5 * dt
@@ -238,11 +257,9 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     fsig = np.maximum(np.nan_to_num(np.asarray(fix_sigma_m, "float64"), nan=cfg.fix_sigma_m),
                       np.where(first, cfg.first_fix_sigma_m, cfg.fix_sigma_m))
     fz = np.stack([np.asarray(fix_e_m, "float64"), np.asarray(fix_n_m, "float64")], 1)
+    fs = pc.of_fixes(fs, ftime)  # the first fix was its surfacing's; its piece from here on
     ftau = ftime - ta[fs] if len(fs) else np.zeros(0)
 
-    closed = (sb >= 0) & (sa >= 0)
-    if nd and ns:
-        closed &= ta[sa] - ta[sb] <= cfg.max_tie_s
     live = closed & ~blind & (T > 0)
     # a calibration needs many dives: from a handful the compass bias and speed factor only trade
     # against the current within their priors (osu684's two dives moved its current by 2 cm/s
@@ -262,7 +279,7 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve_mps=np.asarray(ve_mps, "float64"),
                    vn_mps=np.asarray(vn_mps, "float64"), ch=ch, sh=sh, cu=cu,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
-                   live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, k_t0=k_t0, nk=nk,
+                   live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, pieces=pc, k_t0=k_t0, nk=nk,
                    kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
                    calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
 
@@ -386,7 +403,8 @@ def assemble(p: Problem, g, wfix, D, J, noise):
         R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
         rows = R.new(ns)
         R.add(rows, iQ(np.arange(ns), ax), 1.0 / p.bend_sigma_m())
-        tied = np.flatnonzero(np.diff(p.ta) <= cfg.max_tie_s) if ns > 1 else np.zeros(0, np.int64)
+        tied = np.flatnonzero((np.diff(p.ta) <= cfg.max_tie_s) & ~p.pieces.joined[:-1]) if ns > 1 \
+            else np.zeros(0, np.int64)
         if len(tied):
             rows = R.new(len(tied))
             R.add(rows, iD(tied + 1, ax), 1.0 / cfg.drift_change_mps)
@@ -406,6 +424,18 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows, iC(np.arange(nk, nb), ax), 1.0 / cfg.tide_sigma_mps)
         rows = R.new(ns)
         R.add(rows, iP(np.arange(ns), ax), 1.0 / _P_PRIOR_M)
+        # a surfacing's pieces meet: the next begins where and as fast as this one ends
+        jk = np.flatnonzero(p.pieces.joined)
+        if len(jk):
+            rows = R.new(len(jk))
+            R.add(rows, iP(jk + 1, ax), 1.0 / _JOIN_M)
+            R.add(rows, iP(jk, ax), -1.0 / _JOIN_M)
+            R.add(rows, iD(jk, ax), -p.tau[jk] / _JOIN_M)
+            R.add(rows, iQ(jk, ax), -p.bend(jk, p.tau[jk]) / _JOIN_M)
+            rows = R.new(len(jk))
+            R.add(rows, iD(jk + 1, ax), 1.0 / _JOIN_MPS)
+            R.add(rows, iD(jk, ax), -1.0 / _JOIN_MPS)
+            R.add(rows, iQ(jk, ax), -p.bend_rate(jk, p.tau[jk]) / _JOIN_MPS)
     rows = R.new(NG)
     R.add(rows, iG + np.arange(NG), 1.0 / p.g_sigma)
     A, b = R.matrix(p.nx)

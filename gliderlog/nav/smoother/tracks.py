@@ -118,9 +118,10 @@ def tracks(p: Problem, x, steps) -> Tracks:
         t, ta = p.t, p.ta
         east[sr], north[sr] = drifted(p, ss, P[ss], d[ss], q[ss], t[sr] - ta[ss]).T
         dr_e[sr], dr_n[sr] = east[sr], north[sr]
-        has_fix = np.zeros(ns, bool)
-        has_fix[p.fs] = True
-        kind[sr] = np.where(has_fix[ss], 0, 1)
+        srf_of = p.pieces.surfacing
+        has_fix = np.zeros(len(p.pieces.first), bool)  # a surfacing's, whichever piece holds the fix
+        has_fix[srf_of[p.fs]] = True
+        kind[sr] = np.where(has_fix[srf_of[ss]], 0, 1)
 
     # per dive: current, raw discrepancy
     Tsafe = np.where(T > 0, T, np.nan)

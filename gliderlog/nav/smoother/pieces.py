@@ -1,0 +1,78 @@
+"""A long surfacing's drift in pieces: the smoother's unknowns are per piece, not per surfacing.
+
+One drift with one rate of change (the bend) follows a surface path over an hour or three (a tide
+turns the surface current slowly); over a glider's half day or days at the surface it cannot
+(measured: 233 m RMS off its own fixes after two days, most of them then set aside by the robust
+loss). A surfacing whose drift time exceeds the piece length is cut, at records, into equal pieces
+no longer than it; each piece has its own position, drift and bend, and `problem.assemble` joins
+consecutive pieces in position and drift. A surfacing shorter than the piece length is one piece:
+its rows are what they were.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Pieces", "drift_pieces"]
+
+
+@dataclass(frozen=True)
+class Pieces:
+    """Per piece: its records lo..hi, its drift's start ta and end td (s), its surfacing, and
+    whether the next piece continues the same surfacing (`joined`). Per surfacing: its first and
+    last piece."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    ta: np.ndarray
+    td: np.ndarray
+    surfacing: np.ndarray
+    joined: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+
+    def of_fixes(self, fix_surfacing, fix_time_s) -> np.ndarray:
+        """The piece of each fix: of its surfacing, the last one that began at or before it."""
+        fs = np.asarray(fix_surfacing, np.int64)
+        if not len(fs):
+            return fs
+        j = np.searchsorted(self.ta, np.asarray(fix_time_s, "float64"), side="right") - 1
+        return np.clip(j, self.first[fs], self.last[fs])
+
+
+def drift_pieces(t, lo, hi, ta, td, piece_s: float) -> Pieces:
+    """Cut each surfacing (records lo..hi, drift from ta to td, s) longer than piece_s into
+    ceil(drift time / piece_s) pieces of equal time, each boundary moved to the first record at or
+    after it (boundaries that meet, or fall outside the surfacing's records, are dropped: a piece
+    holds at least one record). A piece's drift ends where the next one's begins, at that record."""
+    lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+    ta, td = np.asarray(ta, "float64"), np.asarray(td, "float64")
+    ns = len(lo)
+    m = np.ones(ns, np.int64)
+    if ns and piece_s > 0:
+        m = np.maximum(np.ceil((td - ta) / piece_s), 1).astype(np.int64)
+    # candidate boundaries: surfacing s's j-th of m_s - 1, as a record
+    s_of = np.repeat(np.arange(ns), m - 1)
+    j = np.arange(len(s_of)) - np.repeat(np.cumsum(m - 1) - (m - 1), m - 1) + 1
+    at = ta[s_of] + j * (td[s_of] - ta[s_of]) / m[s_of]
+    b = np.searchsorted(t, at, side="left")
+    keep = (b > lo[s_of]) & (b <= hi[s_of])
+    keep[1:] &= ~((b[1:] == b[:-1]) & (s_of[1:] == s_of[:-1]))
+    s_of, b = s_of[keep], b[keep]
+    # pieces in time order: every surfacing's start, then its kept boundaries
+    starts = np.r_[lo, b]
+    surf = np.r_[np.arange(ns), s_of]
+    order = np.lexsort((starts, surf))
+    starts, surf = starts[order], surf[order]
+    npc = len(starts)
+    joined = np.r_[surf[1:] == surf[:-1], False] if npc else np.zeros(0, bool)
+    nxt = np.minimum(np.arange(npc) + 1, npc - 1)
+    first = np.searchsorted(surf, np.arange(ns), side="left")
+    last = np.searchsorted(surf, np.arange(ns), side="right") - 1
+    is_first = np.zeros(npc, bool)
+    is_first[first] = True
+    p_ta = np.where(is_first, ta[surf], t[starts])
+    return Pieces(lo=starts, hi=np.where(joined, starts[nxt] - 1, hi[surf]), ta=p_ta,
+                  td=np.where(joined, p_ta[nxt], td[surf]), surfacing=surf, joined=joined, first=first, last=last)
