@@ -1,7 +1,9 @@
 """`gliderlog process`: ingest, navigation, then replay, for every deployment found.
 
 Each stage is a function of files to files; this module only chains them and reads the
-pipeline file (`pipelines/default.toml`, or another with the same shape).
+pipeline file (`pipelines/default.toml`, or another with the same shape). The navigation and
+replay stages are imported where they run: a `watch` pass with nothing new (the scheduled job's
+usual pass) reads this module for the pipeline file and should not pay their libraries' imports.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pyarrow.parquet as pq
 
@@ -23,12 +26,10 @@ from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
-from gliderlog.nav.inputs import flight_records, inputs_digest
-from gliderlog.nav.navigate import SENSORS, NavParams, navigate
-from gliderlog.nav.records import PHYSICAL_LIMITS
-from gliderlog.replay.build import deployment_to_mcap
 from gliderlog.resources import pipelines_dir
-from gliderlog.tables import write_frame
+
+if TYPE_CHECKING:
+    from gliderlog.nav.navigate import NavParams
 
 DEFAULT_PIPELINE = pipelines_dir() / "default.toml"
 
@@ -83,6 +84,8 @@ def raw_compression(config: dict) -> str:
 
 
 def nav_params(config: dict) -> NavParams:
+    from gliderlog.nav.navigate import NavParams
+
     names = {f.name for f in dataclasses.fields(NavParams)}
     section = config.get("navigation", {})
     unknown = set(section) - names
@@ -97,6 +100,11 @@ def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "") -> 
 
     Returns the report's navigation section.
     """
+    from gliderlog.nav.inputs import flight_records
+    from gliderlog.nav.navigate import SENSORS, navigate
+    from gliderlog.nav.records import PHYSICAL_LIMITS
+    from gliderlog.tables import write_frame
+
     with large_blocks_mapped():
         records, used = flight_records(deployment / "raw", SENSORS)
         return_freed_memory()
@@ -120,6 +128,8 @@ def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
     derivation's when what navigation reads is unchanged since (a `watch` pass bringing only a
     science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew.
     Its "inputs_digest" says what it was made from (`report`'s files, the version, `params`)."""
+    from gliderlog.nav.inputs import inputs_digest
+
     digest = inputs_digest(report.get("files", []), __version__, json.dumps(dataclasses.asdict(params), sort_keys=True))
     try:
         previous = json.loads((folder / "report.json").read_text()).get("navigation")
@@ -208,6 +218,8 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
     Every output is written under a temporary name and renamed into place. Returns None, or the reason
     navigation, replay or export failed (with its traceback in the report, which is still written).
     """
+    from gliderlog.replay.build import deployment_to_mcap
+
     params = params or nav_params(config)
     report = dict(report)
     stage, reason = "navigation", None

@@ -182,3 +182,34 @@ with pass_lock(p):
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
     assert res.stdout.strip() == "free", res.stderr
+
+
+# what a pass pays to import when it decodes or derives; a pass with nothing new needs none of it
+STAGE_LIBRARIES = ("pandas", "xarray", "xarray_dbd", "scipy", "rerun", "mcap", "netCDF4", "gsw")
+
+
+def test_a_pass_with_nothing_new_imports_no_stage_library(sim, tmp_path):
+    """The scheduled job's usual pass finds nothing new: it reads the pipeline file and the ledger
+    and lists the inbox. Run as the CLI runs it, in a fresh interpreter, it must not import what
+    decoding, navigation and replay use (0.6 s of the 0.8 s such a pass took)."""
+    import subprocess
+    import sys
+
+    files, cache = sim
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    for f in files[:2]:
+        _drop(f, inbox)
+    assert _pass(inbox, out, cache).derived  # the first pass does the work
+    probe = ("import sys; from gliderlog.cli import main; "
+             f"status = main(['watch', {str(inbox)!r}, '--out', {str(out)!r}, '--once', '--settle', '0', "
+             f"'--cache-dir', {str(cache)!r}, '--quiet']); "
+             f"print(status, [m for m in {STAGE_LIBRARIES!r} if m in sys.modules])")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split(None, 1) == ["0", "[]\n"], run.stdout
+    # and a pass that has something to do still does it (its libraries imported where it runs)
+    _drop(files[2], inbox)
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.startswith("0 ["), run.stderr
+    assert "pandas" in run.stdout  # navigation's, in this process (decoding ran in a worker)
+    assert len(list(out.glob("*/raw/*.parquet"))) == 3

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import xarray_dbd
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
@@ -98,6 +97,8 @@ class BinaryAdapter:
         else:
             listing, where = plain[end:self._data_offset(plain, end, total) - KNOWN_BYTES_LEN], "its inline sensor list"
         cache.check_sensor_list(listing, total, per_cycle, where)  # the decoder sizes buffers from it
+        import xarray_dbd  # here: its xarray and pandas (0.3 s) are for a process that decodes, not every command
+
         try:
             result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(cache_dir), skip_first_record=False)
         except (RuntimeError, ValueError, UnicodeDecodeError) as exc:  # its words for data it cannot read

@@ -14,7 +14,6 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pacsv
@@ -124,6 +123,8 @@ class CsvAdapter:
                     or pa.types.is_large_binary(col.type):
                 # a column of numbers with text in it (a modem's garbage, not even UTF-8): the numbers
                 # kept, the rest not updated, and the file flagged; no string sensor goes downstream
+                import pandas as pd  # only for such a column: pandas costs every command 0.25 s to import
+
                 raw = col.cast(pa.large_binary()).to_numpy(zero_copy_only=False).astype("S")
                 values = pd.to_numeric(pd.Series(np.char.decode(raw, "latin-1")), errors="coerce").to_numpy("float64")
                 garbled[name] = int(np.sum(~np.isfinite(values) & col.is_valid().to_numpy(zero_copy_only=False)))
