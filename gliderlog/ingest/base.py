@@ -72,6 +72,11 @@ class ReadContext:
 
 
 class Adapter(Protocol):
+    """One input format. An adapter may also name `libraries`: the modules its `read` imports
+    (heavy ones are imported there, not at the top, so that a command that decodes nothing does
+    not pay for them); the decode stage imports them before its workers fork, so that they share
+    them instead of each importing its own."""
+
     name: str
 
     def sniff(self, path: Path, head: bytes) -> bool: ...

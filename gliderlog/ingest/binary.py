@@ -47,6 +47,7 @@ def header_counts(fields: dict[str, str]) -> tuple[int, int, int]:
 
 class BinaryAdapter:
     name = "binary"
+    libraries = ("xarray_dbd",)  # xarray and pandas with it: 0.3 s (see `base.Adapter`)
 
     def sniff(self, path: Path, head: bytes) -> bool:
         return path.suffix[1:].lower() in EXTENSIONS
@@ -97,7 +98,7 @@ class BinaryAdapter:
         else:
             listing, where = plain[end:self._data_offset(plain, end, total) - KNOWN_BYTES_LEN], "its inline sensor list"
         cache.check_sensor_list(listing, total, per_cycle, where)  # the decoder sizes buffers from it
-        import xarray_dbd  # here: its xarray and pandas (0.3 s) are for a process that decodes, not every command
+        import xarray_dbd  # here, not at the top: `libraries`
 
         try:
             result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(cache_dir), skip_first_record=False)

@@ -9,6 +9,7 @@ known; a run that is killed leaves every earlier output whole.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import shutil
 import sys
 import tempfile
@@ -198,6 +199,8 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     per file on `executor` (default: this machine's processes, `workers` of them), largest file
     first. Returns the results by path and the staging folder, which the caller empties by placing
     the files and then removes. `ingest`, `process` and `watch` all decode through here."""
+    for name in sorted({lib for ident, _ in logs.values() for lib in getattr(ADAPTERS[ident.adapter], "libraries", ())}):
+        importlib.import_module(name)  # before the workers fork: one import they share (`base.Adapter`)
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
