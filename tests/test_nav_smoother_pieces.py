@@ -32,14 +32,21 @@ def test_a_long_surfacing_is_cut_into_equal_joined_pieces_and_a_short_one_is_not
     assert pc.of_fixes(fix_s, fix_t).tolist() == [0, 1, 2, 4, 5]
 
 
-def test_a_surfacing_with_a_gap_in_its_records_keeps_a_record_in_every_piece():
-    """A clock that jumps during a surfacing: the cuts that fall in the gap meet at the first
-    record after it and are one cut; no piece is empty."""
+def test_a_gap_in_a_surfacings_records_is_a_piece_of_its_own():
+    """A surfacing whose records stop for 100 days (files missing, a clock jump): the cuts that fall
+    in the gap meet at the first record after it; the gap is a piece from the last record before
+    it, so that each side's records keep a drift of their own (one drift from the first fixes to
+    the far side of the gap could not also follow those fixes: a real deployment's 32-hour gap
+    left them 36-68 m off); no piece is empty."""
     t = np.r_[np.arange(0.0, HOUR, 4.0), 100 * 86400.0 + np.arange(0.0, HOUR, 4.0)]
+    n1 = int(np.sum(t < HOUR))
     pc = drift_pieces(t, np.array([0]), np.array([len(t) - 1]), t[:1], t[-1:], 3 * HOUR)
-    assert np.all(pc.hi >= pc.lo) and pc.lo[0] == 0 and pc.hi[-1] == len(t) - 1
-    assert len(pc.lo) == 2 and pc.lo[1] == np.searchsorted(t, 86400.0)
-    assert pc.joined.tolist() == [True, False]
+    assert pc.lo.tolist() == [0, n1 - 1, n1] and pc.hi.tolist() == [n1 - 2, n1 - 1, len(t) - 1]
+    assert pc.td[0] == pc.ta[1] == t[n1 - 1] and pc.td[1] == pc.ta[2] == t[n1]
+    assert pc.joined.tolist() == [True, True, False]
+    # a gap shorter than a piece cuts nothing
+    short = drift_pieces(t, np.array([0]), np.array([len(t) - 1]), t[:1], t[-1:], 200 * 86400.0)
+    assert short.lo.tolist() == [0]
 
 
 def test_no_surfacings():

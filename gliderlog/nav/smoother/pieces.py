@@ -45,27 +45,36 @@ class Pieces:
 def drift_pieces(t, lo, hi, ta, td, piece_s: float) -> Pieces:
     """Cut each surfacing (records lo..hi, drift from ta to td, s) longer than piece_s into
     ceil(drift time / piece_s) pieces of equal time, each boundary moved to the first record at or
-    after it (boundaries that meet, or fall outside the surfacing's records, are dropped: a piece
-    holds at least one record). A piece's drift ends where the next one's begins, at that record."""
+    after it; and where its records stop for longer than piece_s (files missing, a clock jump), the
+    gap is a piece of its own, from the last record before it, so that the records either side keep
+    a drift of their own. Boundaries that meet, or fall outside the surfacing's records, are
+    dropped: a piece holds at least one record. A piece's drift ends where the next one's begins."""
     lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
     ta, td = np.asarray(ta, "float64"), np.asarray(td, "float64")
+    t = np.asarray(t, "float64")
     ns = len(lo)
     m = np.ones(ns, np.int64)
+    gap = np.zeros(0, np.int64)
     if ns and piece_s > 0:
         m = np.maximum(np.ceil((td - ta) / piece_s), 1).astype(np.int64)
-    # candidate boundaries: surfacing s's j-th of m_s - 1, as a record
+        gap = np.flatnonzero(np.diff(t) > piece_s)  # the last record before each gap
+    # candidate boundaries: surfacing s's j-th of m_s - 1, as a record; then the gaps'
     s_of = np.repeat(np.arange(ns), m - 1)
     j = np.arange(len(s_of)) - np.repeat(np.cumsum(m - 1) - (m - 1), m - 1) + 1
-    at = ta[s_of] + j * (td[s_of] - ta[s_of]) / m[s_of]
-    b = np.searchsorted(t, at, side="left")
+    b = np.searchsorted(t, ta[s_of] + j * (td[s_of] - ta[s_of]) / m[s_of], side="left")
+    g_of = np.searchsorted(lo, gap, side="right") - 1
+    s_of, b = np.r_[s_of, g_of], np.r_[b, gap]
+    ok = s_of >= 0
+    s_of, b = s_of[ok], b[ok]
     keep = (b > lo[s_of]) & (b <= hi[s_of])
-    keep[1:] &= ~((b[1:] == b[:-1]) & (s_of[1:] == s_of[:-1]))
     s_of, b = s_of[keep], b[keep]
-    # pieces in time order: every surfacing's start, then its kept boundaries
+    # pieces in time order: every surfacing's start, then its boundaries, each once
     starts = np.r_[lo, b]
     surf = np.r_[np.arange(ns), s_of]
     order = np.lexsort((starts, surf))
     starts, surf = starts[order], surf[order]
+    once = np.r_[True, (starts[1:] != starts[:-1]) | (surf[1:] != surf[:-1])] if len(starts) else np.zeros(0, bool)
+    starts, surf = starts[once], surf[once]
     npc = len(starts)
     joined = np.r_[surf[1:] == surf[:-1], False] if npc else np.zeros(0, bool)
     nxt = np.minimum(np.arange(npc) + 1, npc - 1)
