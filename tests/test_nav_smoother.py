@@ -387,3 +387,22 @@ def test_a_deployment_that_starts_with_hours_at_the_surface(hours):
             assert res.report["smoother"]["fixes_downweighted"] < 0.05 * res.report["smoother"]["fixes"]
             assert len(res.report["smoother"]["surface_drift_mps"]) == len(res.phases.surfacings)
     assert rms[0] < 1.2 * rms[1] + 2.0, rms
+
+
+def test_a_clock_jump_inside_a_long_surfacing_leaves_the_track_on_its_fixes():
+    """Two days at the surface whose records jump 100 days after 6 hours (a clock set wrong, files
+    missing): one bent drift from the first record to the last could follow neither side (fix
+    residuals 524 m RMS, 2,339 of the fixes set aside); in pieces, with the gap one of its own,
+    each side keeps its own drift."""
+    m = simulate_mission(4, 2, start_surface_minutes=(2880.0, 2880.0))
+    r = records_of(m)
+    k = np.searchsorted(r.time_s, r.time_s[0] + 6 * 3600.0)
+    r.time_s[k:] += 100 * 86400.0
+    r.sensors["m_present_time"][k:] += 100 * 86400.0
+    res = navigate(r, SMOOTHER)
+    tr, f = res.trajectory, res.fixes[res.fixes.valid]
+    at = np.searchsorted(tr.time.to_numpy(), f.time.to_numpy())
+    err = horizontal_error_m(tr.lat.to_numpy()[at], tr.lon.to_numpy()[at], f.lat.to_numpy(), f.lon.to_numpy())
+    assert np.sqrt(np.mean(err ** 2)) < 20.0, np.percentile(err, [50, 95, 100])  # measured 10.0 m
+    assert res.report["smoother"]["fixes_downweighted"] < 0.01 * len(f)
+    assert np.isfinite(tr.pos_err_m).all()
