@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -192,9 +194,6 @@ def test_a_pass_with_nothing_new_imports_no_stage_library(sim, tmp_path):
     """The scheduled job's usual pass finds nothing new: it reads the pipeline file and the ledger
     and lists the inbox. Run as the CLI runs it, in a fresh interpreter, it must not import what
     decoding, navigation and replay use (0.6 s of the 0.8 s such a pass took)."""
-    import subprocess
-    import sys
-
     files, cache = sim
     inbox, out = tmp_path / "inbox", tmp_path / "out"
     for f in files[:2]:
@@ -204,12 +203,12 @@ def test_a_pass_with_nothing_new_imports_no_stage_library(sim, tmp_path):
              f"status = main(['watch', {str(inbox)!r}, '--out', {str(out)!r}, '--once', '--settle', '0', "
              f"'--cache-dir', {str(cache)!r}, '--quiet']); "
              f"print(status, [m for m in {STAGE_LIBRARIES!r} if m in sys.modules])")
-    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False)
     assert run.returncode == 0, run.stderr
     assert run.stdout.split(None, 1) == ["0", "[]\n"], run.stdout
     # and a pass that has something to do still does it (its libraries imported where it runs)
     _drop(files[2], inbox)
-    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300, check=False)
     assert run.returncode == 0 and run.stdout.startswith("0 ["), run.stderr
     assert "pandas" in run.stdout  # navigation's, in this process (decoding ran in a worker)
     assert len(list(out.glob("*/raw/*.parquet"))) == 3
