@@ -70,14 +70,11 @@ class Problem:
     live: np.ndarray  # closed, with DR and moving time: the dives that see the current and the globals
     csig: np.ndarray  # 1-sigma of its DR closure, m (before the noise scale)
     conv: np.ndarray
-    # per surfacing: its records, when through-water motion ended (ta) and began again (td)
+    # per surfacing piece: its records lo..hi, when its drift began (ta) and ended (td) (`pieces`,
+    # which also says which surfacing each is of and which join), its drift time
     ns: int
-    lo: np.ndarray
-    hi: np.ndarray
-    ta: np.ndarray
-    td: np.ndarray
+    pieces: Pieces
     tau: np.ndarray
-    pieces: Pieces  # which surfacing each piece is of, and which pieces join
     # the current's basis: knots from k_t0 every cfg.knot_s, then tides; per record its knot
     # interval kj and fraction kf, its tidal columns (`tide_columns`); per dive the integral of each basis
     # function over its moving steps (W, nd x nb)
@@ -103,6 +100,22 @@ class Problem:
     @property
     def n(self) -> int:
         return len(self.t)
+
+    @property
+    def lo(self) -> np.ndarray:
+        return self.pieces.lo
+
+    @property
+    def hi(self) -> np.ndarray:
+        return self.pieces.hi
+
+    @property
+    def ta(self) -> np.ndarray:
+        return self.pieces.ta
+
+    @property
+    def td(self) -> np.ndarray:
+        return self.pieces.td
 
     def velocity(self, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """ve, vn (m/s) of the steps `rows`, 0 where a step is no (seeing) dive's."""
@@ -279,7 +292,7 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     return Problem(cfg=cfg, t=t, dt=dt, dstep=dstep, ok_step=ok_step, st=st, ve_mps=np.asarray(ve_mps, "float64"),
                    vn_mps=np.asarray(vn_mps, "float64"), ch=ch, sh=sh, cu=cu,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
-                   live=live, csig=csig, conv=conv, ns=ns, lo=lo, hi=hi, ta=ta, td=td, tau=tau, pieces=pc, k_t0=k_t0, nk=nk,
+                   live=live, csig=csig, conv=conv, ns=ns, pieces=pc, tau=tau, k_t0=k_t0, nk=nk,
                    kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
                    calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
 
