@@ -101,22 +101,6 @@ class Problem:
     def n(self) -> int:
         return len(self.t)
 
-    @property
-    def lo(self) -> np.ndarray:
-        return self.pieces.lo
-
-    @property
-    def hi(self) -> np.ndarray:
-        return self.pieces.hi
-
-    @property
-    def ta(self) -> np.ndarray:
-        return self.pieces.ta
-
-    @property
-    def td(self) -> np.ndarray:
-        return self.pieces.td
-
     def velocity(self, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """ve, vn (m/s) of the steps `rows`, 0 where a step is no (seeing) dive's."""
         ok = self.ok_step[rows]
@@ -177,7 +161,8 @@ class Problem:
 
     def band_time(self) -> np.ndarray:
         """The time of each other unknown (per axis): a surfacing's arrival, a knot's time."""
-        return np.repeat(np.r_[self.ta, self.ta, self.ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
+        ta = self.pieces.ta
+        return np.repeat(np.r_[ta, ta, ta, self.k_t0 + self.cfg.knot_s * np.arange(self.nk)], 2)
 
 
 def _tide_columns(t, dt, ok_step, k_t0, omega, rows) -> Iterator[np.ndarray]:
@@ -416,7 +401,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
         R.add(rows, iD(np.arange(ns), ax), 1.0 / cfg.drift_sigma_mps)
         rows = R.new(ns)
         R.add(rows, iQ(np.arange(ns), ax), 1.0 / p.bend_sigma_m())
-        tied = np.flatnonzero((np.diff(p.ta) <= cfg.max_tie_s) & ~p.pieces.joined[:-1]) if ns > 1 \
+        tied = np.flatnonzero((np.diff(p.pieces.ta) <= cfg.max_tie_s) & ~p.pieces.joined[:-1]) if ns > 1 \
             else np.zeros(0, np.int64)
         if len(tied):
             rows = R.new(len(tied))

@@ -110,12 +110,12 @@ def tracks(p: Problem, x, steps) -> Tracks:
 
     # at the surface: the surfacing's position and drift
     srf = np.flatnonzero(~under)
-    s_of = np.asarray(surfacings_of(srf, p.lo, p.hi), np.int64)
+    s_of = np.asarray(surfacings_of(srf, p.pieces.lo, p.pieces.hi), np.int64)
     if len(srf) and ns:
         okr = s_of >= 0
         ss = s_of[okr]
         sr = srf[okr]
-        t, ta = p.t, p.ta
+        t, ta = p.t, p.pieces.ta
         east[sr], north[sr] = drifted(p, ss, P[ss], d[ss], q[ss], t[sr] - ta[ss]).T
         dr_e[sr], dr_n[sr] = east[sr], north[sr]
         srf_of = p.pieces.surfacing
