@@ -12,7 +12,7 @@ from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
 from gliderlog.nav.records import concat_segments
 from gliderlog.nav.smoother import SmootherConfig, posterior, quadratic_forms
 from gliderlog.nav.smoother.banded import factor
-from gliderlog.nav.smoother.problem import partial_sums
+from gliderlog.nav.smoother.system import partial_sums
 from gliderlog.schemas import arrow_schema
 from gliderlog.simulate.mission import simulate_mission
 from tests.test_nav_navigate import current_errors, records_of, truth_enu

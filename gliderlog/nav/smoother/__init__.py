@@ -48,8 +48,8 @@ record (the same for position, evaluated exactly at points along each dive and s
 interpolated in time between them). Positions whose posterior is still the weak prior's (no fix
 reaches them) are NaN.
 
-Here the Gauss-Newton / IRLS loop that ties the parts: `problem` (the unknowns' layout and the
-rows), `noise` (the empirical-Bayes search), `tracks` (the solution per record and per dive),
+Here the Gauss-Newton / IRLS loop that ties the parts: `problem` (the unknowns' layout),
+`system` (the rows at given globals, and their solve), `noise` (the empirical-Bayes search), `tracks` (the solution per record and per dive),
 `posterior` (its variances), `banded` (the normal matrix factored); `config` holds the priors.
 """
 
@@ -63,8 +63,9 @@ import numpy as np
 from gliderlog.nav.smoother.config import SmootherConfig
 from gliderlog.nav.smoother.noise import search_noise
 from gliderlog.nav.smoother.posterior import posterior_errors, quadratic_forms
-from gliderlog.nav.smoother.problem import assemble, build_problem, dr_sums, solve
+from gliderlog.nav.smoother.problem import build_problem
 from gliderlog.nav.smoother.rows import NG
+from gliderlog.nav.smoother.system import assemble, dr_sums, solve
 from gliderlog.nav.smoother.tracks import surfacings_of, tracks, unknowns
 
 __all__ = ["SmootherConfig", "SmootherResult", "smooth", "quadratic_forms", "surfacings_of"]

@@ -3,8 +3,8 @@ current's random walk and on the dives' DR sigma, chosen by the marginal likelih
 
 from __future__ import annotations
 
-
-from gliderlog.nav.smoother.problem import Problem, assemble, solve
+from gliderlog.nav.smoother.problem import Problem
+from gliderlog.nav.smoother.system import assemble, solve
 
 __all__ = ["evidence", "search_noise"]
 

@@ -4,7 +4,7 @@ One drift with one rate of change (the bend) follows a surface path over an hour
 turns the surface current slowly); over a glider's half day or days at the surface it cannot
 (measured: 233 m RMS off its own fixes after two days, most of them then set aside by the robust
 loss). A surfacing whose drift time exceeds the piece length is cut, at records, into equal pieces
-no longer than it; each piece has its own position, drift and bend, and `problem.assemble` joins
+no longer than it; each piece has its own position, drift and bend, and `system.assemble` joins
 consecutive pieces in position and drift. A gap in a surfacing's records longer than a piece is a
 piece of its own (the records either side keep their own drift). A surfacing shorter than the
 piece length, with no such gap, is one piece: its rows are what they were.

@@ -15,8 +15,9 @@ from scipy.linalg import cho_factor, cho_solve
 
 from gliderlog.nav.smoother.banded import Factor
 from gliderlog.nav.smoother.banded import factor as factorise
-from gliderlog.nav.smoother.problem import Problem, partial_sums
+from gliderlog.nav.smoother.problem import Problem
 from gliderlog.nav.smoother.rows import NG, Rows
+from gliderlog.nav.smoother.system import partial_sums
 
 __all__ = ["EVAL_FRACTIONS", "functionals", "posterior_errors", "quadratic_forms"]
 
