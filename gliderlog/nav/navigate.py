@@ -39,6 +39,7 @@ from gliderlog.nav.stages import (
     estimate_currents,
     find_phases,
     place_track,
+    with_depth_structure,
 )
 
 __all__ = ["METHODS", "NavParams", "NavResult", "navigate", "SENSORS", "TRAJECTORY_COLUMNS"]
@@ -72,6 +73,9 @@ class NavParams:
     max_unknown_dr_fraction: a dive whose underwater time without a known speed and heading
     exceeds this fraction gets no current (NaN) and an "interpolated" track.
     Surface fits: fit_window_s, fit_reject_min_m, fit_reject_k, min_fit_fixes.
+    depth_structure_mps, depth_structure_fraction: the current's RMS departure from its depth mean
+    over the column a dive crosses (per axis), this much plus this fraction of the dive's current;
+    widens a method's pos_err_m mid-yo, the more the longer a yo takes (`depth_structure`).
     Smoother (method "smoother"): smoother_* are the fields of `smoother.SmootherConfig` (priors and
     observation sigmas, units in the names).
     """
@@ -97,6 +101,8 @@ class NavParams:
     fit_reject_min_m: float = 15.0
     fit_reject_k: float = 4.0
     min_fit_fixes: int = 3
+    depth_structure_mps: float = 0.005
+    depth_structure_fraction: float = 0.1
     smoother_knot_s: float = 3600.0
     smoother_tide_sigma_mps: float = 0.3
     smoother_current_change_mps: float = 0.03
@@ -109,8 +115,6 @@ class NavParams:
     smoother_fix_sigma_m: float = 15.0
     smoother_first_fix_sigma_m: float = 60.0
     smoother_dr_sigma_frac: float = 0.005
-    smoother_unresolved_current_mps: float = 0.005
-    smoother_unresolved_tau_s: float = 1800.0
     smoother_bias_sigma_deg: float = 5.0
     smoother_deviation_sigma_deg: float = 2.0
     smoother_deviation_max_r2: float = 0.5
@@ -144,7 +148,7 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     phases = find_phases(records, params)
     fixes = check_fixes(records, phases, params)
     dr = dead_reckon(records, phases, params)
-    correction = METHODS[params.method](phases, fixes, dr, params)
+    correction = with_depth_structure(METHODS[params.method](phases, fixes, dr, params), records, phases, params)
     dr = dr.without_steps()  # 4 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)
     currents = estimate_currents(records, phases, dr, correction, track, params)

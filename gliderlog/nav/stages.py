@@ -1,9 +1,10 @@
 """The stages of `navigate` around the method, each a function returning a small dataclass.
 
 Before the method: records -> `Phases` (`find_phases`) -> checked `Fixes` (`check_fixes`) ->
-`DeadReckoning` (`dead_reckon`). After it (`methods.Correction`): positions in the deployment
-frame and the distance along them (`place_track` -> `Track`), then the per-dive currents
-(`estimate_currents` -> `Currents`).
+`DeadReckoning` (`dead_reckon`). After it (`methods.Correction`): its pos_err_m widened by the
+current's depth structure (`with_depth_structure`), positions in the deployment frame and the
+distance along them (`place_track` -> `Track`), then the per-dive currents (`estimate_currents` ->
+`Currents`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from gliderlog.nav.deadreckon import (
     underwater_time_s,
     water_velocity_mps,
 )
+from gliderlog.nav.depth_structure import depth_structure_sigma_m
 from gliderlog.nav.dives import Phases, detect_phases, fix_nav_record, fix_surfacing
 from gliderlog.nav.fixes import extract_fixes
 from gliderlog.nav.records import FlightRecords
@@ -35,7 +37,7 @@ if TYPE_CHECKING:
     from gliderlog.nav.navigate import NavParams
 
 __all__ = ["Fixes", "DeadReckoning", "Track", "Currents", "logged", "dr_state", "find_phases", "check_fixes",
-           "dead_reckon", "place_track", "estimate_currents"]
+           "dead_reckon", "with_depth_structure", "place_track", "estimate_currents"]
 
 
 def logged(records: FlightRecords, name: str) -> np.ndarray | None:
@@ -170,6 +172,26 @@ class Track:
     dr_north_m: np.ndarray
     along_m: np.ndarray
     to_last_fix_m: float
+
+
+def with_depth_structure(correction: Correction, records: FlightRecords, phases: Phases,
+                         params: NavParams) -> Correction:
+    """The method's pos_err_m (its posterior of a track whose currents are depth means) with what
+    the current's depth structure adds mid-yo (`depth_structure`), the two independent. The
+    structure is taken as depth_structure_mps plus depth_structure_fraction of the dive's own
+    current (in quadrature): a strong flow is seldom uniform with depth. A method without a
+    posterior (NaN) stays without one."""
+    pe = correction.pos_err_m
+    if not np.isfinite(pe).any():
+        return correction
+    nd = len(phases.dives)
+    speed = np.zeros(nd)
+    if correction.currents_mps is not None and nd:
+        u, v, _ = correction.currents_mps
+        speed = np.nan_to_num(np.hypot(u, v), nan=0.0)
+    sigma = np.hypot(params.depth_structure_mps, params.depth_structure_fraction * speed)
+    ds = depth_structure_sigma_m(records.time_s, ffill(records.get("m_depth")), phases.dive, sigma)
+    return replace(correction, pos_err_m=np.sqrt(pe * pe + ds * ds))
 
 
 def place_track(correction: Correction, fixes: Fixes) -> Track:

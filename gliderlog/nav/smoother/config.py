@@ -28,8 +28,6 @@ class SmootherConfig:
     fix_sigma_m: float = 15.0
     first_fix_sigma_m: float = 60.0
     dr_sigma_frac: float = 0.005  # of the distance through water, per dive
-    unresolved_current_mps: float = 0.005  # current the model cannot follow (depth structure within a yo)
-    unresolved_tau_s: float = 1800.0  # its correlation time (half a yo)
     bias_sigma_deg: float = 5.0
     deviation_sigma_deg: float = 2.0
     deviation_max_r2: float = 0.5  # |mean exp(2ih)| above this: no deviation estimated

@@ -47,7 +47,7 @@ def functionals(p: Problem, J, steps):
         R.add(rows[kk][:, None], iG + np.arange(NG)[None, :], -J[kk, ax, :])
     out["cur"] = np.stack(rows_cur, 1).ravel()
     # positions at the surfacings: arrival, middle, departure
-    pos_rows, pos_t, bridge = [], [], []
+    pos_rows, pos_t = [], []
     if ns:
         for frac in (0.0, 0.5, 1.0):
             tt = ta + frac * (td - ta)
@@ -60,7 +60,6 @@ def functionals(p: Problem, J, steps):
                 pair.append(rows)
             pos_rows.append(np.stack(pair, 1))
             pos_t.append(tt)
-            bridge.append(np.zeros(ns))
     # positions inside the dives, at fractions of their moving time
     if nd:
         nf = len(EVAL_FRACTIONS)
@@ -120,15 +119,11 @@ def functionals(p: Problem, J, steps):
             pair.append(rows.ravel())
         pos_rows.append(np.stack(pair, 1))
         pos_t.append(t[rec].ravel())
-        bridge.append((np.where(closed[:, None], f * (1 - f), np.where(closed[:, None] | _blind_none(sb, sa), 0.0,
-                                                                        np.where((sb < 0)[:, None], 1 - f, f)))
-                       * np.where(live, T, 0.0)[:, None]).ravel())
     glob = R.new(NG)
     R.add(glob, iG + np.arange(NG), 1.0)
     out["glob"] = glob
     out["pos"] = np.concatenate([p.reshape(-1, 2) for p in pos_rows]).ravel() if pos_rows else np.zeros(0, np.int64)
     out["pos_t"] = np.concatenate(pos_t) if pos_t else np.zeros(0)
-    out["bridge"] = np.concatenate(bridge) if bridge else np.zeros(0)  # per point: (bridge fraction) x T, s
     out["matrix"] = R.matrix(nx)[0]
     return out
 
@@ -137,7 +132,6 @@ def posterior_errors(p: Problem, H, F, J, steps):
     """1-sigma from the normal matrix H at the solution: per dive err_mps (NaN where it has no
     current) and the same given the calibration, per record pos_err_m (interpolated in time
     between evaluation points), and the globals' variances (rad^2, the speed factor's unitless)."""
-    cfg = p.cfg
     L = functionals(p, J, steps)
     var = quadratic_forms(H, L["matrix"], p.band_time(), ng=p.n_border, factor=F)
     per_s = 1.0 / np.where(p.T > 0, p.T, np.nan)
@@ -149,20 +143,12 @@ def posterior_errors(p: Problem, H, F, J, steps):
     if p.nd:
         gvar = quadratic_forms(H, L["matrix"][L["cur"]], p.band_time(), ng=p.n_border, factor=F, given=NG)
         err_given = np.where(p.live, np.sqrt(gvar.reshape(-1, 2).sum(1)) * per_s, np.nan)
-    pv = var[L["pos"]].reshape(-1, 2).sum(1)
-    # what the smooth current cannot follow inside a dive (the current's depth structure as the glider
-    # yos through it) wanders mid-dive and is pinned at both ends: a Brownian bridge, both axes
-    pv = pv + L["bridge"] * 2 * (2 * cfg.unresolved_current_mps ** 2 * cfg.unresolved_tau_s)
+    pv = var[L["pos"]].reshape(-1, 2).sum(1)  # of the track with depth-mean currents (`stages.with_depth_structure` adds the rest)
     pos_err = np.full(p.n, np.nan)
     if len(pv):
         o = np.argsort(L["pos_t"], kind="stable")
         pos_err = np.sqrt(np.interp(p.t, L["pos_t"][o], pv[o]))
     return err, err_given, pos_err, var[L["glob"]]
-
-
-def _blind_none(sb, sa):
-    """Per dive (as a column): no surfacing on either side."""
-    return ((sb < 0) & (sa < 0))[:, None]
 
 
 # of each dense block of right-hand sides (and of its solution) for the rows the band cannot take:
