@@ -406,3 +406,28 @@ def test_a_clock_jump_inside_a_long_surfacing_leaves_the_track_on_its_fixes():
     assert np.sqrt(np.mean(err ** 2)) < 20.0, np.percentile(err, [50, 95, 100])  # measured 10.0 m
     assert res.report["smoother"]["fixes_downweighted"] < 0.01 * len(f)
     assert np.isfinite(tr.pos_err_m).all()
+
+
+def test_a_heading_less_deployment_places_a_surfacing_without_fixes_at_the_glider_s_pace():
+    """A log without m_heading (the glider_export CSV carries none) leaves every dive blind: the
+    smoother tied each blind dive's ends only loosely, each on its own, so that a surfacing whose
+    fixes are withheld was pulled towards the nearer of its neighbours (withheld-fix RMS 1.24x
+    linear's on 6 days of such CSV). The velocity over ground carrying on from one blind dive to
+    the next places it as the glider's pace does: no worse than linear's time interpolation."""
+    from gliderlog.evaluate.withhold import deny, errors_at, plan
+
+    m = simulate_mission(4, 3)
+    records = records_of(m, drop=("m_heading",))
+    full = navigate(records, NavParams(method="linear"))
+    p = plan(records, full.fixes, full.phases, 4)
+    rms = {}
+    for method in ("linear", "smoother"):
+        errs = []
+        for r in range(4):
+            denied = deny(records, p.record[p.withheld(r)])
+            tr = navigate(denied, NavParams(method=method)).trajectory
+            rows = p.scored_in(r)
+            errs.append(errors_at(tr, p.nav_record[rows], p.lat[rows], p.lon[rows]))
+        e = np.concatenate(errs)
+        rms[method] = float(np.sqrt(np.nanmean(e ** 2)))
+    assert rms["smoother"] <= rms["linear"]

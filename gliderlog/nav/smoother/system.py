@@ -20,6 +20,8 @@ _P_PRIOR_M = 1e6  # weak prior on surfacing positions: only a surfacing no fix r
 # how tightly consecutive pieces of a surfacing's drift meet (`pieces`): a path, not two
 _JOIN_M = 0.1
 _JOIN_MPS = 1e-3
+# a blind glider's velocity over ground, from one dive to the next (a turn at a waypoint included)
+_BLIND_TURN_MPS = 0.3
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,7 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows[Wc.row], iC(Wc.col, ax), -w[Wc.row] * Wc.data * lv[Wc.row])
             R.add(rows[:, None], iG + np.arange(NG)[None, :], -(w * lv)[:, None] * J[kc, ax, :])
             R.rhs(rows, w * lv * (D[kc, ax] - J[kc, ax, :] @ g))
+    _blind_velocity_rows(p, R)
     # priors: drift, its change, the current's change, the current, positions, globals
     wq = 1.0 / (q_scale * cfg.current_change_mps * math.sqrt(cfg.knot_s / 3600.0))
     wa = 1.0 / (q_scale * cfg.current_curvature_mps * (cfg.knot_s / 3600.0) ** 1.5)
@@ -178,6 +181,30 @@ def assemble(p: Problem, g, wfix, D, J, noise):
     R.add(rows, iG + np.arange(NG), 1.0 / p.g_sigma)
     A, b = R.matrix(p.nx)
     return A, b, logw
+
+
+def _blind_velocity_rows(p: Problem, R: Rows) -> None:
+    """Two dives in a row without dead reckoning, either side of one surfacing: the glider's
+    velocity over ground carries on (the second's displacement over its time less the first's,
+    per _BLIND_TURN_MPS), so that a surfacing no fix reaches between them lies where the glider's
+    pace puts it, as `linear` interpolates in time, rather than pulled towards the nearer end."""
+    if p.nd < 2:
+        return
+    pc, sa, sb, iP, iD, iQ = p.pieces, p.sa, p.sb, p.iP, p.iD, p.iQ
+    blind = p.closed & p.blind
+    k = np.flatnonzero(blind[:-1] & blind[1:])
+    k = k[pc.surfacing[sa[k]] == pc.surfacing[sb[k + 1]]]
+    if not len(k):
+        return
+    for ax in (0, 1):
+        rows = R.new(len(k))
+        for kk, sign in ((k + 1, 1.0), (k, -1.0)):  # + the second dive's velocity, - the first's
+            a, b = sa[kk], sb[kk]
+            w = sign / (np.maximum(pc.ta[a] - pc.td[b], 1.0) * _BLIND_TURN_MPS)
+            R.add(rows, iP(a, ax), w)
+            R.add(rows, iP(b, ax), -w)
+            R.add(rows, iD(b, ax), -w * p.tau[b])
+            R.add(rows, iQ(b, ax), -w * p.bend(b, p.tau[b]))
 
 
 def solve(p: Problem, A, b) -> tuple[object, Factor, np.ndarray]:
