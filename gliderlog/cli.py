@@ -43,7 +43,7 @@ def _process(args) -> int:
         print(f"gliderlog process: {exc}", file=sys.stderr)
         return USAGE
     if not args.quiet:
-        from gliderlog.nav.latest import latest_line
+        from gliderlog.nav.latest import latest_line, navigation_notes
 
         for d in ingest.deployments:
             state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
@@ -52,6 +52,8 @@ def _process(args) -> int:
             line = latest_line(d.folder) if d.name not in failed else None
             if line:
                 print(f"  {line}")
+            for note in navigation_notes(d.folder) if d.name not in failed else ():
+                print(f"  note: {note}")
     return _status(ingest, failed)
 
 

@@ -225,3 +225,28 @@ def test_process_says_where_the_glider_was_last_seen_and_its_last_current(real_l
             assert abs((said["toward"] - toward + 180) % 360 - 180) <= 0.5 + 1e-9, (folder.name, nxt)
         checked += 1
     assert checked >= 8
+
+
+def test_process_and_watch_print_what_navigation_had_to_assume(tmp_path, capsys):
+    """A log without heading or magnetic variation (the glider_export CSV) is navigated on
+    assumptions the report files as warnings; the operator sees each under the deployment's line,
+    from process and from a watch pass alike. Logs that need none print none."""
+    from gliderlog.simulate.files import simulate_to_folder
+
+    sim = tmp_path / "sim"
+    simulate_to_folder(sim, days=1.0, seed=2, formats=["csv"])
+    out = tmp_path / "out"
+    assert main(["process", str(sim / "csv"), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    [dep] = [p for p in out.iterdir() if (p / "report.json").is_file()]
+    filed = json.loads((dep / "report.json").read_text())["navigation"]["warnings"]
+    assert any("m_heading never logged" in w for w in filed) and any("declination_deg" in w for w in filed)
+    assert [ln[len("  note: "):] for ln in lines if ln.startswith("  note: ")] == filed
+
+    watched = tmp_path / "watched"
+    assert main(["watch", str(sim / "csv"), "--out", str(watched), "--once", "--settle", "0"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split(": note: ", 1)[1] for ln in lines if ": note: " in ln] == filed
+
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "sample")]) == 0
+    assert not [ln for ln in capsys.readouterr().out.splitlines() if "note:" in ln]

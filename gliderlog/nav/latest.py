@@ -1,9 +1,11 @@
 """Where the glider was last seen and the water it last flew through, from a deployment's navigation
 tables: the line `process` and `watch` print per deployment, what a pilot looks for first after
-each surfacing's files come in."""
+each surfacing's files come in; and what navigation had to assume (its report's warnings: no
+declination logged, no heading...), printed under it so that it is seen, not only filed."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -12,7 +14,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-__all__ = ["latest_line"]
+__all__ = ["latest_line", "navigation_notes"]
 
 
 def _deg(value: float, pos: str, neg: str) -> str:
@@ -45,3 +47,14 @@ def latest_line(folder: Path) -> str | None:
         sigma = f" ± {err[k]:.3f}" if np.isfinite(err[k]) else ""
         parts.append(f"dive {dive[k]}: current {math.hypot(u[k], v[k]):.3f}{sigma} m/s toward {toward:03.0f}°")
     return "; ".join(parts) or None
+
+
+def navigation_notes(folder: Path) -> list[str]:
+    """The navigation warnings of the deployment's report.json (none where it has none, or no
+    readable report)."""
+    try:
+        nav = json.loads((folder / "report.json").read_text()).get("navigation") or {}
+    except (OSError, ValueError, AttributeError):
+        return []
+    warnings = nav.get("warnings") if isinstance(nav, dict) else None
+    return [str(w) for w in warnings] if isinstance(warnings, list) else []

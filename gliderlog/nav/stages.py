@@ -126,7 +126,8 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> De
     warnings = []
     mag_var = logged(records, "m_gps_mag_var")
     if mag_var is None:
-        warnings.append(f"m_gps_mag_var never logged: declination {params.declination_deg} deg used")
+        warnings.append(f"m_gps_mag_var never logged: declination {params.declination_deg} deg used "
+                        "(set [navigation] declination_deg in the pipeline for the deployment's area)")
     heading = true_heading_rad(g("m_heading"), mag_var, params.declination_deg)
     source = params.speed_source
     if source == "m_speed" and not records.has("m_speed"):

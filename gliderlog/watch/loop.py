@@ -10,7 +10,7 @@ from pathlib import Path
 from gliderlog.ingest.report import say_copies
 from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
-from gliderlog.nav.latest import latest_line
+from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
 from gliderlog.watch.job import PassResult, inbox_to_outputs
@@ -42,6 +42,8 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
                 line = latest_line(out / name) if name not in result.failed else None
                 if line:
                     print(f"  {name}: {line}")
+                for note in navigation_notes(out / name) if name not in result.failed else ():
+                    print(f"  {name}: note: {note}")
     return result
 
 
