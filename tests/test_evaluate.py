@@ -229,3 +229,20 @@ def test_real_usf_sam(usf_sam, tmp_path):
         assert w["n"] == 36 and 50 < w["rms_m"] < 2000
         assert dep["methods"][m]["full_run"]["rms_m"] < w["rms_m"]
         assert "truth" not in dep["methods"][m]
+
+
+def test_a_glider_carried_during_a_gap_in_its_records_is_not_explained_by_a_current(real_logs, tmp_path):
+    """amadeus (real_logs) sits 31.7 h in one surfacing whose records stop meanwhile, and is carried
+    66 km by boat. With that surfacing's fixes withheld (every 2nd), the smoother carried the drift
+    from before the gap across it, bent the gap's path by 26 km and put the rest down to a 5 m/s
+    current through the next six dives (withheld-fix RMS 11,936 m, 7.3x linear's). A gap is now
+    the straight line between its ends, its drift tied to nothing either side: 1,190 m, below
+    linear's 1,643, and a current of 6 cm/s."""
+    logs = sorted((real_logs / "smerckel__dbdreader").glob("amadeus-*"))
+    out = tmp_path / "ev"
+    assert main(["evaluate", *map(str, logs), "--every", "2", "--min-surfacings", "3",
+                 "--methods", "linear,smoother", "--out", str(out), "--quiet"]) == 0
+    [dep] = json.loads((out / "evaluation.json").read_text())["deployments"]
+    w = {m: dep["methods"][m]["withheld"] for m in ("linear", "smoother")}
+    assert w["smoother"]["n"] == w["linear"]["n"] > 100
+    assert w["smoother"]["rms_m"] <= w["linear"]["rms_m"] and w["smoother"]["p95_m"] <= w["linear"]["p95_m"]

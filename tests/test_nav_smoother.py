@@ -403,7 +403,7 @@ def test_a_clock_jump_inside_a_long_surfacing_leaves_the_track_on_its_fixes():
     tr, f = res.trajectory, res.fixes[res.fixes.valid]
     at = np.searchsorted(tr.time.to_numpy(), f.time.to_numpy())
     err = horizontal_error_m(tr.lat.to_numpy()[at], tr.lon.to_numpy()[at], f.lat.to_numpy(), f.lon.to_numpy())
-    assert np.sqrt(np.mean(err ** 2)) < 20.0, np.percentile(err, [50, 95, 100])  # measured 10.0 m
+    assert np.sqrt(np.mean(err ** 2)) < 20.0, np.percentile(err, [50, 95, 100])  # measured 3.2 m (10.0 with the gap drifting as the piece before)
     assert res.report["smoother"]["fixes_downweighted"] < 0.01 * len(f)
     assert np.isfinite(tr.pos_err_m).all()
 

@@ -6,8 +6,10 @@ turns the surface current slowly); over a glider's half day or days at the surfa
 loss). A surfacing whose drift time exceeds the piece length is cut, at records, into equal pieces
 no longer than it; each piece has its own position, drift and bend, and `system.assemble` joins
 consecutive pieces in position and drift. A gap in a surfacing's records longer than a piece is a
-piece of its own (the records either side keep their own drift). A surfacing shorter than the
-piece length, with no such gap, is one piece: its rows are what they were.
+piece of its own (the records either side keep their own drift), joined to them in position only:
+what the glider did there is not known (it may have been carried on deck), so the gap is the
+straight line between its ends (its bend held as a piece's). A surfacing shorter than the piece
+length, with no such gap, is one piece: its rows are what they were.
 """
 
 from __future__ import annotations
@@ -21,9 +23,9 @@ __all__ = ["Pieces", "drift_pieces"]
 
 @dataclass(frozen=True)
 class Pieces:
-    """Per piece: its records lo..hi, its drift's start ta and end td (s), its surfacing, and
-    whether the next piece continues the same surfacing (`joined`). Per surfacing: its first and
-    last piece."""
+    """Per piece: its records lo..hi, its drift's start ta and end td (s), its surfacing, whether
+    the next piece continues the same surfacing (`joined`) and whether it is a gap in the records
+    (`gap`: from the last record before the gap). Per surfacing: its first and last piece."""
 
     lo: np.ndarray
     hi: np.ndarray
@@ -31,6 +33,7 @@ class Pieces:
     td: np.ndarray
     surfacing: np.ndarray
     joined: np.ndarray
+    gap: np.ndarray
     first: np.ndarray
     last: np.ndarray
 
@@ -85,4 +88,5 @@ def drift_pieces(t, lo, hi, ta, td, piece_s: float) -> Pieces:
     is_first[first] = True
     p_ta = np.where(is_first, ta[surf], t[starts])
     return Pieces(lo=starts, hi=np.where(joined, starts[nxt] - 1, hi[surf]), ta=p_ta,
-                  td=np.where(joined, p_ta[nxt], td[surf]), surfacing=surf, joined=joined, first=first, last=last)
+                  td=np.where(joined, p_ta[nxt], td[surf]), surfacing=surf, joined=joined,
+                  gap=np.isin(starts, gap), first=first, last=last)

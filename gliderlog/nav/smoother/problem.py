@@ -135,8 +135,13 @@ class Problem:
         return 2.0 * s_s / np.maximum(self.tau[s], BEND_MIN_S) ** 2
 
     def bend_sigma_m(self) -> np.ndarray:
-        """Per surfacing, the bend's prior 1-sigma (m): the drift's rate prior over its drift time."""
-        return 0.5 * self.cfg.drift_rate_mps2 * np.maximum(self.tau, BEND_MIN_S) ** 2
+        """Per surfacing piece, the bend's prior 1-sigma (m): the drift's rate prior over its drift
+        time; a gap in the records bends no more than a piece of the piece length (it has no
+        records to follow, and its drift is tied to nothing either side)."""
+        tau = np.maximum(self.tau, BEND_MIN_S)
+        if self.cfg.drift_piece_s > 0:
+            tau = np.where(self.pieces.gap, np.minimum(tau, self.cfg.drift_piece_s), tau)
+        return 0.5 * self.cfg.drift_rate_mps2 * tau ** 2
 
     def iC(self, j, ax):
         return 6 * self.ns + 2 * j + ax

@@ -173,10 +173,15 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows, iP(jk, ax), -1.0 / _JOIN_M)
             R.add(rows, iD(jk, ax), -p.tau[jk] / _JOIN_M)
             R.add(rows, iQ(jk, ax), -p.bend(jk, p.tau[jk]) / _JOIN_M)
-            rows = R.new(len(jk))
-            R.add(rows, iD(jk + 1, ax), 1.0 / _JOIN_MPS)
-            R.add(rows, iD(jk, ax), -1.0 / _JOIN_MPS)
-            R.add(rows, iQ(jk, ax), -p.bend_rate(jk, p.tau[jk]) / _JOIN_MPS)
+            # in drift too, except into and out of a gap in the records: what the glider did there is
+            # not known (amadeus was carried 66 km in 31.7 h), so the gap is the straight line
+            # between its ends; held to the drift before it, its drift was carried across the gap
+            # and the rest put down to a current of metres per second
+            jd = jk[~(p.pieces.gap[jk] | p.pieces.gap[jk + 1])]
+            rows = R.new(len(jd))
+            R.add(rows, iD(jd + 1, ax), 1.0 / _JOIN_MPS)
+            R.add(rows, iD(jd, ax), -1.0 / _JOIN_MPS)
+            R.add(rows, iQ(jd, ax), -p.bend_rate(jd, p.tau[jd]) / _JOIN_MPS)
     rows = R.new(NG)
     R.add(rows, iG + np.arange(NG), 1.0 / p.g_sigma)
     A, b = R.matrix(p.nx)
