@@ -309,3 +309,32 @@ def test_a_deployment_of_one_record_under_water_is_navigated(method):
     res = navigate(concat_segments([("sim_unit_01-2025-121-0-1", t, cols)]), NavParams(method=method))
     assert len(res.trajectory) == 1 and len(res.currents) == 1
     assert np.isnan(res.currents.u_mps.iloc[0])  # no fix: no current
+
+
+def test_declination_from_the_igrf_where_the_logs_never_carry_it(short_mission):
+    """A log without m_gps_mag_var (decimated sbd, CSV exports) was navigated with headings taken
+    as true: off Monterey that is 12.7 deg, and every dive's current then holds the glider's own
+    speed turned by it (a dive's spread corrects the track, not the current). The IGRF's
+    declination at the first fix (the simulator logs -14 deg there) brings the currents back; a
+    number in the pipeline still wins."""
+    from gliderlog.nav.declination import declination_deg
+
+    assert declination_deg("igrf", (36.7, -122.4), 1746057600.0)[0] == pytest.approx(12.74, abs=0.05)  # 2025-05-01
+    assert declination_deg("igrf", (27.5, -83.0), 1568000000.0)[0] == pytest.approx(-5.3, abs=0.05)  # 2019-09-09
+    assert declination_deg("igrf", None, 1568000000.0) == (0.0, "no valid fix to place the IGRF at")
+    assert declination_deg(-3.5, (27.5, -83.0), 1568000000.0)[0] == -3.5
+    far = declination_deg("igrf", (36.7, -122.4), 2.5e9)  # 2049: the model's last date, said so
+    assert np.isfinite(far[0]) and "last date" in far[1]
+    with pytest.raises(ValueError, match="declination_deg"):
+        NavParams(declination_deg="wmm")
+
+    m = short_mission
+    records = records_of(m, drop=("m_gps_mag_var",))
+    cur = {}
+    for label, params in (("igrf", NavParams(method="linear")), ("zero", NavParams(method="linear", declination_deg=0.0))):
+        res = navigate(records, params)
+        cur[label] = float(np.sqrt(np.nanmean(current_errors(res, m) ** 2)))
+        if label == "igrf":
+            assert res.report["declination_deg"] == pytest.approx(12.74, abs=0.1)
+            assert any("+12.7 deg used (IGRF-14 at the first fix, 2025-05-01" in w for w in res.report["warnings"])
+    assert cur["igrf"] < 0.4 * cur["zero"], cur  # measured 1.5 against 6.2 cm/s

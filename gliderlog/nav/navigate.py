@@ -26,6 +26,7 @@ from gliderlog.nav import smoother
 from gliderlog.nav.arrays import ffill
 from gliderlog.nav.correct import CORRECTED, INTERPOLATED, SOURCE_NAMES
 from gliderlog.nav.currents import to_datetime
+from gliderlog.nav.declination import IGRF
 from gliderlog.nav.dives import Phases
 from gliderlog.nav.methods import METHODS
 from gliderlog.nav.methods.base import Correction
@@ -63,7 +64,8 @@ class NavParams:
     GPS QC: accuracy_max_m (for inputs with `gps_accuracy_m`), hdop_max (for HDOP-only inputs,
     None = no limit), max_speed_mps (implied speed between fixes), qc_neighbours (fixes per side in
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
-    Heading/speed: declination_deg (positive east; used where m_gps_mag_var was never logged),
+    Heading/speed: declination_deg (positive east, used where m_gps_mag_var was not logged; "igrf":
+    the IGRF's at the first valid fix and the first record's date),
     speed_source ("m_speed", or "pitch" = |dz/dt| / tan(|pitch| + angle_of_attack); "pitch" is
     used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg, dr_step ("forward":
     record i's velocity over (t_i, t_{i+1}], the firmware's rule and the simulator's; "backward":
@@ -86,7 +88,7 @@ class NavParams:
     max_speed_mps: float = 3.0
     qc_neighbours: int = 2
     uere_m: float = 2.0
-    declination_deg: float = 0.0
+    declination_deg: float | str = IGRF
     speed_source: str = "m_speed"
     dr_step: str = "forward"
     angle_of_attack_deg: float = 0.0
@@ -125,6 +127,8 @@ class NavParams:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         if self.dr_step not in ("backward", "forward"):
             raise ValueError(f"dr_step must be 'backward' or 'forward', not {self.dr_step!r}")
+        if isinstance(self.declination_deg, str) and self.declination_deg != IGRF:
+            raise ValueError(f"declination_deg must be a number (degrees east) or {IGRF!r}, not {self.declination_deg!r}")
         if self.speed_source not in ("m_speed", "pitch"):
             raise ValueError(f"speed_source must be 'm_speed' or 'pitch', not {self.speed_source!r}")
 
@@ -147,7 +151,7 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     """Reconstruct the deployment's track and currents (see module doc)."""
     phases = find_phases(records, params)
     fixes = check_fixes(records, phases, params)
-    dr = dead_reckon(records, phases, params)
+    dr = dead_reckon(records, phases, params, fixes.origin)
     correction = with_depth_structure(METHODS[params.method](phases, fixes, dr, params), records, phases, params)
     dr = dr.without_steps()  # 4 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)

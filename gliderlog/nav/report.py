@@ -137,6 +137,7 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
     return {
         "method": params.method,
         "speed_source": dr.speed_source,
+        "declination_deg": dr.declination_deg,  # where m_gps_mag_var was not logged (the warnings say whence)
         "parameters": asdict(params),
         "records": int(len(t)),
         "dives": int(nd),

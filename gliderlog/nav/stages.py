@@ -27,6 +27,7 @@ from gliderlog.nav.deadreckon import (
     underwater_time_s,
     water_velocity_mps,
 )
+from gliderlog.nav.declination import declination_deg
 from gliderlog.nav.depth_structure import depth_structure_sigma_m
 from gliderlog.nav.dives import Phases, detect_phases, fix_nav_record, fix_surfacing
 from gliderlog.nav.fixes import extract_fixes
@@ -95,7 +96,8 @@ class DeadReckoning:
     `cum_east_north_m` and `cum_moving_s` when asked for (a current c moves the glider c x a
     difference; only the anchor methods read them, so they are not three more arrays per record
     held while the smoother runs). Per dive: blind (too much of it without a known speed and
-    heading: no current, no corrected track)."""
+    heading: no current, no corrected track). declination_deg: what turned headings where
+    m_gps_mag_var was not logged (`declination`)."""
 
     time_s: np.ndarray
     moving: np.ndarray
@@ -105,6 +107,7 @@ class DeadReckoning:
     through_water_m: float
     blind: np.ndarray
     speed_source: str  # the one used: "pitch" where m_speed is absent
+    declination_deg: float = 0.0
     warnings: list[str] = field(default_factory=list)
 
     def cum_east_north_m(self) -> tuple[np.ndarray, np.ndarray]:
@@ -120,15 +123,18 @@ class DeadReckoning:
         return replace(self, moving=np.zeros(0, bool), ve_mps=empty, vn_mps=empty, heading_mag_rad=empty)
 
 
-def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> DeadReckoning:
+def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams,
+                origin: tuple[float, float] | None = None) -> DeadReckoning:
+    """origin: the first valid fix (lat, lon), where the IGRF's declination is taken."""
     t = np.asarray(records.time_s, "float64")
     g = records.get
     warnings = []
     mag_var = logged(records, "m_gps_mag_var")
+    decl, source = declination_deg(params.declination_deg, origin, float(t[0]) if len(t) else None)
     if mag_var is None:
-        warnings.append(f"m_gps_mag_var never logged: declination {params.declination_deg} deg used "
-                        "(set [navigation] declination_deg in the pipeline for the deployment's area)")
-    heading = true_heading_rad(g("m_heading"), mag_var, params.declination_deg)
+        warnings.append(f"m_gps_mag_var never logged: declination {decl:+.1f} deg used ({source}; set "
+                        "[navigation] declination_deg in the pipeline to override)")
+    heading = true_heading_rad(g("m_heading"), mag_var, decl)
     source = params.speed_source
     if source == "m_speed" and not records.has("m_speed"):
         source = "pitch"
@@ -158,7 +164,7 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams) -> De
         before, end = dive_step_bounds(dives.i_start.to_numpy(), dives.i_end.to_numpy(), len(t), params.dr_step)
         frac = (unknown_s[end] - unknown_s[before]) / np.maximum(cum_s[end] - cum_s[before], 1e-9)
         blind = frac > params.max_unknown_dr_fraction
-    return DeadReckoning(t, moving, ve, vn, heading_mag, through_water, blind, source, warnings)
+    return DeadReckoning(t, moving, ve, vn, heading_mag, through_water, blind, source, decl, warnings)
 
 
 @dataclass(frozen=True)
@@ -225,8 +231,8 @@ def estimate_currents(records: FlightRecords, phases: Phases, dr: DeadReckoning,
     wvx, wvy = logged(records, "m_water_vx"), logged(records, "m_water_vy")
     mag_var = logged(records, "m_gps_mag_var")
     glider_uv = glider_currents(dives, phases.surfacings, wvx, wvy, mag_var, dr_state(records, params),
-                                params.declination_deg)
-    in_use = glider_current_in_use(dives, wvx, wvy, mag_var, params.declination_deg)
+                                dr.declination_deg)
+    in_use = glider_current_in_use(dives, wvx, wvy, mag_var, dr.declination_deg)
     total = track.to_last_fix_m
     table = dive_currents(dr.time_s, dives, correction.span_of_dive, sp.df_e_m, sp.df_n_m, sp.duration_s, sp.sigma_m,
                           sp.lat, sp.lon, track.along_m, total, glider_uv)
