@@ -319,12 +319,19 @@ def test_declination_from_the_igrf_where_the_logs_never_carry_it(short_mission):
     number in the pipeline still wins."""
     from gliderlog.nav.declination import declination_deg
 
-    assert declination_deg("igrf", (36.7, -122.4), 1746057600.0)[0] == pytest.approx(12.74, abs=0.05)  # 2025-05-01
-    assert declination_deg("igrf", (27.5, -83.0), 1568000000.0)[0] == pytest.approx(-5.3, abs=0.05)  # 2019-09-09
-    assert declination_deg("igrf", None, 1568000000.0) == (0.0, "no valid fix to place the IGRF at")
-    assert declination_deg(-3.5, (27.5, -83.0), 1568000000.0)[0] == -3.5
-    far = declination_deg("igrf", (36.7, -122.4), 2.5e9)  # 2049: the model's last date, said so
-    assert np.isfinite(far[0]) and "last date" in far[1]
+    may_2025, sep_2019 = 1746057600.0, 1568000000.0
+    d, how = declination_deg("igrf", [may_2025], [may_2025], [36.7], [-122.4])
+    assert d[0] == pytest.approx(12.74, abs=0.05) and "IGRF-14" in how
+    assert declination_deg("igrf", [sep_2019], [sep_2019], [27.5], [-83.0])[0][0] == pytest.approx(-5.3, abs=0.05)
+    # a transect: each record takes the declination of the fixes either side, in time
+    t = sep_2019 + np.array([0.0, 50.0, 100.0, 150.0, 200.0])
+    d, how = declination_deg("igrf", t, [t[1], t[3]], [27.5, 36.7], [-83.0, -122.4])
+    assert d[0] == d[1] < d[2] < d[3] == d[4] and "to" in how
+    assert not declination_deg("igrf", t, [], [], [])[0].any()
+    assert declination_deg("igrf", t, [], [], [])[1] == "+0.0 deg: no valid fix to place the IGRF at"
+    assert (declination_deg(-3.5, t, [t[1]], [27.5], [-83.0])[0] == -3.5).all()
+    far = declination_deg("igrf", [2.5e9], [2.5e9], [36.7], [-122.4])  # 2049: the model's last date, said so
+    assert np.isfinite(far[0]).all() and "last date" in far[1]
     with pytest.raises(ValueError, match="declination_deg"):
         NavParams(declination_deg="wmm")
 
@@ -336,5 +343,6 @@ def test_declination_from_the_igrf_where_the_logs_never_carry_it(short_mission):
         cur[label] = float(np.sqrt(np.nanmean(current_errors(res, m) ** 2)))
         if label == "igrf":
             assert res.report["declination_deg"] == pytest.approx(12.74, abs=0.1)
-            assert any("+12.7 deg used (IGRF-14 at the first fix, 2025-05-01" in w for w in res.report["warnings"])
+            assert any("declination +12.7 deg, IGRF-14 at the valid fixes, 2025-05-01" in w
+                       for w in res.report["warnings"]), res.report["warnings"]
     assert cur["igrf"] < 0.4 * cur["zero"], cur  # measured 1.5 against 6.2 cm/s

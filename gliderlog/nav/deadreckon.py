@@ -33,14 +33,15 @@ __all__ = [
 ]
 
 
-def magnetic_variation_rad(mag_var_rad, n: int, declination_deg: float = 0.0) -> np.ndarray:
+def magnetic_variation_rad(mag_var_rad, n: int, declination_deg=0.0) -> np.ndarray:
     """m_gps_mag_var (radians, logged at the surface) per record of n, carried both ways; where a
-    deployment never logs it, the configured declination (positive east: mag_var = -declination)."""
+    deployment never logs it, the declination (degrees, positive east: mag_var = -declination;
+    one, or one per record)."""
     mv = np.full(n, np.nan) if mag_var_rad is None else ffill_bfill(mag_var_rad)
-    return np.where(np.isfinite(mv), mv, -math.radians(declination_deg))
+    return np.where(np.isfinite(mv), mv, -np.radians(declination_deg))
 
 
-def true_heading_rad(m_heading_rad, mag_var_rad=None, declination_deg: float = 0.0) -> np.ndarray:
+def true_heading_rad(m_heading_rad, mag_var_rad=None, declination_deg=0.0) -> np.ndarray:
     """True heading (radians) per record from the magnetic m_heading and m_gps_mag_var."""
     h = ffill(m_heading_rad)
     return h - magnetic_variation_rad(mag_var_rad, len(h), declination_deg)

@@ -151,7 +151,7 @@ def navigate(records: FlightRecords, params: NavParams = NavParams()) -> NavResu
     """Reconstruct the deployment's track and currents (see module doc)."""
     phases = find_phases(records, params)
     fixes = check_fixes(records, phases, params)
-    dr = dead_reckon(records, phases, params, fixes.origin)
+    dr = dead_reckon(records, phases, params, fixes)
     correction = with_depth_structure(METHODS[params.method](phases, fixes, dr, params), records, phases, params)
     dr = dr.without_steps()  # 4 arrays x records, not held while the tables are made
     track = place_track(correction, fixes)

@@ -137,7 +137,8 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
     return {
         "method": params.method,
         "speed_source": dr.speed_source,
-        "declination_deg": dr.declination_deg,  # where m_gps_mag_var was not logged (the warnings say whence)
+        # where m_gps_mag_var was not logged, the median over the records (the warnings say whence)
+        "declination_deg": float(np.median(dr.declination_deg)) if np.size(dr.declination_deg) else 0.0,
         "parameters": asdict(params),
         "records": int(len(t)),
         "dives": int(nd),

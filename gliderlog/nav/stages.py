@@ -96,8 +96,8 @@ class DeadReckoning:
     `cum_east_north_m` and `cum_moving_s` when asked for (a current c moves the glider c x a
     difference; only the anchor methods read them, so they are not three more arrays per record
     held while the smoother runs). Per dive: blind (too much of it without a known speed and
-    heading: no current, no corrected track). declination_deg: what turned headings where
-    m_gps_mag_var was not logged (`declination`)."""
+    heading: no current, no corrected track). declination_deg: per record, what turned headings
+    where m_gps_mag_var was not logged (`declination`)."""
 
     time_s: np.ndarray
     moving: np.ndarray
@@ -107,7 +107,7 @@ class DeadReckoning:
     through_water_m: float
     blind: np.ndarray
     speed_source: str  # the one used: "pitch" where m_speed is absent
-    declination_deg: float = 0.0
+    declination_deg: np.ndarray | float = 0.0
     warnings: list[str] = field(default_factory=list)
 
     def cum_east_north_m(self) -> tuple[np.ndarray, np.ndarray]:
@@ -123,17 +123,20 @@ class DeadReckoning:
         return replace(self, moving=np.zeros(0, bool), ve_mps=empty, vn_mps=empty, heading_mag_rad=empty)
 
 
-def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams,
-                origin: tuple[float, float] | None = None) -> DeadReckoning:
-    """origin: the first valid fix (lat, lon), where the IGRF's declination is taken."""
+def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes: Fixes | None = None) -> DeadReckoning:
+    """fixes: where the IGRF's declination is taken (the valid ones), for records without m_gps_mag_var."""
     t = np.asarray(records.time_s, "float64")
     g = records.get
     warnings = []
     mag_var = logged(records, "m_gps_mag_var")
-    decl, source = declination_deg(params.declination_deg, origin, float(t[0]) if len(t) else None)
+    at = fixes.record[fixes.valid] if fixes is not None else np.zeros(0, np.int64)
+    table = fixes.table[fixes.valid] if fixes is not None else None
+    decl, source = declination_deg(params.declination_deg, t, t[at],
+                                   table.lat.to_numpy(float) if table is not None else [],
+                                   table.lon.to_numpy(float) if table is not None else [])
     if mag_var is None:
-        warnings.append(f"m_gps_mag_var never logged: declination {decl:+.1f} deg used ({source}; set "
-                        "[navigation] declination_deg in the pipeline to override)")
+        warnings.append(f"m_gps_mag_var never logged: declination {source} (set [navigation] "
+                        "declination_deg in the pipeline to override)")
     heading = true_heading_rad(g("m_heading"), mag_var, decl)
     source = params.speed_source
     if source == "m_speed" and not records.has("m_speed"):
