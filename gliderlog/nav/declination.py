@@ -38,7 +38,7 @@ def declination_deg(setting, time_s, fix_time_s, fix_lat_deg, fix_lon_deg) -> tu
     when = _dt.datetime.fromtimestamp(float(t[0]), _dt.timezone.utc).replace(tzinfo=None)
     at = min(max(when, _FIRST), _LAST)
     be, bn, _ = ppigrf.igrf(np.asarray(fix_lon_deg, "float64"), np.asarray(fix_lat_deg, "float64"), 0.0, at)
-    dec = np.degrees(np.arctan2(np.ravel(be), np.ravel(bn)))
+    dec = np.nan_to_num(np.degrees(np.arctan2(np.ravel(be), np.ravel(bn))))  # no NaN from a field the model lacks
     order = np.argsort(ft, kind="stable")
     per_record = np.interp(t, ft[order], dec[order])
     lo, hi = float(dec.min()), float(dec.max())
