@@ -346,3 +346,6 @@ def test_declination_from_the_igrf_where_the_logs_never_carry_it(short_mission):
             assert any("declination +12.7 deg, IGRF-14 at the valid fixes, 2025-05-01" in w
                        for w in res.report["warnings"]), res.report["warnings"]
     assert cur["igrf"] < 0.4 * cur["zero"], cur  # measured 1.5 against 6.2 cm/s
+    # a log with m_gps_mag_var turns every heading by it: no declination is looked up or reported
+    logged = navigate(records_of(m), NavParams(method="linear")).report
+    assert logged["declination_deg"] is None and not any("mag_var" in w for w in logged["warnings"])

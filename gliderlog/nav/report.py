@@ -137,8 +137,10 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
     return {
         "method": params.method,
         "speed_source": dr.speed_source,
-        # where m_gps_mag_var was not logged, the median over the records (the warnings say whence)
-        "declination_deg": float(np.median(dr.declination_deg)) if np.size(dr.declination_deg) else 0.0,
+        # for a deployment that never logged m_gps_mag_var, the median over its records (the warnings
+        # say whence); null where it was logged
+        "declination_deg": None if records.has("m_gps_mag_var")
+        else float(np.median(dr.declination_deg)) if np.size(dr.declination_deg) else 0.0,
         "parameters": asdict(params),
         "records": int(len(t)),
         "dives": int(nd),

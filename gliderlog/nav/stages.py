@@ -97,7 +97,7 @@ class DeadReckoning:
     difference; only the anchor methods read them, so they are not three more arrays per record
     held while the smoother runs). Per dive: blind (too much of it without a known speed and
     heading: no current, no corrected track). declination_deg: per record, what turned headings
-    where m_gps_mag_var was not logged (`declination`)."""
+    where the deployment never logged m_gps_mag_var (`declination`; else 0, unused)."""
 
     time_s: np.ndarray
     moving: np.ndarray
@@ -129,12 +129,13 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
     g = records.get
     warnings = []
     mag_var = logged(records, "m_gps_mag_var")
-    at = fixes.record[fixes.valid] if fixes is not None else np.zeros(0, np.int64)
-    table = fixes.table[fixes.valid] if fixes is not None else None
-    decl, source = declination_deg(params.declination_deg, t, t[at],
-                                   table.lat.to_numpy(float) if table is not None else [],
-                                   table.lon.to_numpy(float) if table is not None else [])
+    decl = 0.0  # unused where m_gps_mag_var is logged: it is carried to every record
     if mag_var is None:
+        at = fixes.record[fixes.valid] if fixes is not None else np.zeros(0, np.int64)
+        table = fixes.table[fixes.valid] if fixes is not None else None
+        decl, source = declination_deg(params.declination_deg, t, t[at],
+                                       table.lat.to_numpy(float) if table is not None else [],
+                                       table.lon.to_numpy(float) if table is not None else [])
         warnings.append(f"m_gps_mag_var never logged: declination {source} (set [navigation] "
                         "declination_deg in the pipeline to override)")
     heading = true_heading_rad(g("m_heading"), mag_var, decl)
