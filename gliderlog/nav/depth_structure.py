@@ -52,6 +52,7 @@ def depth_structure_sigma_m(time_s, depth_m, dive, sigma_mps) -> np.ndarray:
     crossing_s = np.where(climb > 0, deepest * took / np.where(climb > 0, climb, 1.0), 0.0)  # D / w
     run = np.searchsorted(first, np.arange(len(t)), side="right") - 1
     k = np.flatnonzero(in_dive)
-    h = np.where(deepest[run[k]] > 0, z[k] / np.where(deepest[run[k]] > 0, deepest[run[k]], 1.0), 0.0)
+    deep = deepest[run[k]]
+    h = np.where(deep > 0, z[k] / np.where(deep > 0, deep, 1.0), 0.0)
     out[k] = math.sqrt(2.0) * _PEAK * sig[dive[k]] * crossing_s[run[k]] * 4.0 * h * (1.0 - h)
     return out

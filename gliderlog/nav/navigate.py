@@ -64,8 +64,8 @@ class NavParams:
     GPS QC: accuracy_max_m (for inputs with `gps_accuracy_m`), hdop_max (for HDOP-only inputs,
     None = no limit), max_speed_mps (implied speed between fixes), qc_neighbours (fixes per side in
     the blame score), uere_m (metres per unit HDOP for a fix's accuracy_m).
-    Heading/speed: declination_deg (positive east, used where m_gps_mag_var was not logged; "igrf":
-    the IGRF's at the first valid fix and the first record's date),
+    Heading/speed: declination_deg (positive east, used where m_gps_mag_var was never logged;
+    "igrf": the IGRF's at each valid fix on the first record's date, interpolated in time),
     speed_source ("m_speed", or "pitch" = |dz/dt| / tan(|pitch| + angle_of_attack); "pitch" is
     used anyway when m_speed is absent), angle_of_attack_deg, min_pitch_deg, dr_step ("forward":
     record i's velocity over (t_i, t_{i+1}], the firmware's rule and the simulator's; "backward":
