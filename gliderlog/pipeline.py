@@ -83,6 +83,17 @@ def raw_compression(config: dict) -> str:
     return codec
 
 
+def narrow_columns(config: dict) -> frozenset[str]:
+    """The raw columns navigation and the replay read back: what a wide raw file's companion holds
+    (`ingest.narrow`)."""
+    from gliderlog.nav.inputs import NAV_SENSORS
+    from gliderlog.nav.navigate import SENSORS
+    from gliderlog.nav.records import PHYSICAL_LIMITS
+
+    return frozenset(("time", "m_present_time", "sci_m_present_time", *NAV_SENSORS, *SENSORS, *PHYSICAL_LIMITS,
+                      *config["replay"]["sensors"]))
+
+
 def nav_params(config: dict) -> NavParams:
     from gliderlog.nav.navigate import NavParams
 
@@ -94,9 +105,10 @@ def nav_params(config: dict) -> NavParams:
     return NavParams(**section)
 
 
-def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "") -> dict:
+def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "", narrow: dict[str, Path] | None = None) -> dict:
     """`deployment/raw/*.parquet` -> `deployment/navigation/{fixes,trajectory,currents}.parquet`;
-    `inputs` (a digest of what they are made from) goes in their metadata.
+    `inputs` (a digest of what they are made from) goes in their metadata; `narrow`: the raw
+    files' companions (`ingest.narrow`), read instead where they hold what navigation reads.
 
     Returns the report's navigation section.
     """
@@ -106,7 +118,7 @@ def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "") -> 
     from gliderlog.tables import write_frame
 
     with large_blocks_mapped():
-        records, used = flight_records(deployment / "raw", SENSORS)
+        records, used = flight_records(deployment / "raw", SENSORS, narrow)
         return_freed_memory()
         impossible = {name: {"dropped": n, "limits": PHYSICAL_LIMITS[name]} for name, n in records.impossible.items()}
         result = navigate(records, params)
@@ -137,7 +149,10 @@ def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
         previous = None
     if isinstance(previous, dict) and previous.get("inputs_digest") == digest and _tables_made_from(folder / "navigation", digest):
         return previous
-    return {**raw_to_navigation(folder, params, inputs=digest), "inputs_digest": digest}
+    from gliderlog.ingest.narrow import companions
+
+    return {**raw_to_navigation(folder, params, inputs=digest, narrow=companions(folder.parent, report)),
+            "inputs_digest": digest}
 
 
 def _tables_made_from(nav: Path, digest: str) -> bool:
@@ -173,7 +188,7 @@ def process(
     catalog = build_catalog(inputs, gap_s=gap_s)
     with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
         ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog,
-                                raw_compression=raw_compression(config))
+                                raw_compression=raw_compression(config), narrow=narrow_columns(config))
         release_workers(run)
         failed = sorted(folder.name for folder, reason in
                         derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)

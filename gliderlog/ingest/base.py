@@ -69,6 +69,8 @@ class ReadContext:
     cache_dirs: tuple[Path, ...] = ()  # folders given with --cache-dir, searched first
     scratch_cache: Path | None = None  # a private folder of normalised caches handed to the decoder
     raw_compression: str = "lz4"  # the raw Parquet codec: "lz4" or "zstd" ([ingest] raw_compression)
+    narrow: frozenset[str] = frozenset()  # the columns the stages after ingest read back (`narrow`); none: no companions
+    narrow_dir: Path | None = None  # where the companions go
 
 
 class Adapter(Protocol):

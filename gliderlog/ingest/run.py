@@ -29,6 +29,7 @@ from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
+from gliderlog.ingest.narrow import narrow_dir, write_companion
 from gliderlog.ingest.parquet import footer, write_raw
 from gliderlog.ingest.place import DeploymentResult, place_deployment, stale_raw, stale_reason
 from gliderlog.ingest.registry import ADAPTERS
@@ -104,6 +105,11 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
         meta = footer(decoded, ident, result.sha256, result.size, pair)
         result.staged = temp_file(staging, ident.output_name + ".")
         write_raw(decoded.table, meta, result.staged, ctx.raw_compression)
+        if ctx.narrow and ctx.narrow_dir is not None:
+            try:
+                write_companion(decoded.table, meta, ctx.narrow_dir, ident.output_name, ctx.narrow, ctx.raw_compression)
+            except OSError:  # the raw file holds it all: a disk too full for the companion costs time only
+                pass
     except RejectedFile as exc:
         result.reason = str(exc)
         return result
@@ -194,17 +200,22 @@ def _decoder_crashed(task: tuple, why: str) -> FileResult:
 
 def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *, cache_dirs: tuple[Path, ...] = (),
                 executor: Executor | None = None, workers: int | None = None, quiet: bool = False,
-                desc: str = "ingest", raw_compression: str = "lz4") -> tuple[dict[Path, FileResult], Path]:
+                desc: str = "ingest", raw_compression: str = "lz4",
+                narrow: frozenset[str] = frozenset()) -> tuple[dict[Path, FileResult], Path]:
     """Decode each log (path -> (identity, pair)) into a new staging folder under `state`, one unit
     per file on `executor` (default: this machine's processes, `workers` of them), largest file
-    first. Returns the results by path and the staging folder, which the caller empties by placing
+    first, each wide one with its companion cut for `narrow` (`ingest.narrow`; none if empty).
+    Returns the results by path and the staging folder, which the caller empties by placing
     the files and then removes. `ingest`, `process` and `watch` all decode through here."""
     for name in sorted({lib for ident, _ in logs.values() for lib in getattr(ADAPTERS[ident.adapter], "libraries", ())}):
         importlib.import_module(name)  # before the workers fork: one import they share (`base.Adapter`)
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
-        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression)
+        if narrow:
+            narrow_dir(state.parent).mkdir(exist_ok=True)
+        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression,
+                          narrow=frozenset(narrow), narrow_dir=narrow_dir(state.parent) if narrow else None)
         tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
         with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet or not tasks, file=sys.stderr) as progress, \
                 (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
@@ -238,6 +249,7 @@ def raw_parquet_of(
     quiet: bool = False,
     catalog: Catalog | None = None,
     raw_compression: str = "lz4",
+    narrow: frozenset[str] = frozenset(),
 ) -> IngestResult:
     """Every log found in `inputs` decoded into `out/<deployment>/raw/`; the deployments' reports
     are returned, not written (process writes each once, whole, after its navigation and replay:
@@ -251,7 +263,7 @@ def raw_parquet_of(
         paired = pairs(dep)
         logs.update({log.path: (log, paired[log.path]) for log in dep.logs})
     results, staging = decode_logs(logs, state, cache_dirs=cache_dirs, executor=executor, workers=workers, quiet=quiet,
-                                   raw_compression=raw_compression)
+                                   raw_compression=raw_compression, narrow=narrow)
     deployments, unplaced = [], []
     try:
         for name, dep in named_deployments(catalog.deployments, results, catalog.gap_s).items():

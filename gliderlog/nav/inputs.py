@@ -17,6 +17,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from gliderlog.ingest.base import SCIENCE_EXTS, parse_long_name
+from gliderlog.ingest.narrow import open_raw
 from gliderlog.ingest.parquet import footer_of, source_rank
 from gliderlog.nav.geodesy import deg_to_nmea
 from gliderlog.nav.records import PHYSICAL_LIMITS, FlightRecords, join_segments
@@ -99,23 +100,32 @@ def inputs_digest(files: list[dict], *identity: str) -> str:
     return h.hexdigest()
 
 
-def flight_records(raw_dir: Path, sensors: Collection[str] | None = None) -> tuple[FlightRecords, dict[str, str]]:
+def flight_records(raw_dir: Path, sensors: Collection[str] | None = None,
+                   narrow: dict[str, Path] | None = None) -> tuple[FlightRecords, dict[str, str]]:
     """The deployment's flight records with the given `sensors` (where logged; None: `_read_sensors`'
     default; the readings out of PHYSICAL_LIMITS are counted whether asked for or not), and for each segment the raw file they
-    came from. Segment by segment: a few raw files' columns are held at a time."""
+    came from. Segment by segment: a few raw files' columns are held at a time. `narrow`: raw file
+    name -> its companion (`ingest.narrow.companions`), read instead where it has the columns."""
     paths = navigation_files(raw_dir)  # science logs carry no navigation: don't even open them
     # Hundreds of small files: two threads open and read them side by side (Arrow lets go of the
     # GIL while it reads and decodes), in the order given, a few files ahead of the join.
     pool = ThreadPoolExecutor(2, thread_name_prefix="read-back")
     try:
-        return _flight_records(paths, sensors, pool)
+        return _flight_records(paths, sensors, pool, narrow)
     finally:
         pool.shutdown(cancel_futures=True)
 
 
-def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: ThreadPoolExecutor):
+def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: ThreadPoolExecutor,
+                    narrow: dict[str, Path] | None):
+    wanted = None if sensors is None else frozenset(sensors) | frozenset(PHYSICAL_LIMITS)
+    columns = {"m_present_time", "sci_m_present_time", *(NAV_SENSORS if wanted is None else wanted)}
+
+    def opened(path: Path) -> pq.ParquetFile:
+        return open_raw(path, narrow, columns)
+
     best: dict[str, tuple[int, Path, pq.ParquetFile, dict[str, str]]] = {}
-    for path, source in zip(paths, pool.map(pq.ParquetFile, paths)):  # opened once: footer, schema and columns
+    for path, source in zip(paths, pool.map(opened, paths)):  # opened once: footer, schema and columns
         meta = footer_of(source.schema_arrow)
         if meta.get("gliderlog.kind") not in ("flight", "merged"):
             continue
@@ -131,7 +141,6 @@ def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: Th
 
     chosen = sorted(best.items(), key=order)
     clocks = list(pool.map(lambda c: _flight_rows(c[1][2], c[1][3]), chosen))
-    wanted = None if sensors is None else frozenset(sensors) | frozenset(PHYSICAL_LIMITS)
     ahead = 4
     pending = {}
 

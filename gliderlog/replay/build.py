@@ -36,6 +36,7 @@ from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
 from gliderlog.replay.mcap_bulk import (BulkWriter, ChannelSpec, WindowPart, WindowWritten, channel_counts,
                                        file_descriptor_set)
+from gliderlog.ingest.narrow import companions
 from gliderlog.replay.sources import RawFile, SensorFiles, Source, new_hash, read_raw_file
 
 LOCAL_PARENT_FRAME = "tf#/"  # Rerun's name for the frame of entity "/" (its implicit entity frames are "tf#<path>")
@@ -208,15 +209,17 @@ def previous_replay(path: Path) -> Previous | None:
         return None
 
 
-def raw_files(raw: Path, sensors: list[str], report: dict, previous: Previous | None) -> list[RawFile]:
+def raw_files(raw: Path, sensors: list[str], report: dict, previous: Previous | None,
+              narrow: dict[str, Path] | None = None) -> list[RawFile]:
     """Every raw file of the deployment: from the previous replay's index when the report gives the
-    same sha256 for it, else from its footer."""
+    same sha256 for it, else from its footer (its companion's, in `narrow`)."""
     sha = {Path(f.get("output", "")).name: f.get("sha256") for f in report.get("files", [])}
     known = previous.files if previous else {}
     out = []
     for path in sorted(raw.glob("*.parquet")):
         old = known.get(path.name)
-        out.append(old if old is not None and sha.get(path.name) and old.sha256 == sha[path.name] else read_raw_file(path, sensors))
+        out.append(old if old is not None and sha.get(path.name) and old.sha256 == sha[path.name]
+                   else read_raw_file(path, sensors, narrow))
     return out
 
 
@@ -247,8 +250,9 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
     t0 = int(traj_t[0]) if len(traj_t) else 0
     events = _events(report, t0)
     previous = previous_replay(out) if reuse else None
-    files = raw_files(deployment / "raw", list(sensors), report, previous)
-    sensor_files = SensorFiles(deployment / "raw", list(sensors), files)
+    narrow = companions(deployment.parent, report)
+    files = raw_files(deployment / "raw", list(sensors), report, previous, narrow)
+    sensor_files = SensorFiles(deployment / "raw", list(sensors), files, narrow)
 
     channels = [_channel(s.topic, s.descriptor) for s in sources]
     sensor_channel = {}

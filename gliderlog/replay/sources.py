@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import pyarrow.parquet as pq
 
+from gliderlog.ingest.narrow import open_raw
 from gliderlog.ingest.parquet import footer_of, source_rank
 from gliderlog.replay import protobuf_columns as pb
 from gliderlog.replay.mcap_bulk import WindowPart
@@ -118,9 +118,10 @@ class RawFile:
         return cls(name, row[0], row[1], int(row[2]), int(row[3]), int(row[4]), dict(row[5]))
 
 
-def read_raw_file(path: Path, sensors: list[str]) -> RawFile:
-    meta = pq.read_metadata(path)
-    schema = meta.schema.to_arrow_schema()
+def read_raw_file(path: Path, sensors: list[str], narrow: dict[str, Path] | None = None) -> RawFile:
+    """From the raw file's footer (its companion's, in `narrow`, where that has every sensor)."""
+    source = open_raw(path, narrow, ["time", *sensors])
+    meta, schema = source.metadata, source.schema_arrow
     foot = footer_of(schema)
     names = set(schema.names)
     listed = {s[0]: s[1] for s in json.loads(foot.get("gliderlog.sensors", "[]"))}
@@ -146,8 +147,8 @@ class SensorFiles:
     updates (finite values) with lo <= time < hi of the segments whose files reach into it, in
     time order, ties in segment order (segments ordered by their first raw file's name)."""
 
-    def __init__(self, raw: Path, sensors: list[str], files: list[RawFile]):
-        self.raw, self.sensors = raw, list(sensors)
+    def __init__(self, raw: Path, sensors: list[str], files: list[RawFile], narrow: dict[str, Path] | None = None):
+        self.raw, self.sensors, self.narrow = raw, list(sensors), narrow
         by_segment: dict[str, list[RawFile]] = {}
         for f in sorted(files, key=lambda f: f.name):
             by_segment.setdefault(f.segment, []).append(f)
@@ -173,7 +174,8 @@ class SensorFiles:
             have = [n for n in self.present if n in todo and n in f.units]
             if not have:
                 continue
-            table = pq.ParquetFile(self.raw / f.name).read(columns=["time", *have], use_threads=False)
+            table = open_raw(self.raw / f.name, self.narrow, ["time", *self.sensors]).read(
+                columns=["time", *have], use_threads=False)
             t = table.column("time").cast("int64").to_numpy(zero_copy_only=False)
             for name in have:
                 v = table.column(name).to_numpy(zero_copy_only=False).astype("float64")

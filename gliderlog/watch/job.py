@@ -40,7 +40,7 @@ from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_
 from gliderlog.ingest.run import STATE_DIR, FileResult, decode_logs, file_sha256, named_deployments, pairs
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
-from gliderlog.pipeline import derive_deployments, nav_params, raw_compression, release_workers
+from gliderlog.pipeline import derive_deployments, nav_params, narrow_columns, raw_compression, release_workers
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -78,6 +78,8 @@ def clean_stale(out: Path) -> None:
     state = out / STATE_DIR
     for d in list(state.glob("staging-*")) + list(state.glob("scratch-*")):
         shutil.rmtree(d, ignore_errors=True)
+    for tmp in state.glob("narrow/.*.tmp"):  # a companion cut short (ingest.narrow)
+        tmp.unlink(missing_ok=True)
     for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):
         for tmp in out.glob(pattern):
             if not tmp.relative_to(out).parts[0].startswith("."):
@@ -282,7 +284,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
         decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
                                  cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
-                                 raw_compression=raw_compression(config))
+                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
         staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
         for key, r in list(staged_results.items()):
             st = stats[key]
