@@ -15,6 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 from gliderlog.cli import main
+from gliderlog.export.observations import CTD
 from gliderlog.ingest.narrow import MIN_FACTOR, narrow_dir
 from gliderlog.pipeline import derive_deployment, load_pipeline, narrow_columns
 
@@ -70,6 +71,7 @@ def test_a_wide_flight_log_gets_a_companion_of_the_columns_read_back_and_a_lean_
     companions = {p.name.split("-", 1)[1]: p for p in narrow_dir(wide).glob("*.parquet")}
     assert sorted(companions) == sorted(p.name for p in flight)  # the science logs are narrow already
     wanted = narrow_columns(load_pipeline())
+    assert set(CTD.values()) <= wanted  # the exports read them back too
     for raw in flight:
         full, cut = pq.read_table(raw), pq.read_table(companions[raw.name])
         assert full.num_columns >= MIN_FACTOR * cut.num_columns

@@ -24,6 +24,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from gliderlog.export.base import ExportError
+from gliderlog.ingest.narrow import companions, open_raw
 from gliderlog.ingest.parquet import footer_of, source_rank
 
 CTD = {"pressure": "sci_water_pressure", "temperature": "sci_water_temp", "conductivity": "sci_water_cond"}
@@ -58,11 +59,12 @@ class Observations:
         return track_position(self.track, np.asarray(t, float))
 
 
-def _ctd_tables(raw: Path) -> list[tuple[pd.DataFrame, dict]]:
-    """Per segment, the CTD columns of the richest raw file holding them."""
+def _ctd_tables(raw: Path, narrow: dict[str, Path]) -> list[tuple[pd.DataFrame, dict]]:
+    """Per segment, the CTD columns of the richest raw file holding them (read from its companion
+    in `narrow` where it has one: `ingest.narrow`)."""
     best: dict[str, tuple[int, pq.ParquetFile, dict]] = {}
     for path in sorted(raw.glob("*.parquet")):
-        source = pq.ParquetFile(path)
+        source = open_raw(path, narrow, ["time", *CTD.values()])
         if CTD["pressure"] not in source.schema_arrow.names:
             continue
         meta = footer_of(source.schema_arrow)
@@ -109,7 +111,7 @@ def track_position(traj: pd.DataFrame, t: np.ndarray) -> tuple[np.ndarray, np.nd
 def build_observations(folder: Path) -> Observations:
     """The deployment's CTD records with position, depth, salinity, density and flags."""
     report = json.loads((folder / "report.json").read_text()) if (folder / "report.json").exists() else {}
-    tables = _ctd_tables(folder / "raw")
+    tables = _ctd_tables(folder / "raw", companions(folder.parent, report))
     if not tables:
         raise ExportError(f"{folder.name}: no CTD records ({CTD['pressure']} in no raw file)")
     pieces, sensors, glider = [], {}, report.get("glider", "")
