@@ -53,14 +53,16 @@ def run(cmd: list[str], **kw) -> tuple[float, int, subprocess.CompletedProcess]:
     return wall, peak[0], subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
-def simulated_mission(work: Path, days: float) -> Path:
-    """The lean simulated deployment the navigation, replay and watch benchmarks share (made once)."""
+def simulated_mission(work: Path, days: float, extra_sensors: int = 0) -> Path:
+    """The simulated deployment the navigation, replay and watch benchmarks share (made once): lean
+    logs, or flight logs padded with `extra_sensors` rarely updated ones (the same folder as
+    benchmarks/ingest.py's for the same width)."""
     from gliderlog.simulate.files import simulate_to_folder
 
-    sim = work / f"sim{days:g}d-0x"
+    sim = work / f"sim{days:g}d-{extra_sensors}x"
     if not (sim / "truth.parquet").exists():
-        print(f"simulating {days:g} days into {sim} ...", flush=True)
-        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5))
+        print(f"simulating {days:g} days, {extra_sensors} extra sensors, into {sim} ...", flush=True)
+        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5), extra_sensors=extra_sensors)
     return sim
 
 

@@ -2,8 +2,8 @@
 
     python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--work bench_out] [--python NAME=PY]...
 
-For each mission length (the shared lean simulated deployment, `bench_out/sim<days>d-0x`, made
-once), per round and in this order, so that every step sees the same machine load as its baseline:
+For each mission length (the shared simulated deployment, `bench_out/sim<days>d-<extra>x`, made
+once: lean logs, or with `--extra-sensors 1650` flight logs as wide as real full-resolution ones), per round and in this order, so that every step sees the same machine load as its baseline:
 
 * bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline), and the
   same with glibc keeping its freed heap between files as ingest's workers do (what decoding costs
@@ -115,8 +115,8 @@ def knows_zstd(py: str, cwd: Path) -> bool:
     return res.stdout.strip() == "True"
 
 
-def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path) -> None:
-    sim = simulated_mission(work, days)
+def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, extra: int = 0) -> None:
+    sim = simulated_mission(work, days, extra)
     cache = sim / "cache"
     logs = sorted((p for p in (sim / "dbd").iterdir() if p.is_file()), key=lambda p: (segment_number(p), p.suffix))
     last = max(segment_number(p) for p in logs)
@@ -246,6 +246,9 @@ def main() -> None:
     ap.add_argument("--days", type=float, nargs="+", default=[30.0, 90.0])
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--extra-sensors", type=int, default=0,
+                    help="pad the flight logs with this many rarely updated sensors (1650: the width of a real "
+                         "full-resolution .dbd, as benchmarks/ingest.py); default 0, the simulator's lean logs")
     ap.add_argument("--python", action="append", metavar="NAME=PY",
                     help="an interpreter that runs gliderlog, e.g. before=../main/.venv/bin/python; several are "
                          "measured side by side, step by step (default: this one, as 'this')")
@@ -257,7 +260,7 @@ def main() -> None:
         _, _, res = run([py, "-c", "import gliderlog; print(gliderlog.__file__)"], cwd=args.work)
         print(f"  {code}: {res.stdout.strip()}", flush=True)
     for days in args.days:
-        mission_bench(codes, days, args.rounds, args.work)
+        mission_bench(codes, days, args.rounds, args.work, args.extra_sensors)
 
 
 if __name__ == "__main__":

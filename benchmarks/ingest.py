@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import run  # noqa: E402
+from _measure import run, simulated_mission  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO.parent / "shared" / "real_logs"
@@ -36,16 +36,6 @@ for f in files:
         print(f"skipped {f}: {exc}", file=sys.stderr)
 print(n, time.perf_counter() - t)
 """
-
-
-def simulated(work: Path, days: float, extra: int) -> Path:
-    sim = work / f"sim{days:g}d-{extra}x"
-    if not (sim / "truth.parquet").exists():
-        print(f"simulating {days:g} days, {extra} extra sensors, into {sim} ...", flush=True)
-        from gliderlog.simulate.files import simulate_to_folder
-
-        simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5), extra_sensors=extra)
-    return sim
 
 
 def binaries(folder: Path) -> list[Path]:
@@ -94,7 +84,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=REPO / "bench_out")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    sim = simulated(args.work, args.days, args.extra_sensors)
+    sim = simulated_mission(args.work, args.days, args.extra_sensors)
     rows = [bench(f"sim-{args.days:g}d-{args.extra_sensors}x", sim, args.rounds, args.work)]
     if REAL.is_dir():
         rows.append(bench("real_logs", REAL, args.rounds, args.work))

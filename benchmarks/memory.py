@@ -3,7 +3,8 @@
     python benchmarks/memory.py [--days 30 90] [--work bench_out] [--python NAME=PY]...
 
 The two steps of `end_to_end.py` that issue 12's memory aim is about, alone (end_to_end.py at 90
-days takes long): on the shared lean simulated deployment, for each interpreter given in turn,
+days takes long): on the shared simulated deployment (lean, or as wide as real full-resolution
+logs with `--extra-sensors 1650`), for each interpreter given in turn,
 `process` from scratch, then a watch pass adding the last segment (flight + science file) to an
 output folder already watched with all the others (from the work folder: a checkout as the
 current directory would shadow the interpreter's own gliderlog). Prints wall time, peak RSS of the process tree
@@ -30,12 +31,14 @@ def main() -> None:
     ap.add_argument("--days", type=float, nargs="+", default=[30.0])
     ap.add_argument("--work", type=Path, default=Path("bench_out"))
     ap.add_argument("--python", action="append", default=[], metavar="NAME=PY")
+    ap.add_argument("--extra-sensors", type=int, default=0,
+                    help="flight logs padded to this many more sensors (1650: a real full-resolution .dbd's width)")
     args = ap.parse_args()
     args.work = args.work.resolve()
     codes = dict(x.split("=", 1) for x in args.python) or {"this": sys.executable}
     for days in args.days:
-        sim = simulated_mission(args.work, days)
-        cache, tag = sim / "cache", f"{days:g}d"
+        sim = simulated_mission(args.work, days, args.extra_sensors)
+        cache, tag = sim / "cache", f"{days:g}d-{args.extra_sensors}x"
         logs = sorted((p for p in (sim / "dbd").iterdir() if p.is_file()), key=lambda p: (segment_number(p), p.suffix))
         last = max(segment_number(p) for p in logs)
         inbox = args.work / f"mem-inbox-{tag}"
