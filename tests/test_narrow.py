@@ -122,3 +122,17 @@ def test_a_watch_pass_writes_the_companions_too(tmp_path):
                  "--cache-dir", str(sim / "cache"), "--quiet"]) == 0
     flight = sorted(p.name for p in (deployment(out) / "raw").glob("*.dbd.parquet"))
     assert flight and sorted(p.name.split("-", 1)[1] for p in narrow_dir(out).glob("*.parquet")) == flight
+
+
+def test_evaluate_scores_the_same_from_the_companions(wide, tmp_path):
+    from gliderlog.evaluate import evaluate
+
+    out = tmp_path / "out"
+    shutil.copytree(wide, out)
+    dep = deployment(out)
+    with_them = evaluate([dep], tmp_path / "e1", every=3, methods=["linear", "smoother"], min_surfacings=3, quiet=True)
+    shutil.rmtree(narrow_dir(out))
+    without = evaluate([dep], tmp_path / "e2", every=3, methods=["linear", "smoother"], min_surfacings=3, quiet=True)
+    a, b = (e.report["deployments"][0]["methods"] for e in (with_them, without))
+    assert a["smoother"]["withheld"]["n"] > 0
+    assert a == b

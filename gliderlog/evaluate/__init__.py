@@ -37,10 +37,12 @@ from gliderlog.evaluate.withhold import (
     sigma_at,
     truth_metrics,
 )
+from gliderlog.ingest.narrow import companions
 from gliderlog.ingest.run import IngestResult, internal_error, logs_to_raw_parquet
 from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.methods import METHODS
 from gliderlog.nav.navigate import NavParams, navigate
+from gliderlog.pipeline import load_pipeline, narrow_columns
 
 __all__ = ["EvaluateError", "Evaluation", "evaluate", "known_methods", "method_params", "DEFAULT_EVERY",
            "DEFAULT_MIN_SURFACINGS"]
@@ -125,7 +127,11 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
     """One deployment's JSON entry, and per method the arrays pooled into the total (None when the
     deployment was skipped)."""
     methods = list(params)
-    records, _ = flight_records(folder / "raw")
+    try:
+        report = json.loads((folder / "report.json").read_text())
+    except (OSError, ValueError):
+        report = {}
+    records, _ = flight_records(folder / "raw", narrow=companions(folder.parent, report if isinstance(report, dict) else {}))
     entry: dict = {"deployment": folder.name, "folder": str(folder), "records": len(records)}
     runs = len(methods) * (every + 1)
     if len(records) == 0:
@@ -247,7 +253,8 @@ def evaluate(
     try:
         if logs:
             target = Path(out) if out is not None else Path(scratch.name)
-            ingest = logs_to_raw_parquet(logs, target, cache_dirs=cache_dirs, workers=workers, quiet=quiet)
+            ingest = logs_to_raw_parquet(logs, target, cache_dirs=cache_dirs, workers=workers, quiet=quiet,
+                                         narrow=narrow_columns(load_pipeline()))
             folders.extend(d.folder for d in ingest.deployments)
         if not folders:
             raise EvaluateError(f"no deployment found in {', '.join(str(p) for p in inputs)}")
