@@ -115,13 +115,29 @@ def test_a_replay_sensor_the_companions_were_not_cut_for_is_read_from_the_raw_fi
     assert outputs(dep)["navigation/trajectory"] == outputs(deployment(wide))["navigation/trajectory"]
 
 
-def test_a_watch_pass_writes_the_companions_too(tmp_path):
-    sim, out = tmp_path / "sim", tmp_path / "out"
-    assert main(["simulate", "--out", str(sim), "--days", "0.3", "--seed", "3", "--extra-sensors", "300", "--quiet"]) == 0
-    assert main(["watch", str(sim / "dbd"), "--out", str(out), "--once", "--settle", "0",
-                 "--cache-dir", str(sim / "cache"), "--quiet"]) == 0
-    flight = sorted(p.name for p in (deployment(out) / "raw").glob("*.dbd.parquet"))
-    assert flight and sorted(p.name.split("-", 1)[1] for p in narrow_dir(out).glob("*.parquet")) == flight
+def _expected_companions(dep: Path) -> list[str]:
+    return sorted(f"{pq.read_schema(p).metadata[b'gliderlog.source_sha256'].decode()[:32]}-{p.name}"
+                  for p in (dep / "raw").glob("*.dbd.parquet"))
+
+
+def test_a_watch_pass_writes_the_companions_and_drops_those_of_a_changed_log(tmp_path):
+    sims = {seed: tmp_path / f"sim{seed}" for seed in (3, 4)}
+    for seed, sim in sims.items():
+        assert main(["simulate", "--out", str(sim), "--days", "0.6", "--seed", str(seed), "--extra-sensors", "300",
+                     "--quiet"]) == 0
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    shutil.copytree(sims[3] / "dbd", inbox)
+    watch = ["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--cache-dir", str(sims[3] / "cache"),
+             "--quiet"]
+    assert main(watch) == 0
+    before = sorted(p.name for p in narrow_dir(out).glob("*.parquet"))
+    assert before and before == _expected_companions(deployment(out))
+    changed = sorted(inbox.glob("*.dbd"))[0]
+    shutil.copy(sims[4] / "dbd" / changed.name, changed)  # the same segment, other content (a re-sent file)
+    assert main(watch) == 0
+    after = sorted(p.name for p in narrow_dir(out).glob("*.parquet"))
+    assert after == _expected_companions(deployment(out))
+    assert len(set(before) - set(after)) == 1  # the changed log's old companion, and only it
 
 
 def test_evaluate_scores_the_same_from_the_companions(wide, tmp_path):

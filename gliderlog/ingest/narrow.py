@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 from gliderlog.atomic import temp_path_beside
 from gliderlog.ingest.parquet import footer_of, write_raw
 
-__all__ = ["MIN_FACTOR", "companion_path", "companions", "narrow_dir", "open_raw", "write_companion"]
+__all__ = ["MIN_FACTOR", "companion_path", "companions", "narrow_dir", "open_raw", "prune", "write_companion"]
 
 MIN_FACTOR = 4  # a raw file with fewer columns than this many times the companion's is read as it is
 _KEY_CHARS = 32  # of the sha256, in the companion's name
@@ -94,3 +94,12 @@ def open_raw(path: Path, narrow: dict[str, Path] | None, wanted: Iterable[str]) 
         except (OSError, ValueError, pa.ArrowException):  # missing, or cut short: the raw file has it all
             pass
     return pq.ParquetFile(path)
+
+
+def prune(folder: Path, keep: Iterable[Path]) -> int:
+    """Remove the companions in `folder` not in `keep` (logs since replaced or gone); how many."""
+    wanted = {p.name for p in keep}
+    gone = [p for p in folder.glob("*.parquet") if p.name not in wanted]
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return len(gone)

@@ -33,6 +33,7 @@ import pyarrow.parquet as pq
 from gliderlog.atomic import inside, temp_path_beside, write_json
 from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
+from gliderlog.ingest.narrow import companion_path, narrow_dir, prune
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.place import place_files
@@ -350,6 +351,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             (out / old.outputs[0]).unlink(missing_ok=True)
     ledger.put(placed, forget=list(replaced))
     _repair_pairs(ledger, out, named)
+    if staged_results:  # a changed or replaced log's companion is no one's now
+        prune(narrow_dir(out), [companion_path(narrow_dir(out), r.sha256, _raw_name(r.outputs[0]))
+                                for r in ledger.files().values() if r.status == "done" and r.sha256 and r.outputs])
 
     # Re-derive every dirty deployment; clean only once all its outputs are in place.
     release_workers(executor)
