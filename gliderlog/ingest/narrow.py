@@ -72,6 +72,8 @@ def companions(out: Path, report: dict) -> dict[str, Path]:
     folder = narrow_dir(out)
     found = {}
     for f in report.get("files", []):
+        if not isinstance(f, dict):
+            continue
         sha, output = f.get("sha256"), f.get("output")
         if isinstance(sha, str) and isinstance(output, str) and sha:
             name = Path(output).name
