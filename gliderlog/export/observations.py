@@ -60,15 +60,17 @@ class Observations:
 
 
 def _ctd_tables(raw: Path, narrow: dict[str, Path]) -> list[tuple[pd.DataFrame, dict]]:
-    """Per segment, the CTD columns of the richest raw file holding them (read from its companion
-    in `narrow` where it has one: `ingest.narrow`)."""
-    best: dict[str, tuple[int, pq.ParquetFile, dict]] = {}
+    """Per segment, the CTD columns of the richest raw file holding them, the science log's before
+    the flight log's of the same resolution (a full-resolution .dbd carries the flight computer's
+    copy of sci_water_*: about half the samples, on its own clock); read from a file's companion in
+    `narrow` where it has one (`ingest.narrow`)."""
+    best: dict[str, tuple[tuple[int, bool], pq.ParquetFile, dict]] = {}
     for path in sorted(raw.glob("*.parquet")):
         source = open_raw(path, narrow, ["time", *CTD.values()])
         if CTD["pressure"] not in source.schema_arrow.names:
             continue
         meta = footer_of(source.schema_arrow)
-        rank = source_rank(path, meta)
+        rank = (source_rank(path, meta), meta.get("gliderlog.kind") != "science")
         seg = meta.get("gliderlog.segment", path.name)
         if seg not in best or rank < best[seg][0]:
             best[seg] = (rank, source, meta)
