@@ -110,14 +110,14 @@ def simulate_to_folder(
     """Simulate a deployment and write it in the chosen formats; returns the number of log files."""
     mission = simulate_mission(days, seed, ideal=ideal, **knobs)
     rng = np.random.default_rng(seed + 1)
-    for seg in mission.segments:
-        seg.flight = padded(seg.flight, extra_sensors, rng)
     for sub in ["cache", *formats]:
         (out / sub).mkdir(parents=True, exist_ok=True)
     written = 0
     prev: dict[str, dict[str, float]] = {}
     for seg in mission.segments:
-        for kind, table in (("flight", seg.flight), ("science", seg.science)):
+        # padded one segment at a time: the padding is most of a wide log's bytes (26 MB a segment)
+        flight = padded(seg.flight, extra_sensors, rng)
+        for kind, table in (("flight", flight), ("science", seg.science)):
             if "dbd" in formats:
                 ext = table.header["filename_extension"]
                 if compress:
@@ -129,10 +129,10 @@ def simulate_to_folder(
                 written += 1
             prev[kind] = _last_values(table)
         if "dba" in formats:
-            write_dba(merged_table(seg.flight, seg.science), out / "dba" / f"{seg.name}.dba")
+            write_dba(merged_table(flight, seg.science), out / "dba" / f"{seg.name}.dba")
             written += 1
         if "csv" in formats:
-            write_export_csv(export_columns(seg.flight), out / "csv" / f"{seg.name}.csv")
+            write_export_csv(export_columns(flight), out / "csv" / f"{seg.name}.csv")
             written += 1
     _write_truth(mission, out)
     return written
