@@ -83,18 +83,16 @@ def raw_compression(config: dict) -> str:
     return codec
 
 
-_CTD_SENSORS = ("sci_water_pressure", "sci_water_temp", "sci_water_cond")  # export.observations.CTD (which imports gsw)
-
-
 def narrow_columns(config: dict) -> frozenset[str]:
     """The raw columns navigation, the replay and the exports read back: what a wide raw file's
     companion holds (`ingest.narrow`)."""
+    from gliderlog.export.observations import CTD
     from gliderlog.nav.inputs import NAV_SENSORS
     from gliderlog.nav.navigate import SENSORS
     from gliderlog.nav.records import PHYSICAL_LIMITS
 
     return frozenset(("time", "m_present_time", "sci_m_present_time", *NAV_SENSORS, *SENSORS, *PHYSICAL_LIMITS,
-                      *_CTD_SENSORS, *config["replay"]["sensors"]))
+                      *CTD.values(), *config["replay"]["sensors"]))
 
 
 def nav_params(config: dict) -> NavParams:

@@ -18,7 +18,6 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import gsw
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
@@ -141,6 +140,8 @@ def build_observations(folder: Path) -> Observations:
     first = np.r_[True, np.diff(cols["time"]) > 0]
     cols = {k: v[first] for k, v in cols.items()}
     t = cols.pop("time")
+
+    import gsw  # here: `CTD` is read where no export runs (pipeline.narrow_columns)
 
     traj = pd.read_parquet(folder / "navigation" / "trajectory.parquet", columns=["time", "lat", "lon"])
     lat, lon = track_position(traj, t)
