@@ -131,7 +131,7 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
         report = json.loads((folder / "report.json").read_text())
     except (OSError, ValueError):
         report = {}
-    records, _ = flight_records(folder / "raw", narrow=companions(folder.parent, report if isinstance(report, dict) else {}))
+    records, _ = flight_records(folder / "raw", narrow=companions(folder.parent, report))
     entry: dict = {"deployment": folder.name, "folder": str(folder), "records": len(records)}
     runs = len(methods) * (every + 1)
     if len(records) == 0:

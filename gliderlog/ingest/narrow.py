@@ -68,10 +68,11 @@ def write_companion(table: pa.Table, meta: dict[str, str], folder: Path, raw_nam
 
 def companions(out: Path, report: dict) -> dict[str, Path]:
     """raw file name -> where its companion would be, for every file of a deployment's report
-    (its `files`: output and sha256)."""
+    (its `files`: output and sha256; none where the report is not one)."""
     folder = narrow_dir(out)
     found = {}
-    for f in report.get("files", []):
+    files = report.get("files", []) if isinstance(report, dict) else []
+    for f in files if isinstance(files, list) else []:
         if not isinstance(f, dict):
             continue
         sha, output = f.get("sha256"), f.get("output")

@@ -212,8 +212,6 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
-        if narrow:
-            narrow_dir(state.parent).mkdir(exist_ok=True)
         ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression,
                           narrow=frozenset(narrow), narrow_dir=narrow_dir(state.parent) if narrow else None)
         tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
