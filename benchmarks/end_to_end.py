@@ -1,6 +1,6 @@
 """Benchmark: the whole pipeline on a simulated deployment, every figure a ratio measured in one run.
 
-    python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--work bench_out] [--python NAME=PY]...
+    python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--extra-sensors 1650] [--work bench_out] [--python NAME=PY]...
 
 For each mission length (the shared simulated deployment, `bench_out/sim<days>d-<extra>x`, made
 once: lean logs, or with `--extra-sensors 1650` flight logs as wide as real full-resolution ones), per round and in this order, so that every step sees the same machine load as its baseline:

@@ -1,6 +1,6 @@
 """Benchmark: peak RSS of `process` and of a `watch --once` pass adding a segment, default pipeline.
 
-    python benchmarks/memory.py [--days 30 90] [--work bench_out] [--python NAME=PY]...
+    python benchmarks/memory.py [--days 30 90] [--extra-sensors 1650] [--work bench_out] [--python NAME=PY]...
 
 The two steps of `end_to_end.py` that issue 12's memory aim is about, alone (end_to_end.py at 90
 days takes long): on the shared simulated deployment (lean, or as wide as real full-resolution
