@@ -21,8 +21,9 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
     The first cycle of a binary file repeats the previous file (SLOCUM.md 2.5) and is dropped;
     a column not updated after it is left out. Counts include the first cycle (the decoder read
     it). Fields are nullable only where they hold nulls: NaN-marked floats need no definition levels.
-    Full-resolution logs have ~1700 columns: the work is done per dtype on stacked 2-D arrays,
-    not per column, and the Arrow arrays wrap the stacked rows without another copy.
+    Full-resolution logs have ~1700 columns, so the work is done per dtype on one stacked 2-D
+    array, and every column of a dtype is a view into that array's one buffer (an offset past its
+    row's first cycle): a buffer or a numpy slice per column cost more than decoding the file.
     """
     counts = np.zeros(len(columns), dtype=np.int64)
     arrays: list[pa.Array | None] = [None] * len(columns)
@@ -32,24 +33,25 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
         groups[col.dtype].append(i)
     for dtype, idx in groups.items():
         stacked = np.stack([columns[i] for i in idx])
+        width = stacked.shape[1]
         if dtype.kind == "f":
             missing = np.isnan(stacked)
         else:
             missing = stacked == INT_FILL[dtype] if dtype in INT_FILL else np.zeros(stacked.shape, bool)
-        counts[idx] = stacked.shape[1] - missing.sum(axis=1)
-        rest = missing[:, 1:]
-        nulls = rest.sum(axis=1)
-        length = rest.shape[1]
-        validity = None if dtype.kind == "f" else np.packbits(~rest, axis=1, bitorder="little")
+        unset = np.count_nonzero(missing, axis=1)
+        counts[idx] = width - unset
+        nulls = (unset - missing[:, 0]).tolist()  # after the first cycle
+        length = width - 1
+        data = pa.py_buffer(stacked)
+        # NaN marks "not updated" in floats; integers need a validity bitmap, one over the stack
+        validity = None if dtype.kind == "f" else pa.py_buffer(np.packbits(~missing, axis=None, bitorder="little"))
         arrow_type = pa.from_numpy_dtype(dtype)
         for j, i in enumerate(idx):
             if nulls[j] == length:
                 continue
-            # NaN marks "not updated" in floats; integers need a validity bitmap.
-            bitmap = None if validity is None or nulls[j] == 0 else pa.py_buffer(validity[j])
-            arrays[i] = pa.Array.from_buffers(
-                arrow_type, length, [bitmap, pa.py_buffer(stacked[j, 1:])], null_count=int(nulls[j]) if bitmap else 0
-            )
+            bitmap = validity if nulls[j] else None
+            arrays[i] = pa.Array.from_buffers(arrow_type, length, [bitmap, data], null_count=nulls[j] if bitmap else 0,
+                                              offset=j * width + 1)
             fields[i] = pa.field(names[i], arrow_type, nullable=bitmap is not None)
     kept = [i for i, a in enumerate(arrays) if a is not None]
     schema = pa.schema([fields[i] for i in kept])
