@@ -174,6 +174,32 @@ def test_truncated_binary_is_rejected_and_earlier_outputs_survive(real_logs, tmp
     assert not list(out.rglob("*.tmp"))
 
 
+def test_a_big_endian_log_cut_at_a_record_boundary_is_flagged_and_kept(real_logs, tmp_path):
+    """Cut exactly after a record, a binary log decodes cleanly; a big-endian one then lacks the 'X'
+    its firmware closes it with, and the file is flagged (its records kept). A little-endian log
+    ends with its last record: nothing is claimed for it."""
+    big = real_logs / "SECOORA__GUTILS" / "modena-2015-174-7-0.dbd"
+    little = real_logs / "c-proof__pyglider" / "unit_997-2022-142-0-0.dbd"
+    logs = tmp_path / "logs"
+    shutil.copytree(real_logs / "SECOORA__GUTILS" / "cache", logs / "cache")
+    shutil.copy(little, logs)
+    data = big.read_bytes()
+    assert data.endswith(b"X")
+    (logs / big.name).write_bytes(data[:-1])  # every record, without the end marker
+    intact = tmp_path / "intact"
+    intact.mkdir()
+    shutil.copy(big, intact)
+    assert run(logs, "--out", tmp_path / "out", "--cache-dir", real_logs / "c-proof__pyglider" / "cache") == 0
+    assert run(intact, "--out", tmp_path / "ref", "--cache-dir", logs / "cache") == 0
+    flags = {p.name: json.loads(read_footer(p)["gliderlog.flags"]) for p in (tmp_path / "out").glob("*/raw/*.parquet")}
+    marked = lambda fs: any(f.startswith("no end-of-data marker") for f in fs)  # noqa: E731
+    assert {name.split("-")[0]: marked(fs) for name, fs in flags.items()} == {"modena": True, "unit_997": False}, flags
+    [ref] = (tmp_path / "ref").glob("*/raw/*.parquet")
+    assert not marked(json.loads(read_footer(ref)["gliderlog.flags"]))
+    [got] = (tmp_path / "out").glob("modena*/raw/*.parquet")
+    pd.testing.assert_frame_equal(pq.read_table(got).to_pandas(), pq.read_table(ref).to_pandas())
+
+
 def test_clock_going_backwards_is_flagged_and_kept(tmp_path):
     log = tmp_path / "ok-2024-001-0-0.csv"
     log.write_text(
