@@ -34,6 +34,8 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
     for dtype, idx in groups.items():
         stacked = np.stack([columns[i] for i in idx])
         width = stacked.shape[1]
+        if width == 0:  # no cycle decoded (not even the first): no column, no update
+            continue
         if dtype.kind == "f":
             missing = np.isnan(stacked)
         else:
