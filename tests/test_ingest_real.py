@@ -112,6 +112,17 @@ def test_navigation_sensors_equal_dbdreader(real_ingest, real_logs, name, tmp_pa
     assert compared >= 1
 
 
+def test_no_real_log_is_flagged_as_lacking_its_end_marker(real_ingest):
+    """Every big-endian real log ends with its 'X' (test.sbd's repository copy with a newline after
+    it), so the flag for a log cut at a record boundary (`ingest.binary`) is on none of them."""
+    _, out = real_ingest
+    flagged = {name: flags for name, path in raw_files(out).items()
+               for flags in [json.loads(read_footer(path)["gliderlog.flags"])]
+               if any(f.startswith("no end-of-data marker") for f in flags)}
+    assert not flagged, flagged
+    assert "test.sbd" in raw_files(out)
+
+
 def test_corrupt_tail_keeps_good_records_and_is_flagged(real_ingest):
     _, out = real_ingest
     path = raw_files(out)["test.tbd"]

@@ -129,9 +129,10 @@ class BinaryAdapter:
                 f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
-        elif byte_order == "big" and not plain.endswith(b"X"):
-            # big-endian firmware closes every log with 'X' (95 of the 97 big-endian real logs we
-            # hold; the other two have corrupt tails); little-endian logs end with their last record
+        elif byte_order == "big" and not plain.rstrip(b"\r\n").endswith(b"X"):
+            # big-endian firmware closes every log with 'X' (every big-endian real log we hold but
+            # the one with a corrupt tail; one repository's copy has a newline after it); little-
+            # endian logs end with their last record
             flags.append(f"no end-of-data marker: a big-endian log ends with 'X' and this one does not, so it "
                          f"may be cut short at a record boundary (a partial transfer?); kept its {max(n - 1, 0)} records")
         as_dict = {name: col[1:] for name, col in zip(names, columns) if name in TIME_SENSORS}
