@@ -18,7 +18,8 @@ once: lean logs, or with `--extra-sensors 1650` flight logs as wide as real full
   navigation: navigation reads no science log);
 * writing the replay MCAP alone (`deployment_to_mcap`, from scratch) and `gliderlog view --save`.
 
-Prints medians, each step's ratio to the bare decode, the watch pass against a full `process`,
+Prints medians, each step's ratio to the bare decode (pooled over every code's runs of it where
+they all decode with one xarray-dbd: it runs no gliderlog code), the watch pass against a full `process`,
 `view --save` against writing the MCAP, and the peak RSS of each step's process tree.
 `--python NAME=PY` (repeatable) runs gliderlog with the given interpreters (e.g. another
 checkout's virtual environment, for the code before a change), each step for each in turn. Not a test: timings on shared machines are
@@ -115,6 +116,12 @@ def knows_zstd(py: str, cwd: Path) -> bool:
     return res.stdout.strip() == "True"
 
 
+def decoder_of(py: str, cwd: Path) -> str:
+    """The xarray-dbd an interpreter decodes with (its version and where it lives)."""
+    _, _, res = run([py, "-c", "import xarray_dbd; print(xarray_dbd.__version__, xarray_dbd.__file__)"], cwd=cwd)
+    return res.stdout.strip()
+
+
 def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, extra: int = 0) -> None:
     sim = simulated_mission(work, days, extra)
     cache = sim / "cache"
@@ -204,8 +211,15 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
             s.run(code, "view --save", [py, "-m", "gliderlog", "view", str(deployment(outs[code, "default"])), "--save",
                                         str(work / f"e2e-{tag}-{code}.rrd")])
 
+    # The bare decode runs no gliderlog code: where every interpreter decodes with the same
+    # xarray-dbd, its runs are one baseline (this machine's noise put 12 % between two codes' runs of it)
+    pooled = len({decoder_of(py, work) for py in codes.values()}) == 1
+    bare_runs = [w for code in codes for w in s.wall[code, "bare decode"]]
+    bare = {code: statistics.median(bare_runs) if pooled else s.median(code, "bare decode") for code in codes}
     print(f"\n{tag}: {len(logs)} files, {size_in / 1e6:.0f} MB in; load {os.getloadavg()[0]:.1f} at the end; "
-          f"medians of {rounds}; x bare = this step / the same code's bare decode in the same rounds")
+          f"medians of {rounds}; x bare = this step / "
+          + ("the bare decode's median over every code's runs (one xarray-dbd)" if pooled else
+             "the same code's bare decode in the same rounds"))
     steps = list(dict.fromkeys(step for _, step in s.wall))
     print(f"{'step':30s}" + "".join(f" {code + ' s':>9s} {'x bare':>7s} {'RSS MiB':>8s}" for code in codes))
     for step in steps:
@@ -213,7 +227,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
         for code in codes:
             if s.has(code, step):
                 m = s.median(code, step)
-                row += f" {m:9.2f} {m / s.median(code, 'bare decode'):7.2f} {s.rss[code, step] / 2**20:8.0f}"
+                row += f" {m:9.2f} {m / bare[code]:7.2f} {s.rss[code, step] / 2**20:8.0f}"
             else:
                 row += f" {'-':>9s} {'-':>7s} {'-':>8s}"
         print(row)
