@@ -136,11 +136,12 @@ def raw_to_navigation(deployment: Path, params: NavParams, inputs: str = "", nar
     return report
 
 
-def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
+def navigation_of(folder: Path, report: dict, params: NavParams, progress: bool = False) -> dict:
     """The report's navigation section, with the navigation tables in place: the previous
     derivation's when what navigation reads is unchanged since (a `watch` pass bringing only a
-    science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew.
-    Its "inputs_digest" says what it was made from (`report`'s files, the version, `params`)."""
+    science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew
+    (said on stderr with `progress`). Its "inputs_digest" says what it was made from (`report`'s
+    files, the version, `params`)."""
     from gliderlog.nav.inputs import inputs_digest
 
     digest = inputs_digest(report.get("files", []), __version__, json.dumps(dataclasses.asdict(params), sort_keys=True))
@@ -152,6 +153,9 @@ def navigation_of(folder: Path, report: dict, params: NavParams) -> dict:
         return previous
     from gliderlog.ingest.narrow import companions
 
+    if progress:  # no bar: the solve is one call; a line, so that seconds of silence are explained
+        print(f"{folder.name}: navigation ({params.method}) over {len(report.get('segments', []))} segments",
+              file=sys.stderr, flush=True)
     return {**raw_to_navigation(folder, params, inputs=digest, narrow=companions(folder.parent, report)),
             "inputs_digest": digest}
 
@@ -192,7 +196,7 @@ def process(
                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
         release_workers(run)
         failed = sorted(folder.name for folder, reason in
-                        derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run)
+                        derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run, quiet)
                         if reason)
     return ingest, failed
 
@@ -205,18 +209,20 @@ def release_workers(executor: Executor) -> None:
 
 
 def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, params: NavParams,
-                       executor: Executor) -> Iterator[tuple[Path, str | None]]:
+                       executor: Executor, quiet: bool = True) -> Iterator[tuple[Path, str | None]]:
     """`derive_deployment` for each (folder, ingest report), one unit each on the executor:
-    (folder, None or why it failed) as each finishes, a failure named on stderr."""
-    units = [(folder, report, config, params) for folder, report in deployments]
+    (folder, None or why it failed) as each finishes, a failure named on stderr; the stages'
+    progress on stderr unless `quiet`."""
+    units = [(folder, report, config, params, not quiet) for folder, report in deployments]
     for folder, reason in executor.map_unordered(derive_unit, units):
         if reason:
             print(f"gliderlog: {folder.name}: {reason} (traceback in its report.json)", file=sys.stderr)
         yield folder, reason
 
 
-def derive_unit(folder: Path, report: dict, config: dict, params: NavParams) -> tuple[Path, str | None]:
-    return folder, derive_deployment(folder, report, config, params)
+def derive_unit(folder: Path, report: dict, config: dict, params: NavParams,
+                progress: bool = False) -> tuple[Path, str | None]:
+    return folder, derive_deployment(folder, report, config, params, progress=progress)
 
 
 def export_stage(folder: Path, section: dict) -> dict:
@@ -227,9 +233,11 @@ def export_stage(folder: Path, section: dict) -> dict:
     return export_deployment(folder, formats, meta, params=profile_params(section))
 
 
-def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None) -> str | None:
+def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None,
+                      progress: bool = False) -> str | None:
     """A deployment's ingest report (over all its files) -> navigation/, replay/, export/ (the
-    pipeline's [export] formats, if any) and the full report.json.
+    pipeline's [export] formats, if any) and the full report.json; with `progress`, each stage
+    said on stderr as it starts (the replay with a bar over its windows).
 
     Every output is written under a temporary name and renamed into place. Returns None, or the reason
     navigation, replay or export failed (with its traceback in the report, which is still written).
@@ -240,9 +248,10 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
     report = dict(report)
     stage, reason = "navigation", None
     try:
-        report["navigation"] = navigation_of(folder, report, params)
+        report["navigation"] = navigation_of(folder, report, params, progress)
         stage = "replay"
-        mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config)
+        mcap = deployment_to_mcap(folder, sensors=list(config["replay"]["sensors"]), report=report, pipeline=config,
+                                  progress=progress)
         report["replay"] = {"mcap": str(mcap.relative_to(folder))}
         formats = list(config.get("export", {}).get("formats", []))
         if formats:  # watch re-derives only dirty deployments, so it re-exports only what changed

@@ -250,3 +250,25 @@ def test_process_and_watch_print_what_navigation_had_to_assume(tmp_path, capsys)
 
     assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "sample")]) == 0
     assert not [ln for ln in capsys.readouterr().out.splitlines() if "note:" in ln]
+
+
+def test_process_and_watch_say_each_derive_stage_on_stderr_unless_quiet(tmp_path, capsys):
+    """After ingest's bar, navigation and the replay take most of a run's seconds: each says so as
+    it starts (the replay with a bar over its windows, counting those copied); a run that has
+    nothing to re-navigate says nothing of navigation; --quiet says none of it."""
+    out = tmp_path / "out"
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    [dep] = [p for p in out.iterdir() if (p / "report.json").is_file()]
+    segments = len(json.loads((dep / "report.json").read_text())["segments"])
+    assert f"{dep.name}: navigation (smoother) over {segments} segments" in err
+    assert re.search(rf"{re.escape(dep.name)}: replay: 100%\|[^|]*\| (\d+)/\1 ", err), err[-500:]
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out)]) == 0  # the same logs again
+    err = capsys.readouterr().err
+    assert "navigation (" not in err and re.search(r"replay: 100%.*copied", err), err[-500:]
+    watched = tmp_path / "watched"
+    assert main(["watch", str(REPO / "sample_logs"), "--out", str(watched), "--once", "--settle", "0"]) == 0
+    assert f"{dep.name}: navigation (smoother)" in capsys.readouterr().err
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "quiet"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "navigation (" not in err and "replay:" not in err

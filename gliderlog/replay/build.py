@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import queue
+import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -231,17 +232,20 @@ class ReplayWritten:
 
 
 def deployment_to_mcap(deployment: Path, *, sensors: list[str], report: dict | None = None,
-                       pipeline: dict | None = None, reuse: bool = True) -> Path:
+                       pipeline: dict | None = None, reuse: bool = True, progress: bool = False) -> Path:
     """Write `deployment/replay/<deployment>.mcap` from its navigation tables, raw sensors and report
     (the one given, else `deployment/report.json`); windows unchanged since the replay already
-    there are copied from it (`reuse`)."""
-    return write_replay(deployment, sensors=sensors, report=report, pipeline=pipeline, reuse=reuse).path
+    there are copied from it (`reuse`); `progress`: a bar over the windows on stderr."""
+    return write_replay(deployment, sensors=sensors, report=report, pipeline=pipeline, reuse=reuse,
+                        progress=progress).path
 
 
 def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = None, pipeline: dict | None = None,
-                 reuse: bool = True, segments_per_window: int = SEGMENTS_PER_WINDOW) -> ReplayWritten:
+                 reuse: bool = True, segments_per_window: int = SEGMENTS_PER_WINDOW,
+                 progress: bool = False) -> ReplayWritten:
     """`deployment_to_mcap`, saying how many windows it wrote and how many it copied."""
     import zstandard
+    from tqdm import tqdm
 
     report = json.loads((deployment / "report.json").read_text()) if report is None else report
     out = deployment / "replay" / f"{deployment.name}.mcap"
@@ -316,6 +320,8 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
             for name, k in sensor_channel.items():
                 seq[name] += counts[k]
 
+    bar = tqdm(total=len(cuts) - 1, unit="window", desc=f"{deployment.name}: replay", disable=not progress,
+               file=sys.stderr)
     try:
         src = open(previous.path, "rb") if old else None
         try:
@@ -328,7 +334,11 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
                 else:
                     done = writer.write_window(todo)
                 written.append([digest, done.start, done.end, done.crc, done.counts])
+                bar.update()
+                if reused:
+                    bar.set_postfix_str(f"{reused} copied", refresh=False)
         finally:
+            bar.close()
             if src is not None:
                 src.close()
         writer.close({INDEX: {"format": FORMAT, "key": key, "windows": json.dumps(written),

@@ -364,7 +364,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         ledger.clear_dirty(name)
     todo = [(inside(out, name), ingest_report(name, named[name], *lists[name], raw=inside(out, name) / "raw"))
             for name in sorted(d for d in dirty if d in named)]
-    for folder, reason in derive_deployments(todo, config, params, executor):
+    for folder, reason in derive_deployments(todo, config, params, executor, quiet):
         name = folder.name
         if reason:
             result.failed.append(name)
