@@ -88,21 +88,8 @@ def materialise(crc: str, source: Path, scratch: Path) -> Path:
 SENSOR_SIZES = {1, 2, 4, 8}
 
 
+@lru_cache(maxsize=64)  # a mission's files share one list: parsing 1,700 lines a file cost a fifth of decoding it
 def check_sensor_list(listing: bytes, total: int, per_cycle: int, where: str) -> None:
-    """RejectedFile unless `listing` is a sensor list a glider could write (`_check_sensor_list`).
-    A mission's files share one list, so a worker checks each list it meets once: parsing a
-    full-resolution list's 1,700 lines for every file cost a fifth of decoding it."""
-    if (listing, total, per_cycle) not in _LISTS_CHECKED:
-        _check_sensor_list(listing, total, per_cycle, where)
-        if len(_LISTS_CHECKED) >= 64:  # a worker fed many gliders' lists keeps the latest
-            _LISTS_CHECKED.clear()
-        _LISTS_CHECKED.add((listing, total, per_cycle))
-
-
-_LISTS_CHECKED: set[tuple[bytes, int, int]] = set()
-
-
-def _check_sensor_list(listing: bytes, total: int, per_cycle: int, where: str) -> None:
     """RejectedFile unless `listing` (the `s: T i j size name units` lines of a cache or an inline
     list) is a list a glider could write for a header of `total` sensors, `per_cycle` in the file:
     a line per sensor (or, as some decoders write caches, per sensor in the file), numbered in
