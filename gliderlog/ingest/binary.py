@@ -129,7 +129,7 @@ class BinaryAdapter:
                 f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
-        elif byte_order == "big" and not plain.rstrip(b"\r\n").endswith(b"X"):
+        elif byte_order == "big" and not plain[-3:].rstrip(b"\r\n").endswith(b"X"):
             # big-endian firmware closes every log with 'X' (every big-endian real log we hold but
             # the one with a corrupt tail; one repository's copy has a newline after it); little-
             # endian logs end with their last record
