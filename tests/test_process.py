@@ -272,3 +272,35 @@ def test_process_and_watch_say_each_derive_stage_on_stderr_unless_quiet(tmp_path
     assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "quiet"), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "navigation (" not in err and "replay:" not in err
+
+
+def test_process_removes_what_a_killed_run_left_but_not_what_a_running_one_is_writing(tmp_path):
+    """A killed `process` leaves its staging folder (the raw files decoded so far), scratch caches
+    and `.*.tmp` files in --out; `process` holds no lock, so the next one removes those an hour
+    old and leaves newer ones, which may be a concurrent run's."""
+    import os
+    import time as clock
+
+    out = tmp_path / "out"
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    [dep] = [p for p in out.iterdir() if (p / "report.json").is_file()]
+    state = out / ".gliderlog"
+    made = {}
+    for age, tag in ((7200, "old"), (60, "new")):
+        staging = state / f"staging-{tag}"
+        (staging / "x.dbd.parquet.abc").parent.mkdir(parents=True)
+        (staging / "x.dbd.parquet.abc").write_bytes(b"partial")
+        (state / f"scratch-{tag}").mkdir()
+        (state / "narrow").mkdir(exist_ok=True)
+        tmps = [state / "narrow" / f".{tag}.parquet.tmp", dep / "navigation" / f".{tag}.parquet.tmp", out / f".{tag}.json.tmp"]
+        for t in tmps:
+            t.write_bytes(b"cut short")
+        made[tag] = [staging, state / f"scratch-{tag}", *tmps]
+        stamp = clock.time() - age
+        for p in [*made[tag], staging / "x.dbd.parquet.abc"]:
+            os.utime(p, (stamp, stamp))
+    before = (dep / "navigation" / "trajectory.parquet").read_bytes()
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    assert [p for p in made["old"] if p.exists()] == []
+    assert all(p.exists() for p in made["new"])
+    assert (dep / "navigation" / "trajectory.parquet").read_bytes() == before

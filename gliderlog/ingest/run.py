@@ -13,6 +13,7 @@ import importlib
 import shutil
 import sys
 import tempfile
+import time
 import traceback
 from contextlib import nullcontext
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ from gliderlog.ingest.report import is_unassigned_report, reject_json
 from gliderlog.ingest.timecheck import implausible_times
 
 STATE_DIR = ".gliderlog"
+STALE_S = 3600.0  # what a run without the watch lock takes for a killed run's leftovers: nothing newer
 
 
 @dataclass
@@ -79,6 +81,32 @@ def internal_error(exc: BaseException) -> tuple[str, str]:
 def file_sha256(path: Path) -> str:
     with path.open("rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
+    """Remove what a killed run may have left in `out`: staging and scratch folders, `.*.tmp` files.
+    `watch` holds its lock and removes all of them (0); `process` and `ingest` hold none, so they
+    leave what changed in the last `older_than_s` seconds, which may be a concurrent run's."""
+    cutoff = time.time() - older_than_s
+
+    def old(p: Path) -> bool:
+        try:
+            return older_than_s <= 0 or max([p.stat().st_mtime, *(c.stat().st_mtime for c in p.rglob("*"))]) < cutoff
+        except OSError:  # gone meanwhile
+            return False
+
+    state = out / STATE_DIR
+    for d in list(state.glob("staging-*")) + list(state.glob("scratch-*")):
+        if old(d):
+            shutil.rmtree(d, ignore_errors=True)
+    for tmp in state.glob("narrow/.*.tmp"):  # a companion cut short (ingest.narrow)
+        if old(tmp):
+            tmp.unlink(missing_ok=True)
+    for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):
+        for tmp in out.glob(pattern):
+            inside_state = any(part.startswith(".") for part in tmp.relative_to(out).parts[:-1])  # .gliderlog/
+            if not inside_state and old(tmp):
+                tmp.unlink(missing_ok=True)
 
 
 def _drop_implausible_times(decoded: DecodedLog, ident: LogIdentity) -> None:
@@ -253,6 +281,7 @@ def raw_parquet_of(
     are returned, not written (process writes each once, whole, after its navigation and replay:
     a kill between the stages must not leave an earlier run's full report.json cut short)."""
     out.mkdir(parents=True, exist_ok=True)
+    clean_stale(out, older_than_s=STALE_S)
     catalog = catalog or build_catalog(inputs)
     state = out / STATE_DIR
     state.mkdir(exist_ok=True)

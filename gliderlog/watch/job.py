@@ -38,7 +38,8 @@ from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.place import place_files
 from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
-from gliderlog.ingest.run import STATE_DIR, FileResult, decode_logs, file_sha256, named_deployments, pairs
+from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256, named_deployments,
+                                  pairs)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, narrow_columns, raw_compression, release_workers
@@ -72,19 +73,6 @@ class PassResult:
 def ends_mid_block(reason: str) -> bool:
     """The reason `lz4_blocks` gives for a compressed stream that stops inside a block."""
     return "LZ4 stream" in reason and ("claims" in reason or "stray byte" in reason)
-
-
-def clean_stale(out: Path) -> None:
-    """Remove what a killed pass may have left: staging and scratch folders, `.*.tmp` files."""
-    state = out / STATE_DIR
-    for d in list(state.glob("staging-*")) + list(state.glob("scratch-*")):
-        shutil.rmtree(d, ignore_errors=True)
-    for tmp in state.glob("narrow/.*.tmp"):  # a companion cut short (ingest.narrow)
-        tmp.unlink(missing_ok=True)
-    for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):
-        for tmp in out.glob(pattern):
-            if not tmp.relative_to(out).parts[0].startswith("."):
-                tmp.unlink(missing_ok=True)
 
 
 def _raw_name(output: str) -> str:
