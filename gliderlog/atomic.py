@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -40,6 +41,16 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+#: what `temp_file` names look like (mkstemp's eight characters): the clean-up of a killed run
+#: removes these and leaves any other hidden file an output folder may also hold
+_OURS = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
+
+
+def is_temp_name(name: str) -> bool:
+    """`name` is what `temp_path_beside` makes: `.<output name>.<8 random characters>.tmp`."""
+    return _OURS.fullmatch(name) is not None
 
 
 def temp_file(folder: Path, prefix: str) -> Path:

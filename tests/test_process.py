@@ -11,6 +11,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+from gliderlog.atomic import temp_path_beside
 from gliderlog.cli import main
 from gliderlog.schemas import table_problems
 from tests.mcap_check import assert_matches_tables
@@ -276,8 +277,9 @@ def test_process_and_watch_say_each_derive_stage_on_stderr_unless_quiet(tmp_path
 
 def test_process_removes_what_a_killed_run_left_but_not_what_a_running_one_is_writing(tmp_path):
     """A killed `process` leaves its staging folder (the raw files decoded so far), scratch caches
-    and `.*.tmp` files in --out; `process` holds no lock, so the next one removes those an hour
-    old and leaves newer ones, which may be a concurrent run's."""
+    and temporary files in --out; `process` holds no lock, so the next one removes those an hour
+    old and leaves newer ones, which may be a concurrent run's. Hidden files not named as ours
+    are left, whatever their age."""
     import os
     import time as clock
 
@@ -292,15 +294,22 @@ def test_process_removes_what_a_killed_run_left_but_not_what_a_running_one_is_wr
         (staging / "x.dbd.parquet.abc").write_bytes(b"partial")
         (state / f"scratch-{tag}").mkdir()
         (state / "narrow").mkdir(exist_ok=True)
-        tmps = [state / "narrow" / f".{tag}.parquet.tmp", dep / "navigation" / f".{tag}.parquet.tmp", out / f".{tag}.json.tmp"]
+        tmps = [state / "narrow" / f".{tag}.parquet.tmp", temp_path_beside(dep / "navigation" / f"{tag}.parquet"),
+                temp_path_beside(out / f"{tag}.json")]
         for t in tmps:
             t.write_bytes(b"cut short")
         made[tag] = [staging, state / f"scratch-{tag}", *tmps]
         stamp = clock.time() - age
         for p in [*made[tag], staging / "x.dbd.parquet.abc"]:
             os.utime(p, (stamp, stamp))
+    # hidden files of other kinds in --out are someone else's, however old
+    others = [out / ".notes.tmp", dep / ".draft.tmp", dep / "navigation" / ".trajectory.parquet.tmp"]
+    for p in others:
+        p.write_bytes(b"not ours")
+        os.utime(p, (clock.time() - 7200,) * 2)
     before = (dep / "navigation" / "trajectory.parquet").read_bytes()
     assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
     assert [p for p in made["old"] if p.exists()] == []
     assert all(p.exists() for p in made["new"])
+    assert all(p.exists() for p in others)
     assert (dep / "navigation" / "trajectory.parquet").read_bytes() == before

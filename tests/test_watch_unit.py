@@ -14,6 +14,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+from gliderlog.atomic import temp_path_beside
 from gliderlog.cli import main
 from gliderlog.pipeline import load_pipeline
 from gliderlog.watch.job import ends_mid_block, inbox_to_outputs
@@ -125,11 +126,12 @@ def test_a_pass_killed_between_intent_and_work_is_completed_by_the_next(sim, tmp
     ledger = Ledger(out / ".gliderlog" / "ledger.sqlite")
     ledger.mark_dirty([late_name])
     ledger.close()
-    (out / late_name / "navigation" / ".trajectory.parquet.x.tmp").write_bytes(b"half")
+    temp_path_beside(out / late_name / "navigation" / "trajectory.parquet").write_bytes(b"half")
+    (out / late_name / ".notes.tmp").write_bytes(b"someone else's")
     (out / late_name / "report.json").write_text("{}")
     r = _pass(inbox, out, cache)
     assert r.derived == [late_name]
-    assert not list(out.rglob(".*.tmp"))
+    assert [p.name for p in out.rglob(".*.tmp")] == [".notes.tmp"]
     assert json.loads((out / late_name / "report.json").read_text())["counts"]["files"] == len(files) - 2
     # Files that make the name earlier: the folder moves, recorded first, and nothing is left behind.
     for f in files[:2]:

@@ -25,7 +25,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from gliderlog.allocator import keep_freed_heap
-from gliderlog.atomic import inside, temp_file, write_json
+from gliderlog.atomic import inside, is_temp_name, temp_file, write_json
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
@@ -84,7 +84,8 @@ def file_sha256(path: Path) -> str:
 
 
 def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
-    """Remove what a killed run may have left in `out`: staging and scratch folders, `.*.tmp` files.
+    """Remove what a killed run may have left in `out`: staging and scratch folders, the temporary
+    files our writers name (`atomic.is_temp_name`; a hidden file of another kind is left alone).
     `watch` holds its lock and removes all of them (0); `process` and `ingest` hold none, so they
     leave what changed in the last `older_than_s` seconds, which may be a concurrent run's."""
     cutoff = time.time() - older_than_s
@@ -102,10 +103,10 @@ def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
     for tmp in state.glob("narrow/.*.tmp"):  # a companion cut short (ingest.narrow)
         if old(tmp):
             tmp.unlink(missing_ok=True)
-    for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):
+    for pattern in (".*.tmp", "*/.*.tmp", "*/*/.*.tmp"):  # ours only: --out may hold others' files
         for tmp in out.glob(pattern):
             inside_state = any(part.startswith(".") for part in tmp.relative_to(out).parts[:-1])  # .gliderlog/
-            if not inside_state and old(tmp):
+            if not inside_state and is_temp_name(tmp.name) and old(tmp):
                 tmp.unlink(missing_ok=True)
 
 
