@@ -152,3 +152,45 @@ def test_evaluate_scores_the_same_from_the_companions(wide, tmp_path):
     a, b = (e.report["deployments"][0]["methods"] for e in (with_them, without))
     assert a["smoother"]["withheld"]["n"] > 0
     assert a == b
+
+
+
+def test_process_drops_the_companions_no_deployment_names_once_an_hour_old(tmp_path):
+    """Re-running `process` into the same --out after a log was replaced (the same segment, other
+    content) removes the old log's companion, if it is an hour old (a concurrent run may be writing
+    one not reported yet); every deployment's own companions stay, and nothing is removed while a
+    deployment folder's report cannot be read."""
+    import os
+    import time
+
+    sims = {seed: tmp_path / f"sim{seed}" for seed in (3, 4)}
+    for seed, sim in sims.items():
+        assert main(["simulate", "--out", str(sim), "--days", "0.6", "--seed", str(seed), "--extra-sensors", "300",
+                     "--quiet"]) == 0
+    logs, out = sims[3] / "dbd", tmp_path / "out"
+    run = ["process", str(logs), "--out", str(out), "--cache-dir", str(sims[3] / "cache"), "--quiet"]
+    assert main(run) == 0
+    dep = deployment(out)
+    before = _expected_companions(dep)
+    assert sorted(p.name for p in narrow_dir(out).glob("*.parquet")) == before
+    changed = sorted(logs.glob("*.dbd"))[-1]
+    shutil.copy(sims[4] / "dbd" / changed.name, changed)  # the same segment, other content (a re-sent file)
+    new_stray = narrow_dir(out) / f"{'0' * 32}-another.dbd.parquet"  # a concurrent run's, not reported yet
+    new_stray.write_bytes(b"PAR1")
+    hour_ago = time.time() - 3700
+    for p in narrow_dir(out).glob("*.parquet"):
+        if p != new_stray:
+            os.utime(p, (hour_ago, hour_ago))
+
+    broken = out / "other-20250101T0000"  # another deployment whose report cannot be read
+    (broken / "raw").mkdir(parents=True)
+    (broken / "report.json").write_text("{cut")
+    assert main(run) == 0
+    assert len(list(narrow_dir(out).glob("*.parquet"))) == len(before) + 2  # the changed log's new one; none removed
+
+    shutil.rmtree(broken)
+    assert main(run) == 0
+    after = sorted(p.name for p in narrow_dir(out).glob("*.parquet") if p != new_stray)
+    assert after == _expected_companions(dep)
+    assert len(after) == len(before) and len(set(before) - set(after)) == 1  # the old content's, and only it
+    assert new_stray.exists()

@@ -26,7 +26,8 @@ import pyarrow.parquet as pq
 from gliderlog.atomic import temp_path_beside
 from gliderlog.ingest.parquet import footer_of, write_raw
 
-__all__ = ["MIN_FACTOR", "companion_path", "companions", "narrow_dir", "open_raw", "prune", "write_companion"]
+__all__ = ["MIN_FACTOR", "companion_path", "companions", "narrow_dir", "open_raw", "prune", "prune_orphans",
+           "write_companion"]
 
 MIN_FACTOR = 4  # a raw file with fewer columns than this many times the companion's is read as it is
 _KEY_CHARS = 32  # of the sha256, in the companion's name
@@ -106,3 +107,37 @@ def prune(folder: Path, keep: Iterable[Path]) -> int:
     for p in gone:
         p.unlink(missing_ok=True)
     return len(gone)
+
+
+def prune_orphans(out: Path, reports: dict[str, dict], older_than_s: float) -> int:
+    """Remove the companions that no deployment under `out` names (logs since replaced or gone
+    from the inputs of a `process` into the same folder); how many. `reports`: the deployments
+    placed now (folder name -> report); every other deployment folder's own report.json counts
+    too, and if one cannot be read nothing is removed. Companions newer than `older_than_s` are
+    left: a concurrent run may be writing a deployment not reported yet."""
+    import time
+
+    folder = narrow_dir(out)
+    if not folder.is_dir():
+        return 0
+    keep = set()
+    for d in out.iterdir():
+        if d.name.startswith(".") or not (d / "raw").is_dir():
+            continue
+        report = reports.get(d.name)
+        if report is None:
+            try:
+                report = json.loads((d / "report.json").read_text())
+            except (OSError, ValueError):
+                return 0  # what this deployment's raw files need is not known
+        keep.update(p.name for p in companions(out, report).values())
+    cutoff = time.time() - older_than_s
+    gone = 0
+    for p in folder.glob("*.parquet"):
+        try:
+            if p.name not in keep and p.stat().st_mtime < cutoff:
+                p.unlink()
+                gone += 1
+        except OSError:  # gone meanwhile
+            pass
+    return gone

@@ -30,7 +30,7 @@ from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile
 from gliderlog.ingest.catalog import Catalog, Deployment, Reject, build_catalog
-from gliderlog.ingest.narrow import narrow_dir, write_companion
+from gliderlog.ingest.narrow import narrow_dir, prune_orphans, write_companion
 from gliderlog.ingest.parquet import footer, write_raw
 from gliderlog.ingest.place import DeploymentResult, place_deployment, stale_raw, stale_reason
 from gliderlog.ingest.registry import ADAPTERS
@@ -302,6 +302,7 @@ def raw_parquet_of(
                 deployments.append(place_deployment(name, dep, results, out))
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    prune_orphans(out, {d.folder.name: d.report for d in deployments}, older_than_s=STALE_S)
 
     outside = list(catalog.rejects) + unplaced
     all_rejects = list(outside)
