@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from gliderlog.replay import gliderlog_pb2
-from gliderlog.replay import protobuf_columns as pc
+from gliderlog.replay import messages as msg
 from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
 
 NS = 1_000_000_000
@@ -45,15 +45,15 @@ def mission():
         e.timestamp.FromNanoseconds(int(t[i * 1000]))
     topics = [
         _topic("/gps/fix", LocationFix, fixes_t,
-               pc.location_fixes(fixes_t, 45.0, -125.0, 0.0, np.full((40, 3), 4.0), pc.COVARIANCE_DIAGONAL_KNOWN, "wgs84")),
-        _topic("/track/reconstructed", LocationFix, t, pc.location_fixes(t, lat, lon, -depth, None, 0, "wgs84")),
-        _topic("/track/local", PointCloud, t, pc.point_clouds_single(t, lon * 10, lat * 10, -depth, "local")),
-        _topic("/sensors/sci_water_temp", gliderlog_pb2.ScalarSample, t, pc.scalar_samples(t, depth / 100, "degC")),
+               msg.location_fixes(fixes_t, 45.0, -125.0, 0.0, np.full((40, 3), 4.0), msg.COVARIANCE_DIAGONAL_KNOWN, "wgs84")),
+        _topic("/track/reconstructed", LocationFix, t, msg.location_fixes(t, lat, lon, -depth, None, 0, "wgs84")),
+        _topic("/track/local", PointCloud, t, msg.point_clouds_single(t, lon * 10, lat * 10, -depth, "local")),
+        _topic("/sensors/sci_water_temp", gliderlog_pb2.ScalarSample, t, msg.scalar_samples(t, depth / 100, "degC")),
         _topic("/currents/dac", gliderlog_pb2.DepthAveragedCurrent, dac_t,
-               pc.depth_averaged_currents(dac_t, dives, 0.1 * dives, -0.05 * dives, 0.01, dac_t - 3600 * NS,
+               msg.depth_averaged_currents(dac_t, dives, 0.1 * dives, -0.05 * dives, 0.01, dac_t - 3600 * NS,
                                           dac_t + 3600 * NS, 45.0, -125.0, np.nan, 0.2, 50.0)),
         _topic("/events", Log, np.array([e.timestamp.ToNanoseconds() for e in events]),
-               pc.from_serialized(e.SerializeToString() for e in events)),
+               msg.from_serialized(e.SerializeToString() for e in events)),
     ]
     return topics
 
@@ -185,8 +185,8 @@ def test_rewrite_replaces_the_file_whole(mission, written, tmp_path):
 
 def test_unsorted_input_and_empty_topic(tmp_path):
     t = np.array([5, 1, 3, 3, 2], np.int64) * NS + T0
-    topics = [_topic("/a", gliderlog_pb2.ScalarSample, t, pc.scalar_samples(t, np.arange(5.0), "m")),
-              _topic("/empty", gliderlog_pb2.ScalarSample, t[:0], pc.scalar_samples(t[:0], np.empty(0), "m"))]
+    topics = [_topic("/a", gliderlog_pb2.ScalarSample, t, msg.scalar_samples(t, np.arange(5.0), "m")),
+              _topic("/empty", gliderlog_pb2.ScalarSample, t[:0], msg.scalar_samples(t[:0], np.empty(0), "m"))]
     write_mcap(tmp_path / "u.mcap", topics)
     with open(tmp_path / "u.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -213,9 +213,9 @@ def test_five_million_messages_write(tmp_path):
     t_encode = time.perf_counter()
     for j in range(k):
         t = base + j
-        topics.append(_topic(f"/track/{j}", LocationFix, t, pc.location_fixes(
+        topics.append(_topic(f"/track/{j}", LocationFix, t, msg.location_fixes(
             t, 40 + np.cumsum(rng.normal(0, 1e-5, t.size)), -70 + np.cumsum(rng.normal(0, 1e-5, t.size)),
-            -np.abs(rng.normal(0, 300, t.size)), np.full((t.size, 3), 25.0), pc.COVARIANCE_DIAGONAL_KNOWN, "wgs84")))
+            -np.abs(rng.normal(0, 300, t.size)), np.full((t.size, 3), 25.0), msg.COVARIANCE_DIAGONAL_KNOWN, "wgs84")))
     t_encode = time.perf_counter() - t_encode
     t_write = time.perf_counter()
     result = write_mcap(tmp_path / "big.mcap", topics)

@@ -14,6 +14,7 @@ from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from google.protobuf import descriptor_pb2
 
 from gliderlog.replay import gliderlog_pb2
+from gliderlog.replay import messages as msg
 from gliderlog.replay import protobuf_columns as pc
 
 REPO = Path(__file__).resolve().parents[1]
@@ -71,7 +72,7 @@ def test_location_fixes_equal_the_official_encoding(diagonal):
     cov = rng.random((n, 3)) if diagonal else rng.normal(size=(n, 9))
     cov[7] = 0.0
     kind = rng.integers(0, 4, n)
-    payload, offsets = pc.location_fixes(t, lat, lon, alt, cov, kind, "wgs84")
+    payload, offsets = msg.location_fixes(t, lat, lon, alt, cov, kind, "wgs84")
     assert offsets.dtype == np.int64 and offsets.shape == (n + 1,) and offsets[-1] == len(payload)
     for i, data in enumerate(_split(payload, offsets)):
         full = np.zeros(9)
@@ -90,7 +91,7 @@ def test_location_fixes_equal_the_official_encoding(diagonal):
 
 def test_location_fixes_scalars_and_no_covariance():
     t = np.array([5 * NS, 6 * NS + 7])
-    payload, offsets = pc.location_fixes(t, 10.5, -20.25, 0.0, None, pc.COVARIANCE_UNKNOWN, "")
+    payload, offsets = msg.location_fixes(t, 10.5, -20.25, 0.0, None, msg.COVARIANCE_UNKNOWN, "")
     for i, data in enumerate(_split(payload, offsets)):
         ref = LocationFix(latitude=10.5, longitude=-20.25)
         _timestamp(ref.timestamp, t[i])
@@ -104,7 +105,7 @@ def test_point_clouds_single_equal_the_official_encoding(float64):
     t = _times(rng, n)
     x, y, z = rng.normal(0, 1e4, (3, n))
     z[:10] = 0.0
-    payload, offsets = pc.point_clouds_single(t, x, y, z, "local", float64=float64)
+    payload, offsets = msg.point_clouds_single(t, x, y, z, "local", float64=float64)
     dtype, kind, size = ("<f8", PackedElementField.FLOAT64, 8) if float64 else ("<f4", PackedElementField.FLOAT32, 4)
     for i, data in enumerate(_split(payload, offsets)):
         ref = PointCloud(frame_id="local", point_stride=3 * size,
@@ -124,7 +125,7 @@ def test_scalar_samples_equal_the_official_encoding():
     t = _times(rng, n)
     v = rng.normal(size=n)
     v[:3] = [0.0, -0.0, np.nan]
-    payload, offsets = pc.scalar_samples(t, v, "degC")
+    payload, offsets = msg.scalar_samples(t, v, "degC")
     for i, data in enumerate(_split(payload, offsets)):
         ref = gliderlog_pb2.ScalarSample(value=v[i], units="degC")
         _timestamp(ref.timestamp, t[i])
@@ -140,7 +141,7 @@ def test_depth_averaged_currents_equal_the_official_encoding():
     cols[7, :5] = np.nan
     cols[0, 5] = 0.0
     t0, t1 = t - 3 * 3600 * NS, t + 3 * 3600 * NS + 1
-    payload, offsets = pc.depth_averaged_currents(t, dive, cols[0], cols[1], cols[2], t0, t1, cols[3], cols[4],
+    payload, offsets = msg.depth_averaged_currents(t, dive, cols[0], cols[1], cols[2], t0, t1, cols[3], cols[4],
                                                   cols[5], cols[6], cols[7])
     for i, data in enumerate(_split(payload, offsets)):
         ref = gliderlog_pb2.DepthAveragedCurrent(
@@ -158,17 +159,17 @@ def test_batches_and_empty():
     t = np.arange(n, dtype=np.int64) * 997
     t[pc._BATCH + 5:] += 10**17
     v = np.arange(n, dtype=float)
-    payload, offsets = pc.scalar_samples(t, v, "m")
+    payload, offsets = msg.scalar_samples(t, v, "m")
     msgs = _split(payload, offsets)
     for i in (0, 1, pc._BATCH - 1, pc._BATCH, pc._BATCH + 5, n - 1):
         ref = gliderlog_pb2.ScalarSample(value=v[i], units="m")
         _timestamp(ref.timestamp, t[i])
         assert msgs[i] == ref.SerializeToString()
-    payload, offsets = pc.scalar_samples(np.empty(0, np.int64), np.empty(0), "m")
+    payload, offsets = msg.scalar_samples(np.empty(0, np.int64), np.empty(0), "m")
     assert len(payload) == 0 and offsets.tolist() == [0]
 
 
 def test_from_serialized():
     msgs = [gliderlog_pb2.ScalarSample(value=i, units="x" * i).SerializeToString() for i in range(5)]
-    payload, offsets = pc.from_serialized(msgs)
+    payload, offsets = msg.from_serialized(msgs)
     assert _split(payload, offsets) == msgs

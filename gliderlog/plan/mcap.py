@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from gliderlog import __version__
-from gliderlog.replay import protobuf_columns as pb
+from gliderlog.replay import messages as msg
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent
 from gliderlog.replay.mcap_bulk import TopicMessages, file_descriptor_set, write_mcap
 
@@ -33,7 +33,7 @@ _GRID = 12  # arrows per side of the field's grid
 def _location_fix_topic(topic, time_ns, lat, lon, frame_id):
     from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 
-    payload, offsets = pb.location_fixes(time_ns, lat, lon, 0.0, frame_id=frame_id)
+    payload, offsets = msg.location_fixes(time_ns, lat, lon, 0.0, frame_id=frame_id)
     return TopicMessages(topic=topic, schema_name=LocationFix.DESCRIPTOR.full_name,
                          schema_data=file_descriptor_set(LocationFix.DESCRIPTOR),
                          log_time_ns=np.asarray(time_ns, "int64"), payload=payload, offsets=offsets)
@@ -75,7 +75,7 @@ def write_plan_mcap(path: Path, plan) -> Path:
         sig = plan.field.sigma(e, n, np.zeros(e.shape))
         glat, glon = fr.to_geodetic(e, n)
         tn = _ns(np.full(len(e), t0))
-        payload, offsets = pb.depth_averaged_currents(
+        payload, offsets = msg.depth_averaged_currents(
             tn, np.arange(len(e)), u, v, sig, tn, tn, glat, glon, np.full(len(e), np.nan), np.full(len(e), np.nan),
             np.full(len(e), np.nan))
         topics.append(TopicMessages(topic="/currents/dac", schema_name=DepthAveragedCurrent.DESCRIPTOR.full_name,

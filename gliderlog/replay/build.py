@@ -33,7 +33,7 @@ import pyarrow.parquet as pq
 
 from gliderlog import __version__
 from gliderlog.nav.geodesy import enu_m_to_geodetic_runs
-from gliderlog.replay import protobuf_columns as pb
+from gliderlog.replay import messages as msg
 from gliderlog.replay.gliderlog_pb2 import DepthAveragedCurrent, ScalarSample
 from gliderlog.replay.mcap_bulk import (BulkWriter, ChannelSpec, WindowPart, WindowWritten, channel_counts,
                                        file_descriptor_set)
@@ -85,8 +85,8 @@ def _fix_source(topic: str, fixes: dict, rows: np.ndarray) -> Source:
     known = np.isfinite(acc)
     var = np.where(known, acc, 0.0) ** 2
     cov = np.column_stack([var, var, 4.0 * var])  # vertical about twice as poor as horizontal
-    kind = np.where(known, pb.COVARIANCE_DIAGONAL_KNOWN, pb.COVARIANCE_UNKNOWN)
-    return Source(topic, _foxglove("LocationFix"), fixes["time"][rows], pb.location_fixes,
+    kind = np.where(known, msg.COVARIANCE_DIAGONAL_KNOWN, msg.COVARIANCE_UNKNOWN)
+    return Source(topic, _foxglove("LocationFix"), fixes["time"][rows], msg.location_fixes,
                   (fixes["lat"][rows].astype(float), fixes["lon"][rows].astype(float), 0.0, cov, kind),
                   {"frame_id": "fix"})
 
@@ -95,7 +95,7 @@ def _dead_reckoned(time_ns, east_m, north_m, alt_m, lat0, lon0):
     """The raw dead reckoning placed at the first valid fix, a window at a time (so that a window's
     positions depend on its own records only)."""
     lat, lon = enu_m_to_geodetic_runs(east_m, north_m, np.array([0]), np.array([lat0]), np.array([lon0]))[:2]
-    return pb.location_fixes(time_ns, lat, lon, alt_m, frame_id="track")
+    return msg.location_fixes(time_ns, lat, lon, alt_m, frame_id="track")
 
 
 def _events(report: dict, t0_ns: int) -> Source | None:
@@ -113,7 +113,7 @@ def _events(report: dict, t0_ns: int) -> Source | None:
         m = Log(level=level, message=text, name="gliderlog")
         m.timestamp.FromNanoseconds(t0_ns)
         msgs[i] = m.SerializeToString()
-    return Source("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), lambda _t, m: pb.from_serialized(m), (msgs,))
+    return Source("/events", Log.DESCRIPTOR, np.full(len(msgs), t0_ns), lambda _t, m: msg.from_serialized(m), (msgs,))
 
 
 def _local_frame(channel: int, t0_ns: int) -> WindowPart:
@@ -124,7 +124,7 @@ def _local_frame(channel: int, t0_ns: int) -> WindowPart:
     m.timestamp.FromNanoseconds(t0_ns)
     m.rotation.w = 1.0  # identity
     m.translation.SetInParent()  # written though zero: Rerun reads an absent translation as null, not 0
-    payload, offsets = pb.from_serialized([m.SerializeToString()])
+    payload, offsets = msg.from_serialized([m.SerializeToString()])
     return WindowPart(channel, np.array([t0_ns], np.int64), payload, offsets, np.zeros(1, np.int64))
 
 
@@ -151,7 +151,7 @@ def nav_sources(nav: Path) -> tuple[list[Source], np.ndarray, np.ndarray]:
 
     t = traj["time"]
     up = -traj["depth_m"].astype(float)
-    sources.append(Source("/track/reconstructed", _foxglove("LocationFix"), t, pb.location_fixes,
+    sources.append(Source("/track/reconstructed", _foxglove("LocationFix"), t, msg.location_fixes,
                           (traj["lat"].astype(float), traj["lon"].astype(float), up), {"frame_id": "track"}))
     first = np.flatnonzero(valid)
     dr_e, dr_n = traj["dr_east_m"].astype(float), traj["dr_north_m"].astype(float)
@@ -160,17 +160,17 @@ def nav_sources(nav: Path) -> tuple[list[Source], np.ndarray, np.ndarray]:
         lat0, lon0 = float(fixes["lat"][first[0]]), float(fixes["lon"][first[0]])
         sources.append(Source("/track/dead_reckoning", _foxglove("LocationFix"), t[has_dr], _dead_reckoned,
                               (dr_e[has_dr], dr_n[has_dr], up[has_dr], lat0, lon0)))
-    sources.append(Source("/track/local", _foxglove("PointCloud"), t, pb.point_clouds_single,
+    sources.append(Source("/track/local", _foxglove("PointCloud"), t, msg.point_clouds_single,
                           (traj["east_m"].astype(float), traj["north_m"].astype(float), up, "local")))
     if len(cur["dive"]):
         f = {c: cur[c].astype(float) for c in ("u_mps", "v_mps", "err_mps", "lat_uv", "lon_uv", "glider_u_mps",
                                               "glider_v_mps", "closing_error_m")}
         tuv = cur["time_uv"]
-        sources.append(Source("/currents/dac", DepthAveragedCurrent.DESCRIPTOR, tuv, pb.depth_averaged_currents,
+        sources.append(Source("/currents/dac", DepthAveragedCurrent.DESCRIPTOR, tuv, msg.depth_averaged_currents,
                               (cur["dive"].astype("int64"), f["u_mps"], f["v_mps"], f["err_mps"], cur["t_start"],
                                cur["t_end"], f["lat_uv"], f["lon_uv"], f["glider_u_mps"], f["glider_v_mps"],
                                f["closing_error_m"])))
-        sources.append(Source("/currents/location", _foxglove("LocationFix"), tuv, pb.location_fixes,
+        sources.append(Source("/currents/location", _foxglove("LocationFix"), tuv, msg.location_fixes,
                               (f["lat_uv"], f["lon_uv"], 0.0), {"frame_id": "current"}))
     seg = traj["segment"]
     starts = np.flatnonzero(seg[1:] != seg[:-1]) + 1 if len(seg) > 1 else np.zeros(0, np.int64)

@@ -20,7 +20,7 @@ import numpy as np
 
 from gliderlog.ingest.narrow import open_raw
 from gliderlog.ingest.parquet import footer_of, source_rank
-from gliderlog.replay import protobuf_columns as pb
+from gliderlog.replay import messages as msg
 from gliderlog.replay.mcap_bulk import WindowPart
 
 
@@ -214,7 +214,7 @@ class SensorFiles:
             # each run of one units string encoded at once (one run in all but odd deployments)
             runs = [0, len(t)] if units is None else np.flatnonzero(np.r_[True, units[order][1:] != units[order][:-1], True])
             for a, b in zip(runs[:-1], runs[1:]):
-                payload, off = pb.scalar_samples(t[a:b], v[a:b], names[0] if units is None else names[units[order][a]])
+                payload, off = msg.scalar_samples(t[a:b], v[a:b], names[0] if units is None else names[units[order][a]])
                 offsets.append(off[1:] + sum(len(p) for p in payloads))
                 payloads.append(payload)
             payload = payloads[0] if len(payloads) == 1 else np.concatenate(payloads)
