@@ -25,14 +25,14 @@ import os
 import shutil
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow.parquet as pq
 
 from gliderlog.atomic import inside, temp_path_beside, write_json
 from gliderlog.ingest.base import LogIdentity, RejectedFile
-from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, walk
+from gliderlog.ingest.catalog import Deployment, Reject, group_deployments
 from gliderlog.ingest.narrow import companion_path, narrow_dir, prune
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
@@ -43,6 +43,7 @@ from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_log
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, narrow_columns, raw_compression, release_workers
+from gliderlog.watch.inbox import moved_files, replaced_rows, scan_inbox
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -111,85 +112,6 @@ def apply_moves(ledger: Ledger, out: Path) -> set[str]:
     return sources | {r.deployment for r in updated}
 
 
-def _scan(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
-    """(candidates to identify, rows to write without decoding, deferred reasons, listing order)."""
-    files, _ = walk([inbox])
-    candidates, quiet_rows, deferred, order = [], [], {}, []
-    for path in files:
-        key = str(path)
-        try:
-            st = path.stat()
-        except OSError:
-            continue  # gone since the listing
-        order.append(key)
-        row = rows.get(key)
-        seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
-        if row is not None and row.status != "deferred":
-            if seen and row.ctime_ns in (None, st.st_ctime_ns):
-                continue
-            if row.sha256 and row.size == st.st_size and file_sha256(path) == row.sha256:
-                row.mtime_ns, row.ctime_ns = st.st_mtime_ns, st.st_ctime_ns  # touched, same content
-                quiet_rows.append(row)
-                continue
-        age = now - st.st_mtime_ns / 1e9
-        why = None
-        if age < settle_s:
-            why = f"still being written: modified {max(age, 0):.0f} s ago (settle time {settle_s:g} s)"
-        elif row is not None and row.status == "deferred" and not seen:
-            why = "still being written: size or mtime changed since the last pass"
-        if why is None:
-            candidates.append((path, st))
-            continue
-        deferred[key] = why
-        if not (row is not None and row.status == "deferred" and seen and row.reason == why):
-            quiet_rows.append(FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why, ctime_ns=st.st_ctime_ns))
-    return candidates, quiet_rows, deferred, order
-
-
-def _moved_files(candidates, rows: dict[str, FileRow], listed: set[str]) -> dict[str, tuple[str, FileRow]]:
-    """Candidates that are a known log gone from its path: same size and sha256 as a row whose
-    path the listing no longer has (done or rejected). new path -> (old path, its row at the new
-    path). A name kept through the move is matched first, so that a log and its byte-identical
-    copy, moved together, each keep their own row."""
-    gone: dict[tuple[int, str], list[str]] = {}
-    for key, row in rows.items():
-        if key not in listed and row.status in ("done", "rejected") and row.sha256:
-            gone.setdefault((row.size, row.sha256), []).append(key)
-    sizes = {size for size, _ in gone}
-    out = {}
-    for path, st in candidates:
-        if st.st_size not in sizes:
-            continue
-        try:
-            olds = gone.get((st.st_size, file_sha256(path)))
-        except OSError:
-            continue
-        if not olds:
-            continue
-        old = next((o for o in olds if Path(o).name == path.name), olds[0])
-        olds.remove(old)
-        out[str(path)] = (old, replace(rows[old], path=str(path), mtime_ns=st.st_mtime_ns,
-                                       ctime_ns=st.st_ctime_ns))
-    return out
-
-
-def _replaced_rows(new: dict[str, LogIdentity], ok: set[str], rows: dict[str, FileRow],
-                   listed: set[str]) -> dict[str, str]:
-    """Logs gone from the inbox whose output a new log of other content claims (the same output
-    name: segment and extension), the new one decoded: old path -> new path. A partial download
-    later replaced by the complete file put in another folder; `process` over the inbox would read
-    the new one alone. A claimant that failed to decode replaces nothing: the old output stays."""
-    claims = {new[k].output_name.casefold(): k for k in sorted(ok)}
-    out = {}
-    for key, row in rows.items():
-        if key in listed or key in new or row.status != "done" or not row.outputs or row.identity is None:
-            continue
-        claimant = claims.get(row.ident().output_name.casefold())
-        if claimant is not None:
-            out[key] = claimant
-    return out
-
-
 def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[Path, ...] = (),
                      settle_s: float = 30.0, quiet: bool = False, workers: int | None = None,
                      executor: Executor | None = None, now: float | None = None) -> PassResult:
@@ -220,9 +142,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     touched = apply_moves(ledger, out)  # a killed pass's moves; their deployments are already dirty
     rows = ledger.files()
-    candidates, quiet_rows, result.deferred, order = _scan(inbox, rows, settle_s, now)
+    candidates, quiet_rows, result.deferred, order = scan_inbox(inbox, rows, settle_s, now)
     ledger.put(quiet_rows)
-    moved = _moved_files(candidates, rows, set(order))
+    moved = moved_files(candidates, rows, set(order))
     if moved:  # the same logs at new paths (the inbox reorganised or moved): the ledger follows them
         ledger.rename(moved, {row.deployment for _, row in moved.values() if row.deployment})
         result.moved = {new: old for new, (old, _) in moved.items()}
@@ -285,7 +207,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
                 ledger.put([FileRow(key, st.st_size, st.st_mtime_ns, "deferred", reason=why, ctime_ns=st.st_ctime_ns)])
                 del staged_results[key], new[key]
         rows = ledger.files()
-        replaced = _replaced_rows(new, {k for k, r in staged_results.items() if r.reason is None}, rows, set(order))
+        replaced = replaced_rows(new, {k for k, r in staged_results.items() if r.reason is None}, rows, set(order))
         result.replaced = {n: o for o, n in replaced.items()}
 
     # The deployments as process would find them, named by their first record.
