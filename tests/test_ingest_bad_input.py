@@ -261,3 +261,23 @@ def test_many_byte_identical_copies_are_counted_on_stderr_and_each_listed_in_the
     skipped = json.loads(report.read_text())["copies_skipped"]
     assert sorted(Path(c["source"]).name for c in skipped) == sorted(f"g-2024-001-0-{k}.csv" for k in range(8))
     assert all(Path(c["source"]).parent == backup for c in skipped)
+
+
+def test_a_pipe_named_like_a_log_is_rejected_not_waited_on(tmp_path, capsys):
+    """Opening a FIFO blocks until something writes to it: one in an input folder (or named
+    itself) is rejected as not a regular file, and the logs beside it are read."""
+    import os
+    import subprocess
+    import sys
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    os.mkfifo(logs / "unit_01-2024-001-0-1.dbd")
+    for target in (logs, logs / "unit_01-2024-001-0-1.dbd"):
+        out = tmp_path / f"out-{target.name}"
+        done = subprocess.run([sys.executable, "-m", "gliderlog", "ingest", str(target), "--out", str(out), "--quiet"],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 1, done.stderr
+        assert "unit_01-2024-001-0-1.dbd: not a regular file" in done.stderr, done.stderr
+    assert pq.read_table(next((tmp_path / "out-logs").glob("ok-*/raw/*.parquet"))).num_rows == 2

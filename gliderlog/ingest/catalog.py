@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,15 +54,30 @@ class Catalog:
 
 
 def walk(inputs: list[Path]) -> tuple[list[Path], list[Reject]]:
-    """Every file under the inputs (folders recursively, `cache` folders and hidden entries skipped)."""
+    """Every file under the inputs (folders recursively, `cache` folders and hidden entries
+    skipped), and the inputs that cannot be read as files (missing; a pipe or device)."""
     files, missing = [], []
+
+    def add(path: Path) -> None:
+        try:
+            mode = path.stat().st_mode
+        except OSError:  # a dangling link, or gone: identify() says why it cannot be read
+            files.append(path)
+            return
+        if stat.S_ISREG(mode):
+            files.append(path)
+        else:  # opening a pipe would wait for a writer for ever
+            missing.append(Reject(path, "not a regular file (a pipe, socket or device): not read"))
+
     for item in inputs:
-        if item.is_file():
-            files.append(item)
-        elif item.is_dir():
+        if item.is_dir():
             for root, dirs, names in os.walk(item):
                 dirs[:] = sorted(d for d in dirs if d.lower() != "cache" and not d.startswith("."))
-                files.extend(Path(root) / n for n in sorted(names) if not n.startswith("."))
+                for n in sorted(names):
+                    if not n.startswith("."):
+                        add(Path(root) / n)
+        elif item.exists():
+            add(item)
         else:
             missing.append(Reject(item, "no such file or folder"))
     seen, unique = set(), []
