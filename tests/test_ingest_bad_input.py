@@ -281,3 +281,44 @@ def test_a_pipe_named_like_a_log_is_rejected_not_waited_on(tmp_path, capsys):
         assert done.returncode == 1, done.stderr
         assert "unit_01-2024-001-0-1.dbd: not a regular file" in done.stderr, done.stderr
     assert pq.read_table(next((tmp_path / "out-logs").glob("ok-*/raw/*.parquet"))).num_rows == 2
+
+
+def test_a_sensor_named_time_is_rejected_in_every_format_and_the_other_logs_are_read(tmp_path, capsys):
+    """`time` is the column every raw table starts with: a CSV column, a DBA label or a cached
+    sensor list naming a sensor so is a clear reject (it was an internal error), the rest read."""
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--out", str(sim), "--days", "0.1", "--format", "dbd,dba", "--quiet"]) == 0
+    flight = sorted((sim / "dbd").glob("*.dbd"))[0]
+    cases = {}
+    csv = tmp_path / "csv"
+    csv.mkdir()
+    (csv / "unit_02-2024-001-0-0.csv").write_text("m_present_time,time,m_depth\n1700000000.0,1.0,1.5\n1700000004.0,2.0,2.5\n")
+    cases["csv"] = csv / "unit_02-2024-001-0-0.csv"
+    dba = tmp_path / "dba"
+    dba.mkdir()
+    src = sorted((sim / "dba").glob("*.dba"))[0]
+    lines = src.read_bytes().split(b"\n")
+    at = next(i for i, line in enumerate(lines) if b"m_present_time" in line.split())
+    lines[at] = lines[at].replace(b"m_depth ", b"time ", 1)
+    (dba / src.name).write_bytes(b"\n".join(lines))
+    cases["dba"] = dba / src.name
+    binary = tmp_path / "binary"
+    (binary / "cache").mkdir(parents=True)
+    shutil.copy(flight, binary)
+    for cac in (sim / "cache").iterdir():
+        text = cac.read_text().splitlines()
+        text = [line.replace(" m_depth m", " time m") if line.rstrip().endswith(" m_depth m") else line for line in text]
+        (binary / "cache" / cac.name).write_text("\n".join(text) + "\n")
+    cases["binary"] = binary / flight.name
+    good = tmp_path / "good"
+    good.mkdir()
+    (good / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    for kind, bad in cases.items():
+        out = tmp_path / f"out-{kind}"
+        capsys.readouterr()
+        assert main(["ingest", str(bad.parent), str(good), "--out", str(out), "--cache-dir", str(bad.parent / "cache"),
+                     "--quiet"]) == 1, kind
+        err = capsys.readouterr().err
+        assert f"rejected {bad}: sensor name(s) given twice: time" in err, (kind, err)
+        assert "internal error" not in err
+        assert pq.read_table(next(out.glob("ok-*/raw/*.parquet"))).num_rows == 2, kind

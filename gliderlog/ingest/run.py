@@ -15,6 +15,7 @@ import sys
 import tempfile
 import time
 import traceback
+from collections import Counter
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -110,6 +111,17 @@ def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
                 tmp.unlink(missing_ok=True)
 
 
+def _refuse_repeated_names(decoded: DecodedLog) -> None:
+    """A header may name two sensors alike, or one `time` (the column every raw table starts
+    with): a table cannot hold both under one name, and which is meant cannot be told."""
+    names = decoded.table.column_names
+    if len(set(names)) == len(names):
+        return
+    twice = sorted(n for n, k in Counter(names).items() if k > 1)
+    why = "; `time` is the column every raw table starts with" if "time" in twice else ""
+    raise RejectedFile(f"sensor name(s) given twice: {', '.join(twice[:5])}{' ...' if len(twice) > 5 else ''}{why}")
+
+
 def _drop_implausible_times(decoded: DecodedLog, ident: LogIdentity) -> None:
     """Records whose time cannot be the file's leave the table here, so no later stage (the
     deployment's name, the split, navigation, the replay) ever sees them; the file is flagged."""
@@ -128,6 +140,7 @@ def ingest_one(ident: LogIdentity, ctx: ReadContext, staging: Path, pair: list[s
     result = FileResult(ident)
     try:
         decoded = ADAPTERS[ident.adapter].read(ident, ctx)
+        _refuse_repeated_names(decoded)
         _drop_implausible_times(decoded, ident)
         result.sha256 = file_sha256(ident.path)
         result.size = ident.path.stat().st_size
