@@ -322,3 +322,43 @@ def test_a_sensor_named_time_is_rejected_in_every_format_and_the_other_logs_are_
         assert f"rejected {bad}: sensor name(s) given twice: time" in err, (kind, err)
         assert "internal error" not in err
         assert pq.read_table(next(out.glob("ok-*/raw/*.parquet"))).num_rows == 2, kind
+
+
+def test_a_csv_export_padded_after_its_commas_or_with_iso_times_navigates_as_the_plain_one(tmp_path):
+    """"a, b, c" (as spreadsheets write) named the columns " b" and read their values as text: a
+    mapped export lost its fixes, one with Slocum's names was an internal error. ISO 8601 times
+    ("2025-05-01T00:00:04.090Z") in the time column were dropped as no time at all."""
+    import datetime
+
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--out", str(sim), "--days", "0.2", "--format", "csv", "--quiet"]) == 0
+    [plain] = sorted((sim / "csv").glob("*.csv"))[:1]
+    lines = plain.read_bytes().split(b"\n")
+    variants = {"plain": plain.read_bytes(), "padded": b"\n".join(line.replace(b",", b", ") for line in lines)}
+    iso = [lines[0]]
+    for line in lines[1:]:
+        if line:
+            t, rest = line.split(b",", 1)
+            when = datetime.datetime.fromtimestamp(float(t), datetime.timezone.utc)
+            iso.append(when.strftime("%Y-%m-%dT%H:%M:%S.%fZ").encode() + b"," + rest)
+    variants["iso"] = b"\n".join(iso) + b"\n"
+    got = {}
+    for name, data in variants.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / plain.name).write_bytes(data)
+        out = tmp_path / f"out-{name}"
+        assert main(["process", str(tmp_path / name), "--out", str(out), "--quiet"]) == 0, name
+        [dep] = [d for d in out.iterdir() if (d / "report.json").is_file()]
+        report = json.loads((dep / "report.json").read_text())
+        assert report["counts"]["flagged"] == 0 and report["navigation"]["fixes"]["valid"] > 0, (name, report["counts"])
+        got[name] = pd.read_parquet(dep / "navigation" / "trajectory.parquet")
+    pd.testing.assert_frame_equal(got["padded"], got["plain"])
+    t_iso, t_plain = (got[k]["time"].astype("int64").to_numpy() for k in ("iso", "plain"))
+    assert abs(t_iso - t_plain).max() <= 1_000  # ns: the text's microseconds
+    pd.testing.assert_frame_equal(got["iso"].drop(columns="time"), got["plain"].drop(columns="time"), atol=1e-6)
+    # the dbd2csv style, Slocum's names, padded
+    (tmp_path / "slocum").mkdir()
+    (tmp_path / "slocum" / "ok-2024-001-0-0.csv").write_text("m_present_time, m_depth\n1700000000.0, 1.5\n1700000004.0, 2.5\n")
+    assert run(tmp_path / "slocum", "--out", tmp_path / "out-slocum") == 0
+    table = pq.read_table(next((tmp_path / "out-slocum").glob("ok-*/raw/*.parquet")))
+    assert table.column_names == ["time", "m_present_time", "m_depth"] and table.column("m_depth").to_pylist() == [1.5, 2.5]

@@ -31,6 +31,10 @@ def load_mappings(folder: Path = MAPPINGS_DIR) -> list[dict]:
     return [tomllib.loads(p.read_text()) | {"_file": p.name} for p in sorted(folder.glob("*.toml"))]
 
 
+_PADDED = re.compile(rb"[ \t],|,[ \t]")
+_PADDING = re.compile(rb"[ \t]*,[ \t]*")
+
+
 def _header_row(head: bytes) -> list[str]:
     line = head.split(b"\n", 1)[0]
     try:
@@ -110,6 +114,8 @@ class CsvAdapter:
         if len(set(columns)) != len(columns):
             raise RejectedFile("duplicate column names in the header row")
         mapping = _choose(columns)
+        if _PADDED.search(data.split(b"\n", 1)[0]):  # "a, b, c": Arrow would keep the spaces in names and values
+            data = _PADDING.sub(b",", data)
         try:
             table = pacsv.read_csv(pa.py_buffer(data), read_options=pacsv.ReadOptions(use_threads=True))
         except pa.ArrowInvalid as exc:
@@ -131,8 +137,12 @@ class CsvAdapter:
                 col = pa.array(values)
             elif pa.types.is_floating(col.type):
                 col = pc.fill_null(col, np.nan)
+            elif pa.types.is_timestamp(col.type) or pa.types.is_date(col.type):
+                # ISO 8601 text (Arrow reads it as instants, UTC): seconds since 1970, as a Slocum clock
+                ns = col.cast(pa.timestamp("ns", "UTC")).cast(pa.int64()).to_numpy(zero_copy_only=False)
+                col = pa.array(np.where(col.is_valid().to_numpy(zero_copy_only=False), ns / 1e9, np.nan))
             arrays.append(col)
-        table = pa.Table.from_arrays(arrays, names=table.column_names)
+        table = pa.Table.from_arrays(arrays, names=[n.strip() for n in table.column_names])
         if mapping is None:
             clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in columns}
             seconds = merged_time(clocks)
