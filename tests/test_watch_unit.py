@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -214,3 +215,27 @@ def test_a_pass_with_nothing_new_imports_no_stage_library(sim, tmp_path):
     assert run.returncode == 0 and run.stdout.startswith("0 ["), run.stderr
     assert "pandas" in run.stdout  # navigation's, in this process (decoding ran in a worker)
     assert len(list(out.glob("*/raw/*.parquet"))) == 3
+
+
+def test_a_log_rejected_for_its_missing_cache_is_read_once_the_cache_arrives(sim, tmp_path):
+    """Caches often come after the logs that need them (a new sensor list, a cache folder synced
+    later). A log rejected for want of one is read by the first pass that can find it, in the
+    same process too (a long-running watch), and the outputs end equal to one `process`."""
+    files, cache = sim
+    inbox, out = tmp_path / "in", tmp_path / "out"
+    for f in files[:4]:
+        _drop(f, inbox)
+    first = inbox_to_outputs(inbox, out, config=load_pipeline(), settle_s=0.0, quiet=True)
+    assert first.rejected and all("sensor-list cache" in r and "not found" in r for r in first.rejected.values())
+    assert not list(out.glob("*/raw/*.parquet"))
+    again = inbox_to_outputs(inbox, out, config=load_pipeline(), settle_s=0.0, quiet=True)
+    assert again.nothing_new  # still no cache: nothing to do, nothing decoded again
+    shutil.copytree(cache, inbox / "cache")
+    late = inbox_to_outputs(inbox, out, config=load_pipeline(), settle_s=0.0, quiet=True)
+    assert sorted(late.decoded) == sorted(first.rejected) and not late.rejected and late.derived
+    reference = tmp_path / "reference"
+    assert main(["process", str(inbox), "--out", str(reference), "--quiet"]) == 0
+    [dep] = [d for d in out.iterdir() if not d.name.startswith(".")]
+    for name in ("fixes", "trajectory", "currents"):
+        pd.testing.assert_frame_equal(pd.read_parquet(out / dep.name / "navigation" / f"{name}.parquet"),
+                                      pd.read_parquet(reference / dep.name / "navigation" / f"{name}.parquet"))

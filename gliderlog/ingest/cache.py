@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from functools import lru_cache
 from pathlib import Path
 
@@ -20,17 +21,34 @@ from gliderlog.ingest.slocum_header import lz4_blocks
 CACHE_SUFFIXES = (".cac", ".ccc")
 
 
-@lru_cache(maxsize=4096)
+def _version(folder: Path) -> int | None:
+    """The folder's mtime: it changes as entries come and go, so a memo keyed by it never holds a
+    listing from before a cache arrived (a watch loop, or a Dask worker, lives for weeks)."""
+    try:
+        return os.stat(folder).st_mtime_ns
+    except OSError:
+        return None
+
+
 def _listing(folder: Path) -> dict[str, Path]:
     """Lower-cased name -> path for the files of a folder (empty when it is not one)."""
+    return _listing_at(folder, _version(folder))
+
+
+@lru_cache(maxsize=4096)
+def _listing_at(folder: Path, version: int | None) -> dict[str, Path]:
     try:
         return {e.name.lower(): Path(e.path) for e in os.scandir(folder) if e.is_file()}
     except OSError:
         return {}
 
 
-@lru_cache(maxsize=4096)
 def _cache_subfolders(folder: Path) -> tuple[Path, ...]:
+    return _cache_subfolders_at(folder, _version(folder))
+
+
+@lru_cache(maxsize=4096)
+def _cache_subfolders_at(folder: Path, version: int | None) -> tuple[Path, ...]:
     try:
         return tuple(Path(e.path) for e in os.scandir(folder) if e.is_dir() and e.name.lower() == "cache")
     except OSError:
@@ -59,6 +77,23 @@ def find_cache(crc: str, log: Path, cache_dirs: tuple[Path, ...]) -> Path:
         f"sensor-list cache {crc.lower()}.cac (or .ccc) not found; searched: {where}. "
         "Copy the glider's cache files there or pass --cache-dir"
     )
+
+
+_MISSING = re.compile(r"sensor-list cache ([0-9a-f]{8})\.cac \(or \.ccc\) not found")
+
+
+def missing_cache(reason: str | None) -> str | None:
+    """The CRC of the cache a reject `reason` says was not found (`find_cache`'s), else None."""
+    m = _MISSING.match(reason or "")
+    return m.group(1) if m else None
+
+
+def cache_found(crc: str, log: Path, cache_dirs: tuple[Path, ...]) -> bool:
+    try:
+        find_cache(crc, log, cache_dirs)
+        return True
+    except RejectedFile:
+        return False
 
 
 def materialise(crc: str, source: Path, scratch: Path) -> Path:

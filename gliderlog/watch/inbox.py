@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from gliderlog.ingest.base import LogIdentity
+from gliderlog.ingest.cache import cache_found, missing_cache
 from gliderlog.ingest.catalog import walk
 from gliderlog.ingest.run import file_sha256
 from gliderlog.watch.ledger import FileRow
@@ -15,8 +16,10 @@ from gliderlog.watch.ledger import FileRow
 __all__ = ["moved_files", "replaced_rows", "scan_inbox"]
 
 
-def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float):
-    """(candidates to identify, rows to write without decoding, deferred reasons, listing order)."""
+def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float, cache_dirs: tuple[Path, ...] = ()):
+    """(candidates to identify, rows to write without decoding, deferred reasons, listing order).
+    A log rejected for want of its sensor-list cache is a candidate again once the cache can be
+    found (caches often arrive after the logs that need them)."""
     files, _ = walk([inbox])
     candidates, quiet_rows, deferred, order = [], [], {}, []
     for path in files:
@@ -28,7 +31,7 @@ def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: floa
         order.append(key)
         row = rows.get(key)
         seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
-        if row is not None and row.status != "deferred":
+        if row is not None and row.status != "deferred" and not _cache_now_found(row, path, cache_dirs):
             if seen and row.ctime_ns in (None, st.st_ctime_ns):
                 continue
             if row.sha256 and row.size == st.st_size and file_sha256(path) == row.sha256:
@@ -92,3 +95,8 @@ def replaced_rows(new: dict[str, LogIdentity], ok: set[str], rows: dict[str, Fil
         if claimant is not None:
             out[key] = claimant
     return out
+
+
+def _cache_now_found(row: FileRow, path: Path, cache_dirs: tuple[Path, ...]) -> bool:
+    crc = missing_cache(row.reason) if row.status == "rejected" else None
+    return crc is not None and cache_found(crc, path, cache_dirs)

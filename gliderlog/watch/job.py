@@ -142,7 +142,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     touched = apply_moves(ledger, out)  # a killed pass's moves; their deployments are already dirty
     rows = ledger.files()
-    candidates, quiet_rows, result.deferred, order = scan_inbox(inbox, rows, settle_s, now)
+    candidates, quiet_rows, result.deferred, order = scan_inbox(inbox, rows, settle_s, now, cache_dirs)
     ledger.put(quiet_rows)
     moved = moved_files(candidates, rows, set(order))
     if moved:  # the same logs at new paths (the inbox reorganised or moved): the ledger follows them
