@@ -250,3 +250,26 @@ def test_real_folders_are_left_untouched(real_logs, tmp_path):
 def test_byte_order_is_recorded(real_ingest, name, order):
     _, out = real_ingest
     assert read_footer(raw_files(out)[name])["gliderlog.byte_order"] == order
+
+
+def test_a_compressed_log_whose_header_spans_several_lz4_blocks_reads_as_its_plain_twin(real_logs, tmp_path):
+    """Writers cut LZ4 blocks anywhere (real .tcd files end in 15-byte ones): a header split
+    across blocks was rejected as truncated. The same log framed in 100-byte blocks decodes to
+    the table its plain .dbd gives."""
+    import lz4.block
+
+    src = real_logs / "mousebrains__dbd2netcdf-python"
+    plain = (src / "01330001.dbd").read_bytes()
+    framed = b"".join(len(c).to_bytes(2, "big") + c
+                      for c in (lz4.block.compress(plain[i:i + 100], store_size=False) for i in range(0, len(plain), 100)))
+    tables = {}
+    for ext, data in (("dbd", plain), ("dcd", framed)):
+        logs = tmp_path / ext
+        logs.mkdir()
+        (logs / f"01330001.{ext}").write_bytes(data)
+        out = tmp_path / f"out-{ext}"
+        assert main(["ingest", str(logs), "--out", str(out), "--cache-dir", str(src / "cache"), "--quiet"]) == 0, ext
+        [raw] = out.glob("*/raw/*.parquet")
+        tables[ext] = pq.read_table(raw).replace_schema_metadata(None)
+    assert tables["dcd"].num_rows > 0 and tables["dcd"].schema.equals(tables["dbd"].schema)
+    assert tables["dcd"].to_pandas().equals(tables["dbd"].to_pandas())  # NaN marks "not updated"

@@ -11,7 +11,7 @@ import pyarrow as pa
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
 from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, name_flags, time_from_seconds
-from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, parse_ascii_header, plain_bytes
+from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, lz4_blocks, parse_ascii_header, plain_bytes
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
 KNOWN_BYTES_LEN = 16
@@ -45,6 +45,25 @@ def header_counts(fields: dict[str, str]) -> tuple[int, int, int]:
     return total, per_cycle, state_bytes
 
 
+def _parsed_head(head: bytes, ext: str) -> tuple[dict[str, str], int, bytes]:
+    """The header parsed from the first bytes of a log: a compressed one's LZ4 blocks taken one
+    at a time until the header is whole (writers cut blocks anywhere: some of 15 bytes)."""
+    if not is_compressed(ext):
+        return (*parse_ascii_header(head), head)
+    plain, short = b"", None
+    for block in lz4_blocks(head):  # a block cut by the end of `head` raises, as a cut file's does
+        plain += block
+        try:
+            return (*parse_ascii_header(plain), plain)
+        except RejectedFile as exc:
+            if not str(exc).startswith("truncated header"):
+                raise
+            short = exc
+    if short is None:
+        return (*parse_ascii_header(plain), plain)  # no block at all: says why
+    raise short
+
+
 class BinaryAdapter:
     name = "binary"
     libraries = ("xarray_dbd",)  # xarray and pandas with it: 0.3 s (see `base.Adapter`)
@@ -56,8 +75,7 @@ class BinaryAdapter:
         ext = path.suffix[1:]
         if len(head) == 0:
             raise RejectedFile("empty file")
-        plain = plain_bytes(head, ext, max_blocks=1) if is_compressed(ext) else head
-        fields, end = parse_ascii_header(plain)
+        fields, end, plain = _parsed_head(head, ext)
         for key in ("full_filename", "sensor_list_crc"):
             if key not in fields:
                 raise RejectedFile(f"malformed header: no {key} line")
