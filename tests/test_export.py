@@ -187,7 +187,8 @@ def test_a_pipeline_asking_for_exports_without_metadata_is_refused_before_readin
 
 def test_ctd_comes_from_the_science_log_where_the_flight_log_carries_a_copy(real_logs, tmp_path):
     """modena's full-resolution .dbd logs sci_water_pressure too (the flight computer's copy: 375
-    samples of segment 0 against the .ebd's 829, on the flight clock): the export takes the .ebd's."""
+    samples of segment 0 against the .ebd's 829, on the flight clock): the export takes the .ebd's,
+    but for its rows of all zeros (a CTD not sampling yet), which would pass as 0 degC, good."""
     import pyarrow.parquet as pq
 
     from gliderlog.export.observations import CTD, build_observations
@@ -197,18 +198,24 @@ def test_ctd_comes_from_the_science_log_where_the_flight_log_carries_a_copy(real
     inputs = sorted(gutils.glob("modena-*"))
     assert main(["process", *map(str, inputs), "--out", str(out), "--cache-dir", str(gutils / "cache"), "--quiet"]) in (0, 1)
     [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
-    science = []
+    science, placeholders = [], []
     for raw in sorted((dep / "raw").glob("*.ebd.parquet")):
         t = pq.read_table(raw)
         if CTD["pressure"] not in t.column_names:
             continue
-        logged = np.zeros(t.num_rows, bool)
+        logged, zero = np.zeros(t.num_rows, bool), np.ones(t.num_rows, bool)
         for sensor in CTD.values():
             if sensor in t.column_names:
-                logged |= np.isfinite(t.column(sensor).to_numpy(zero_copy_only=False).astype(float))
-        science.append(t.column("time").cast("int64").to_numpy()[logged] / 1e9)
-    science = np.unique(np.concatenate(science))
+                v = t.column(sensor).to_numpy(zero_copy_only=False).astype(float)
+                logged |= np.isfinite(v)
+                zero &= v == 0
+        times = t.column("time").cast("int64").to_numpy() / 1e9
+        science.append(times[logged & ~zero])
+        placeholders.append(times[zero])
+    science, placeholders = np.unique(np.concatenate(science)), np.concatenate(placeholders)
     obs = build_observations(dep)
     assert len(science) > 800
     assert np.isin(obs.time, science).all()
     assert len(obs) == len(science)
+    # the rows of a CTD not sampling yet (p, T and C all exactly 0) are no observations
+    assert len(placeholders) > 0 and not np.isin(obs.time, placeholders).any()

@@ -133,6 +133,9 @@ def build_observations(folder: Path) -> Observations:
     # row, so most rows hold none of the three
     keep = np.isfinite(cols["pressure"]) | np.isfinite(cols["temperature"]) | np.isfinite(cols["conductivity"])
     keep &= np.isfinite(cols["time"])
+    # all three exactly 0: the science computer's row for a CTD not sampling yet (powering up, in
+    # air), not a measurement: 0 degC, 0 S/m at 0 dbar would pass every range check as good
+    keep &= ~((cols["pressure"] == 0) & (cols["temperature"] == 0) & (cols["conductivity"] == 0))
     order = np.argsort(cols["time"][keep], kind="stable")
     cols = {k: v[keep][order] for k, v in cols.items()}
     # the formats need strictly increasing time: a repeated timestamp (a segment logged by two
