@@ -277,6 +277,8 @@ def test_no_fixes_surface_only_and_a_missing_segment(short_mission):
     res = navigate(records_of(m, drop=("m_gps_lat", "m_gps_lon")))
     assert len(res.fixes) == 0 and res.trajectory.lat.isna().all() and res.currents.u_mps.isna().all()
     assert "no valid GPS fix" in res.report["warnings"][0]
+    # no fix to close a dive on: no closing error either (the smoother had reported its DR's)
+    assert res.currents.closing_error_m.isna().all() and res.report["closing_error_m"]["n"] == 0
     json.dumps(res.report)
     # a segment cut to its opening surface interval (before the first dive)
     s0 = m.segments[0]

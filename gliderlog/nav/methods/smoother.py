@@ -57,7 +57,8 @@ def correct(phases: Phases, fixes: Fixes, dr: DeadReckoning, params: NavParams) 
                 f.surfacing.to_numpy()[given], conv, step_shift=1 if params.dr_step == "forward" else 0,
                 config=params.smoother_config())
     if origin is None:  # no fix: nothing is placed
-        for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m, sm.u_mps, sm.v_mps, sm.err_mps):
+        for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m, sm.u_mps, sm.v_mps, sm.err_mps,
+                  sm.df_e_m, sm.df_n_m):
             a[:] = np.nan
     nan = np.full(n, np.nan)
     if origin is not None and n:
