@@ -7,6 +7,7 @@ import pytest
 
 from gliderlog.nav.geodesy import (
     NMEA_SENTINEL,
+    deg_to_nmea,
     enu_m_to_geodetic,
     enu_m_to_geodetic_runs,
     geodetic_to_enu_m,
@@ -19,6 +20,22 @@ from gliderlog.nav.geodesy import (
 def test_nmea_to_degrees_keeps_the_sign():
     got = nmea_to_deg([3642.0, -12224.0, 4130.5, -3.0, 0.0, -0.3])
     np.testing.assert_allclose(got, [36.7, -122.4, 41 + 30.5 / 60, -0.05, 0.0, -0.005], atol=1e-12)
+
+
+def test_degrees_to_nmea_rounded_carries_sixty_minutes_into_the_degree():
+    """38 - 1e-9 degrees is 37 deg 59.99999994': printed to 4 places it must read 3800.0000, not
+    3760.0000 (a goto list or a simulated log holding it would be no valid position). The
+    simulator's receiver rounding carries the same way."""
+    from gliderlog.simulate.gps import quantize_nmea
+
+    deg = np.array([38.0 - 1e-9, -(122.0 - 1e-9), 36.5, -0.25, 12.0 + 1e-12])
+    got = deg_to_nmea(deg, 4)
+    np.testing.assert_allclose(got, [3800.0, -12200.0, 3630.0, -15.0, 1200.0], atol=1e-9)
+    assert (position_reject_reason(got[[0, 2, 3]], got[[1, 1, 1]]) == "").all()
+    assert [f"{x:.4f}" for x in got[:2]] == ["3800.0000", "-12200.0000"]
+    np.testing.assert_allclose(deg_to_nmea(deg), [3759.99999994, -12159.99999994, 3630.0, -15.0, 1200.0], atol=1e-6)
+    np.testing.assert_allclose(quantize_nmea(deg_to_nmea(deg)), got, atol=1e-9)
+    np.testing.assert_allclose(nmea_to_deg(got), np.round(deg, 6), atol=1e-8)
 
 
 def test_reject_reasons():

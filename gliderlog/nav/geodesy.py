@@ -34,12 +34,19 @@ NMEA_SENTINEL = 69696969.0  # m_gps_lat/lon value "never set"
 EARTH_RADIUS_M = 6371000.0  # mean radius, for small-angle metres <-> degrees where the ellipsoid adds nothing
 
 
-def deg_to_nmea(deg) -> np.ndarray:
-    """Decimal degrees -> NMEA [-]DDMM.MMMM (sign kept on the whole number)."""
+def deg_to_nmea(deg, decimals: int | None = None) -> np.ndarray:
+    """Decimal degrees -> NMEA [-]DDMM.MMMM (sign kept on the whole number); with `decimals`, the
+    minutes rounded to that many places and a rounding to 60 carried into the degrees (a value a
+    hair under a whole degree would print as 3760.0000, which is no NMEA position)."""
     deg = np.asarray(deg, dtype="float64")
     a = np.abs(deg)
     d = np.floor(a)
-    return np.sign(deg) * (d * 100.0 + (a - d) * 60.0)
+    minutes = (a - d) * 60.0
+    if decimals is not None:
+        minutes = np.round(minutes, decimals)
+        carry = minutes >= 60.0
+        d, minutes = np.where(carry, d + 1.0, d), np.where(carry, minutes - 60.0, minutes)
+    return np.sign(deg) * (d * 100.0 + minutes)
 
 
 def nmea_to_deg(x) -> np.ndarray:

@@ -58,7 +58,7 @@ def goto_list_text(lat_deg, lon_deg, *, names=None, wpt_dist_m: float = 100.0, l
         "<start:waypoints>",
         "#      LON          LAT       name",
     ]
-    for x, y, name in zip(deg_to_nmea(lon), deg_to_nmea(lat), names):
+    for x, y, name in zip(deg_to_nmea(lon, 4), deg_to_nmea(lat, 4), names):
         lines.append(f"{x:12.4f} {y:11.4f}   # {name}")
     lines.append("<end:waypoints>")
     return "\n".join(lines) + "\n"

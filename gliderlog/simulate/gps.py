@@ -15,7 +15,9 @@ def quantize_nmea(x, decimals: int = 4) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     a = np.abs(x)
     d = np.floor(a / 100.0)
-    return np.sign(x) * (d * 100.0 + np.round(a - d * 100.0, decimals))
+    m = np.round(a - d * 100.0, decimals)
+    carry = m >= 60.0  # 59.99996' is 1 degree and 0.0000', not 60.0000'
+    return np.sign(x) * (np.where(carry, d + 1.0, d) * 100.0 + np.where(carry, m - 60.0, m))
 
 
 def enu_to_geodetic(east, north, lat0: float, lon0: float):
