@@ -338,6 +338,28 @@ def test_records_with_impossible_times_are_dropped_counted_and_never_name_the_de
         clean / "raw" / f"{source.stem}.dba.parquet").column("time").cast("int64").to_numpy().min()
 
 
+def test_a_log_whose_every_record_has_an_impossible_time_is_rejected_and_the_others_kept(sim, tmp_path, capsys):
+    """All clocks 0 (a logger never set): nothing of it can be placed in time. It was kept as a
+    file of no records with exit 0; it is a reject naming why, and the other logs are processed."""
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    head, names, rows = _dba_rows(source.read_bytes())
+    clocks = [names.index(c) for c in ("m_present_time", "sci_m_present_time") if c in names]
+    for r in rows:
+        for i in clocks:
+            r[i] = "0"
+    inbox = tmp_path / "in"
+    shutil.copytree(sim / "dba", inbox)
+    (inbox / source.name).write_bytes(_dba_bytes(head, rows))
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert f"rejected {inbox / source.name}: no record has a usable time: all {len(rows)} dropped" in err, err
+    dep = _first_deployment(out)
+    report = json.loads((dep / "report.json").read_text())
+    assert report["counts"]["files"] == len(list((sim / "dba").glob("*.dba"))) - 1
+    assert not (dep / "raw" / f"{source.stem}.dba.parquet").exists()
+
+
 @pytest.mark.parametrize("fileopen", ["Fri_Jan__1_00:00:00_1999", "Sun_May__1_00:00:00_2050", "garbage"])
 def test_a_damaged_header_time_neither_splits_nor_names_a_deployment(sim, tmp_path, fileopen):
     clean_out = tmp_path / "clean"

@@ -128,7 +128,10 @@ def _drop_implausible_times(decoded: DecodedLog, ident: LogIdentity) -> None:
     time_col = decoded.table.column("time")
     ns = time_col.cast("int64").to_numpy(zero_copy_only=False)
     seconds = np.where(time_col.is_null().to_numpy(zero_copy_only=False), np.nan, ns / 1e9)
-    drop, _, flags = implausible_times(seconds, ident.fileopen_s)
+    drop, counts, flags = implausible_times(seconds, ident.fileopen_s)
+    if len(drop) and drop.all():  # nothing of the file could be placed in time: no data, say why
+        detail = ", ".join(f"{n} {why}" for why, n in counts.items())
+        raise RejectedFile(f"no record has a usable time: all {len(drop)} dropped ({detail})")
     decoded.flags.extend(flags)
     if drop.any():
         decoded.table = decoded.table.filter(pa.array(~drop))
