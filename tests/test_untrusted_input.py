@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -454,3 +455,22 @@ def test_a_damaged_cache_serves_only_the_logs_that_found_it(sim, tmp_path):
     placed = {p.name: p for p in out.glob("*/raw/*.parquet")}
     for name, path in good.items():
         pd.testing.assert_frame_equal(pd.read_parquet(placed[name]), pd.read_parquet(path), obj=name)
+
+
+def test_a_dba_label_giving_its_clock_4_bytes_keeps_the_clock_to_the_millisecond(sim, tmp_path):
+    """The DBA text holds the clock in full; its byte-size line is only what the glider stored.
+    A label of 4 for m_present_time had the clock parsed as float32: up to 64 s off, no flag."""
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    lines = source.read_bytes().split(b"\n")
+    at = next(i for i, line in enumerate(lines) if b"m_present_time" in line.split())
+    k = lines[at].split().index(b"m_present_time")
+    sizes = lines[at + 2].split()
+    sizes[k] = b"4"
+    lines[at + 2] = b" ".join(sizes) + b" "
+    for name, data in (("plain", source.read_bytes()), ("four", b"\n".join(lines))):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / source.name).write_bytes(data)
+        assert main(["ingest", str(tmp_path / name), "--out", str(tmp_path / f"out-{name}"), "--quiet"]) == 0
+    plain, four = (pq.read_table(next((tmp_path / f"out-{n}").glob("*/raw/*.parquet"))) for n in ("plain", "four"))
+    assert four.column("m_present_time").type == plain.column("m_present_time").type == pa.float64()
+    assert four.column("time").equals(plain.column("time"))

@@ -76,6 +76,9 @@ class DbaAdapter:
         if not any(t in names for t in TIME_SENSORS):
             raise RejectedFile("no m_present_time or sci_m_present_time column")
         types = {n: ARROW_OF_SIZE.get(s, pa.float64()) for n, s in zip(names, sizes)}
+        for t in TIME_SENSORS:  # the text has the clock to the millisecond: a label saying 4 bytes would cost minutes
+            if t in types:
+                types[t] = pa.float64()
         # Lines end with a space, which the CSV reader sees as one more, empty, column (before the
         # '\r' of a file written on Windows, which the reader takes as part of the line end)
         body = data[start:]
