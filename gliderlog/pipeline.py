@@ -259,6 +259,8 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
             report["export"] = export_stage(folder, config["export"])
     except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
         why, trace = internal_error(exc)
+        if isinstance(exc, OSError) and exc.filename:  # the machine's, not ours: a full disk, a folder made read-only
+            why = f"cannot write or read {exc.filename}: {exc.strerror or exc}"
         reason = f"{stage} failed: {why}"
         report[stage] = {"error": reason, "traceback": trace}
     write_json(folder / "report.json", report)

@@ -239,3 +239,60 @@ def test_a_log_rejected_for_its_missing_cache_is_read_once_the_cache_arrives(sim
     for name in ("fixes", "trajectory", "currents"):
         pd.testing.assert_frame_equal(pd.read_parquet(out / dep.name / "navigation" / f"{name}.parquet"),
                                       pd.read_parquet(reference / dep.name / "navigation" / f"{name}.parquet"))
+
+
+def _same_navigation(out: Path, reference: Path, name: str) -> None:
+    for table in ("fixes", "trajectory", "currents"):
+        pd.testing.assert_frame_equal(pd.read_parquet(out / name / "navigation" / f"{table}.parquet"),
+                                      pd.read_parquet(reference / name / "navigation" / f"{table}.parquet"))
+    assert (out / name / "replay" / f"{name}.mcap").read_bytes() == (reference / name / "replay" / f"{name}.mcap").read_bytes()
+
+
+def test_outputs_removed_by_hand_are_made_again_by_the_next_pass(sim, tmp_path):
+    """A deployment folder, a raw table, a navigation table or the MCAP removed by hand: the
+    next pass makes them again (it had said "nothing new", and the next segment was then navigated
+    without the removed files' records, exit 0)."""
+    files, cache = sim
+    inbox, out, reference = tmp_path / "in", tmp_path / "out", tmp_path / "reference"
+    for f in files[:6]:
+        _drop(f, inbox)
+    _pass(inbox, out, cache)
+    assert main(["process", str(inbox), "--out", str(reference), "--cache-dir", str(cache), "--quiet"]) == 0
+    [name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    shutil.rmtree(out / name)
+    again = _pass(inbox, out, cache)
+    assert again.derived == [name] and len(again.decoded) == 6
+    _same_navigation(out, reference, name)
+    for gone in (f"{name}/raw/{files[2].name}.parquet", f"{name}/navigation/trajectory.parquet", f"{name}/replay/{name}.mcap",
+                 f"{name}/report.json"):
+        (out / gone).unlink()
+        assert _pass(inbox, out, cache).derived == [name], gone
+        assert (out / gone).is_file()
+        _same_navigation(out, reference, name)
+    assert _pass(inbox, out, cache).nothing_new
+
+
+def test_a_derivation_that_could_not_write_is_done_again_by_the_next_pass(sim, tmp_path):
+    """A derive stage failing on the machine (here its replay/ folder is a file; a full disk or a
+    folder made read-only alike) leaves the deployment dirty, so the next pass completes it; the
+    reason names the path, not a bug of ours."""
+    files, cache = sim
+    inbox, out, reference = tmp_path / "in", tmp_path / "out", tmp_path / "reference"
+    for f in files[:4]:
+        _drop(f, inbox)
+    _pass(inbox, out, cache)
+    [name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    for f in files[4:6]:
+        _drop(f, inbox)
+    shutil.rmtree(out / name / "replay")
+    (out / name / "replay").write_text("in the way")
+    failed = _pass(inbox, out, cache)
+    assert failed.failed == [name]
+    report = json.loads((out / name / "report.json").read_text())
+    assert "cannot write or read" in report["replay"]["error"] and "bug" not in report["replay"]["error"]
+    (out / name / "replay").unlink()
+    mended = _pass(inbox, out, cache)
+    assert mended.derived == [name] and not mended.failed
+    assert main(["process", str(inbox), "--out", str(reference), "--cache-dir", str(cache), "--quiet"]) == 0
+    _same_navigation(out, reference, name)
+    assert _pass(inbox, out, cache).nothing_new

@@ -16,10 +16,12 @@ from gliderlog.watch.ledger import FileRow
 __all__ = ["moved_files", "replaced_rows", "scan_inbox"]
 
 
-def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float, cache_dirs: tuple[Path, ...] = ()):
+def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: float, cache_dirs: tuple[Path, ...] = (),
+               out: Path | None = None):
     """(candidates to identify, rows to write without decoding, deferred reasons, listing order).
     A log rejected for want of its sensor-list cache is a candidate again once the cache can be
-    found (caches often arrive after the logs that need them)."""
+    found (caches often arrive after the logs that need them); so is a log whose raw table under
+    `out` is gone (a deployment folder removed by hand)."""
     files, _ = walk([inbox])
     candidates, quiet_rows, deferred, order = [], [], {}, []
     for path in files:
@@ -31,7 +33,8 @@ def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: floa
         order.append(key)
         row = rows.get(key)
         seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
-        if row is not None and row.status != "deferred" and not _cache_now_found(row, path, cache_dirs):
+        if row is not None and row.status != "deferred" and not _cache_now_found(row, path, cache_dirs) \
+                and not _output_gone(row, out):
             if seen and row.ctime_ns in (None, st.st_ctime_ns):
                 continue
             if row.sha256 and row.size == st.st_size and file_sha256(path) == row.sha256:
@@ -100,3 +103,17 @@ def replaced_rows(new: dict[str, LogIdentity], ok: set[str], rows: dict[str, Fil
 def _cache_now_found(row: FileRow, path: Path, cache_dirs: tuple[Path, ...]) -> bool:
     crc = missing_cache(row.reason) if row.status == "rejected" else None
     return crc is not None and cache_found(crc, path, cache_dirs)
+
+
+def _output_gone(row: FileRow, out: Path | None) -> bool:
+    return out is not None and row.status == "done" and bool(row.outputs) and not (out / row.outputs[0]).is_file()
+
+
+def incomplete_deployments(out: Path, rows: dict[str, FileRow]) -> set[str]:
+    """The deployments the ledger knows whose derived outputs are not all there (removed by hand,
+    or a derivation that failed): the pass derives them again."""
+    names = {r.deployment for r in rows.values() if r.deployment and r.status in ("done", "rejected")}
+    wanted = ("report.json", "navigation/fixes.parquet", "navigation/trajectory.parquet",
+              "navigation/currents.parquet")
+    return {n for n in names
+            if not all((out / n / w).is_file() for w in wanted) or not (out / n / "replay" / f"{n}.mcap").is_file()}

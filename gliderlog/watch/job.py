@@ -43,7 +43,7 @@ from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_log
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, narrow_columns, raw_compression, release_workers
-from gliderlog.watch.inbox import moved_files, replaced_rows, scan_inbox
+from gliderlog.watch.inbox import incomplete_deployments, moved_files, replaced_rows, scan_inbox
 from gliderlog.watch.ledger import FileRow, Ledger, identity_json
 
 YOUNG_S = 86400.0  # a compressed stream ending mid-block is still arriving until it is this old
@@ -142,7 +142,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     touched = apply_moves(ledger, out)  # a killed pass's moves; their deployments are already dirty
     rows = ledger.files()
-    candidates, quiet_rows, result.deferred, order = scan_inbox(inbox, rows, settle_s, now, cache_dirs)
+    candidates, quiet_rows, result.deferred, order = scan_inbox(inbox, rows, settle_s, now, cache_dirs, out)
     ledger.put(quiet_rows)
     moved = moved_files(candidates, rows, set(order))
     if moved:  # the same logs at new paths (the inbox reorganised or moved): the ledger follows them
@@ -176,6 +176,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     ledger.put(settled_rows)
     rows = ledger.files()
 
+    broken = incomplete_deployments(out, rows)
+    if broken:
+        ledger.mark_dirty(broken)
     dirty = set(ledger.dirty())
     if not new and not dirty and not touched:
         _write_unassigned(out, rows, order)
@@ -276,13 +279,14 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             for name in sorted(d for d in dirty if d in named)]
     for folder, reason in derive_deployments(todo, config, params, executor, quiet):
         name = folder.name
-        if reason:
+        if reason:  # left dirty: the next pass derives it again (a full disk or a folder made read-only, since mended)
             result.failed.append(name)
         for mcap in (folder / "replay").glob("*.mcap"):
             if mcap.name != f"{name}.mcap":
                 mcap.unlink()
         result.derived.append(name)
-        ledger.clear_dirty(name)
+        if not reason:
+            ledger.clear_dirty(name)
     result.derived.sort()
     result.failed.sort()
     _write_unassigned(out, ledger.files(), order)
