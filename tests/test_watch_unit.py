@@ -127,12 +127,22 @@ def test_a_pass_killed_between_intent_and_work_is_completed_by_the_next(sim, tmp
     ledger = Ledger(out / ".gliderlog" / "ledger.sqlite")
     ledger.mark_dirty([late_name])
     ledger.close()
-    temp_path_beside(out / late_name / "navigation" / "trajectory.parquet").write_bytes(b"half")
+    half = temp_path_beside(out / late_name / "navigation" / "trajectory.parquet")
+    half.write_bytes(b"half")
+    os.utime(half, (PAST, PAST))  # an hour old: a concurrent `process` may be writing a younger one
+    young = temp_path_beside(out / late_name / "navigation" / "fixes.parquet")
+    young.write_bytes(b"being written")
+    staging = out / ".gliderlog" / "staging-of-a-running-process"
+    staging.mkdir()
+    (staging / "x.dbd.parquet.abcd1234.tmp").write_bytes(b"decoded")
     (out / late_name / ".notes.tmp").write_bytes(b"someone else's")
     (out / late_name / "report.json").write_text("{}")
     r = _pass(inbox, out, cache)
     assert r.derived == [late_name]
-    assert [p.name for p in out.rglob(".*.tmp")] == [".notes.tmp"]
+    assert sorted(p.name for p in out.rglob(".*.tmp") if ".gliderlog" not in p.parts) == sorted([".notes.tmp", young.name])
+    assert staging.is_dir() and [p.name for p in (out / ".gliderlog").glob("staging-*")] == [staging.name]
+    young.unlink()
+    shutil.rmtree(staging)
     assert json.loads((out / late_name / "report.json").read_text())["counts"]["files"] == len(files) - 2
     # Files that make the name earlier: the folder moves, recorded first, and nothing is left behind.
     for f in files[:2]:

@@ -87,8 +87,8 @@ def file_sha256(path: Path) -> str:
 def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
     """Remove what a killed run may have left in `out`: staging and scratch folders, the temporary
     files our writers name (`atomic.is_temp_name`; a hidden file of another kind is left alone).
-    `watch` holds its lock and removes all of them (0); `process` and `ingest` hold none, so they
-    leave what changed in the last `older_than_s` seconds, which may be a concurrent run's."""
+    Runs leave what changed in the last `older_than_s` seconds, which may be a concurrent run's
+    (`process` and `ingest` take no lock; `watch` excludes only other watch passes)."""
     cutoff = time.time() - older_than_s
 
     def old(p: Path) -> bool:

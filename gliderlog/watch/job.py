@@ -4,7 +4,7 @@ Only files that are new or changed (size, mtime, then sha256) and settled are de
 else a deployment needs (identity, first record, counts) comes from the ledger. Order of work,
 so that a pass killed at any moment leaves a consistent state that the next pass completes:
 
-1. stale temporary files and staging folders of a killed pass are removed;
+1. stale temporary files and staging folders of a killed run are removed, once an hour old;
 2. interrupted folder/file moves recorded in the ledger are finished;
 3. the inbox is listed; a known log found at a new path (its old one gone) is re-keyed with its
    deployment dirty, in one transaction; unsettled files are `deferred`, settled new ones decoded
@@ -38,8 +38,8 @@ from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.place import place_files
 from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
-from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256, named_deployments,
-                                  pairs)
+from gliderlog.ingest.run import (STALE_S, STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256,
+                                  named_deployments, pairs)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.pipeline import derive_deployments, nav_params, narrow_columns, raw_compression, release_workers
@@ -126,7 +126,9 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
     inbox, out = Path(inbox).resolve(), Path(out).resolve()
     state = out / STATE_DIR
     state.mkdir(parents=True, exist_ok=True)
-    clean_stale(out)
+    # what a killed run left, once an hour old: `process` takes no lock, so a younger staging
+    # folder or temporary may be one it is writing now
+    clean_stale(out, older_than_s=STALE_S)
     ledger = Ledger(state / "ledger.sqlite")
     try:
         with nullcontext(executor) if executor else LocalExecutor(workers) as run:
@@ -134,7 +136,6 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
                          time.time() if now is None else now)
     finally:
         ledger.close()
-        clean_stale(out)  # the pass's empty staging folder; what a kill leaves is removed at the next start
 
 
 def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now) -> PassResult:
@@ -193,13 +194,14 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         return idents | new
 
     staged_results: dict[str, FileResult] = {}
+    staging = None
     if new:
         deps = group_deployments(list(known().values()), gap_s)
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
-        decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
-                                 cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
-                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
-        staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
+        decoded, staging = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
+                                       cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
+                                       raw_compression=raw_compression(config), narrow=narrow_columns(config))
+        staged_results = {str(path): r for path, r in decoded.items()}
         for key, r in list(staged_results.items()):
             st = stats[key]
             if r.reason and ends_mid_block(r.reason) and now - st.st_mtime_ns / 1e9 < YOUNG_S:
@@ -263,6 +265,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         if old.outputs[0] not in owned:
             (out / old.outputs[0]).unlink(missing_ok=True)
     ledger.put(placed, forget=list(replaced))
+    if staging is not None:  # emptied by the placing (what was not placed is a reject's)
+        shutil.rmtree(staging, ignore_errors=True)
     _repair_pairs(ledger, out, named)
     if staged_results:  # a changed or replaced log's companion is no one's now
         prune(narrow_dir(out), [companion_path(narrow_dir(out), r.sha256, _raw_name(r.outputs[0]))
