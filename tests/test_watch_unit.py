@@ -306,3 +306,33 @@ def test_a_derivation_that_could_not_write_is_done_again_by_the_next_pass(sim, t
     assert main(["process", str(inbox), "--out", str(reference), "--cache-dir", str(cache), "--quiet"]) == 0
     _same_navigation(out, reference, name)
     assert _pass(inbox, out, cache).nothing_new
+
+
+def test_a_placed_log_overwritten_with_what_is_no_log_loses_its_output_as_process_would(sim, tmp_path):
+    """A placed log written over in place by garbage (rejected), or by text that is no log at all
+    (skipped): its raw table is removed and its deployment derived again, so the outputs
+    equal one `process` over the inbox. The table had stayed, navigated but not in the report."""
+    files, cache = sim
+    dba = tmp_path / "dba"
+    assert main(["simulate", "--out", str(dba), "--days", "0.5", "--seed", "3", "--format", "dba", "--quiet"]) == 0
+    # LZ4 blocks that do not decompress (an HTML page would read as a stream still arriving: deferred)
+    for what, data in (("rejected", b"\x00\x08garbage!" * 50), ("skipped", None)):
+        if what == "skipped":  # a .dcd is always read as a log; a DBA is known by its content alone
+            files = sorted((dba / "dba").iterdir())
+        inbox, out, reference = tmp_path / what / "in", tmp_path / what / "out", tmp_path / what / "reference"
+        for f in files[:6]:
+            _drop(f, inbox)
+        assert not _pass(inbox, out, cache).rejected
+        [name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+        victim = inbox / files[2].name
+        raw = out / name / "raw" / f"{files[2].name}.parquet"
+        assert raw.is_file()
+        victim.write_bytes(b"pilot notes\n" if data is None else data)  # notes: no Slocum header, skipped
+        os.utime(victim, (PAST, PAST))
+        r = _pass(inbox, out, cache)
+        assert r.derived == [name] and not raw.exists(), what
+        assert (str(victim) in r.rejected) == (what == "rejected")
+        assert main(["process", str(inbox), "--out", str(reference), "--cache-dir", str(cache), "--quiet"]) in (0, 1)
+        _same_navigation(out, reference, name)
+        report = json.loads((out / name / "report.json").read_text())
+        assert report["counts"]["files"] == len(files[:6]) - 1

@@ -155,7 +155,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     # Identify the candidates (headers only).
     new: dict[str, LogIdentity] = {}
     stats = {str(p): st for p, st in candidates}
-    settled_rows = []
+    settled_rows, unplaced = [], []  # unplaced: placed logs that are no log any more (no output now)
     for path, st in candidates:
         key, age = str(path), now - st.st_mtime_ns / 1e9
         base = FileRow(key, st.st_size, st.st_mtime_ns, "done", ctime_ns=st.st_ctime_ns)
@@ -169,12 +169,19 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             else:
                 base.status, base.reason, base.sha256 = "rejected", reason, _sha_or_none(path)
                 result.rejected[key] = reason
+                unplaced.append(key)
             settled_rows.append(base)
             continue
         if ident is None:  # a note, a table...: skipped, as ingest skips it (cheap to look at again)
+            unplaced.append(key)
             continue
         new[key] = ident
-    ledger.put(settled_rows)
+    gone = [rows[k] for k in unplaced if k in rows and rows[k].status == "done" and rows[k].outputs]
+    if gone:  # overwritten with what is no log (an error page): `process` would have no output of it
+        ledger.mark_dirty({r.deployment for r in gone if r.deployment})  # intent first
+        for r in gone:
+            (out / r.outputs[0]).unlink(missing_ok=True)
+    ledger.put(settled_rows, forget=[r.path for r in gone if r.path not in {b.path for b in settled_rows}])
     rows = ledger.files()
 
     broken = incomplete_deployments(out, rows)
