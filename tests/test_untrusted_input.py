@@ -474,3 +474,31 @@ def test_a_dba_label_giving_its_clock_4_bytes_keeps_the_clock_to_the_millisecond
     plain, four = (pq.read_table(next((tmp_path / f"out-{n}").glob("*/raw/*.parquet"))) for n in ("plain", "four"))
     assert four.column("m_present_time").type == plain.column("m_present_time").type == pa.float64()
     assert four.column("time").equals(plain.column("time"))
+
+
+def test_process_again_after_a_log_turned_bad_drops_its_earlier_table(sim, tmp_path, capsys):
+    """The same --out processed again after a log was replaced by a damaged file: the reject is
+    named, and the table its earlier content gave is gone, so navigation equals a fresh `process`
+    of the inputs as they are (it had been navigated while the report listed the file as rejected)."""
+    inbox = tmp_path / "in"
+    shutil.copytree(sim / "dba", inbox)
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 0
+    victim = sorted(inbox.glob("*.dba"))[1]
+    lines = victim.read_bytes().split(b"\n")
+    at = next(i for i, line in enumerate(lines) if b"m_present_time" in line.split())
+    labels = lines[at].split()
+    labels[1] = labels[0]  # two sensors of one name: rejected
+    lines[at] = b" ".join(labels) + b" "
+    victim.write_bytes(b"\n".join(lines))
+    capsys.readouterr()
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
+    assert f"rejected {victim}" in capsys.readouterr().err
+    dep = _first_deployment(out)
+    assert not (dep / "raw" / f"{victim.stem}.dba.parquet").exists()
+    fresh = tmp_path / "fresh"
+    assert main(["process", str(inbox), "--out", str(fresh), "--quiet"]) == 1
+    for table in ("fixes", "trajectory", "currents"):
+        pd.testing.assert_frame_equal(pd.read_parquet(dep / "navigation" / f"{table}.parquet"),
+                                      pd.read_parquet(_first_deployment(fresh) / "navigation" / f"{table}.parquet"))
+    assert json.loads((dep / "report.json").read_text())["counts"]["rejected"] == 1

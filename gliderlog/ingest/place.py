@@ -52,9 +52,18 @@ def place_deployment(name: str, dep: Deployment, results: dict[Path, FileResult]
     return DeploymentResult(name, folder, files, rejects, ingest_report(name, dep, files, rejects, copies, folder / "raw"))
 
 
+def _remove_earlier(raw: Path, name: str) -> None:
+    try:
+        inside(raw, name).unlink(missing_ok=True)
+    except UnsafePath:  # never written, then
+        pass
+
+
 def place_files(dep: Deployment, results: dict[Path, FileResult],
                 raw: Path) -> tuple[list[FileResult], list[Reject], list[FileResult]]:
     """Rename each staged file of `dep` into `raw/`; a result without a staged file is already in place.
+    A rejected log's table from an earlier run goes (`process` over the inputs would have none),
+    unless another log of the same output name is placed.
     A byte-identical copy of a log placed before it is neither placed nor rejected: its result's
     `same_as` names that log.
 
@@ -88,6 +97,8 @@ def place_files(dep: Deployment, results: dict[Path, FileResult],
                 r.staged.unlink(missing_ok=True)
         if r.reason is not None:
             rejects.append(Reject(log.path, r.reason, r.traceback))
+            if key not in taken:  # its table from an earlier run: the log it came from is no more
+                _remove_earlier(raw, log.output_name)
             continue
         if r.staged is not None:
             try:
