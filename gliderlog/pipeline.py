@@ -25,8 +25,9 @@ from gliderlog.executors import Executor, make_executor
 from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
-from gliderlog.ingest.run import IngestResult, internal_error, raw_parquet_of
+from gliderlog.ingest.run import STATE_DIR, IngestResult, internal_error, raw_parquet_of
 from gliderlog.resources import pipelines_dir
+from gliderlog.watch.lock import run_lock
 
 if TYPE_CHECKING:
     from gliderlog.nav.navigate import NavParams
@@ -191,7 +192,8 @@ def process(
     params = nav_params(config)
     gap_s = float(config["ingest"]["deployment_gap_days"]) * 86400.0
     catalog = build_catalog(inputs, gap_s=gap_s)
-    with make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
+    with run_lock(out / STATE_DIR / "lock", quiet), \
+            make_executor(executor, workers=workers, scheduler=scheduler, quiet=quiet) as run:
         ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog,
                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
         release_workers(run)

@@ -127,22 +127,12 @@ def test_a_pass_killed_between_intent_and_work_is_completed_by_the_next(sim, tmp
     ledger = Ledger(out / ".gliderlog" / "ledger.sqlite")
     ledger.mark_dirty([late_name])
     ledger.close()
-    half = temp_path_beside(out / late_name / "navigation" / "trajectory.parquet")
-    half.write_bytes(b"half")
-    os.utime(half, (PAST, PAST))  # an hour old: a concurrent `process` may be writing a younger one
-    young = temp_path_beside(out / late_name / "navigation" / "fixes.parquet")
-    young.write_bytes(b"being written")
-    staging = out / ".gliderlog" / "staging-of-a-running-process"
-    staging.mkdir()
-    (staging / "x.dbd.parquet.abcd1234.tmp").write_bytes(b"decoded")
+    temp_path_beside(out / late_name / "navigation" / "trajectory.parquet").write_bytes(b"half")
     (out / late_name / ".notes.tmp").write_bytes(b"someone else's")
     (out / late_name / "report.json").write_text("{}")
     r = _pass(inbox, out, cache)
     assert r.derived == [late_name]
-    assert sorted(p.name for p in out.rglob(".*.tmp") if ".gliderlog" not in p.parts) == sorted([".notes.tmp", young.name])
-    assert staging.is_dir() and [p.name for p in (out / ".gliderlog").glob("staging-*")] == [staging.name]
-    young.unlink()
-    shutil.rmtree(staging)
+    assert [p.name for p in out.rglob(".*.tmp")] == [".notes.tmp"]
     assert json.loads((out / late_name / "report.json").read_text())["counts"]["files"] == len(files) - 2
     # Files that make the name earlier: the folder moves, recorded first, and nothing is left behind.
     for f in files[:2]:
@@ -336,3 +326,36 @@ def test_a_placed_log_overwritten_with_what_is_no_log_loses_its_output_as_proces
         _same_navigation(out, reference, name)
         report = json.loads((out / name / "report.json").read_text())
         assert report["counts"]["files"] == len(files[:6]) - 1
+
+
+def test_a_watch_pass_waits_for_a_process_run_writing_into_its_folder(sim, tmp_path, capsys):
+    """A pass removes every leftover it finds, so it must not run while `process` writes into the
+    same --out (it had removed a running process's staging folder: FileNotFoundError, exit 1).
+    A run holds the folder's lock shared: a --once pass then exits 3 naming it, `--wait` waits."""
+    import threading
+
+    from gliderlog.watch.lock import run_lock
+
+    files, cache = sim
+    inbox, out = tmp_path / "in", tmp_path / "out"
+    for f in files[:2]:
+        _drop(f, inbox)
+    lock = out / ".gliderlog" / "lock"
+    watch = ["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--cache-dir", str(cache), "--quiet"]
+    with run_lock(lock), run_lock(lock):  # two runs side by side share it
+        capsys.readouterr()
+        assert main(watch) == 3
+        assert "a gliderlog process or ingest run is writing into" in capsys.readouterr().err
+        assert not (out / ".gliderlog" / "ledger.sqlite").exists()
+    release = threading.Event()
+
+    def run():
+        with run_lock(lock):
+            release.wait(30)
+
+    holder = threading.Thread(target=run)
+    holder.start()
+    threading.Timer(1.0, release.set).start()
+    assert main([*watch, "--wait"]) == 0  # waits for the run, then does the pass
+    holder.join()
+    assert list(out.glob("*/raw/*.parquet"))

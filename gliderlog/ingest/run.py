@@ -87,8 +87,9 @@ def file_sha256(path: Path) -> str:
 def clean_stale(out: Path, older_than_s: float = 0.0) -> None:
     """Remove what a killed run may have left in `out`: staging and scratch folders, the temporary
     files our writers name (`atomic.is_temp_name`; a hidden file of another kind is left alone).
-    Runs leave what changed in the last `older_than_s` seconds, which may be a concurrent run's
-    (`process` and `ingest` take no lock; `watch` excludes only other watch passes)."""
+    `watch` holds the folder's lock alone and removes all of them (0); `process` and `ingest` runs
+    share it, so they leave what changed in the last `older_than_s` seconds, which may be another
+    run's."""
     cutoff = time.time() - older_than_s
 
     def old(p: Path) -> bool:
@@ -276,9 +277,12 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
 
 def logs_to_raw_parquet(inputs: list[Path], out: Path, **kw) -> IngestResult:
     """`gliderlog ingest`: raw Parquet for every log in `inputs`, and each deployment's report.json."""
-    result = raw_parquet_of(inputs, out, **kw)
-    for d in result.deployments:
-        write_json(d.folder / "report.json", d.report)
+    from gliderlog.watch.lock import run_lock
+
+    with run_lock(out / STATE_DIR / "lock", kw.get("quiet", False)):
+        result = raw_parquet_of(inputs, out, **kw)
+        for d in result.deployments:
+            write_json(d.folder / "report.json", d.report)
     return result
 
 

@@ -4,7 +4,7 @@ Only files that are new or changed (size, mtime, then sha256) and settled are de
 else a deployment needs (identity, first record, counts) comes from the ledger. Order of work,
 so that a pass killed at any moment leaves a consistent state that the next pass completes:
 
-1. stale temporary files and staging folders of a killed run are removed, once an hour old;
+1. stale temporary files and staging folders of a killed run are removed;
 2. interrupted folder/file moves recorded in the ledger are finished;
 3. the inbox is listed; a known log found at a new path (its old one gone) is re-keyed with its
    deployment dirty, in one transaction; unsettled files are `deferred`, settled new ones decoded
@@ -38,7 +38,7 @@ from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.place import place_files
 from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
-from gliderlog.ingest.run import (STALE_S, STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256,
+from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256,
                                   named_deployments, pairs)
 from gliderlog.executors import Executor
 from gliderlog.executors.local import LocalExecutor
@@ -126,9 +126,7 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
     inbox, out = Path(inbox).resolve(), Path(out).resolve()
     state = out / STATE_DIR
     state.mkdir(parents=True, exist_ok=True)
-    # what a killed run left, once an hour old: `process` takes no lock, so a younger staging
-    # folder or temporary may be one it is writing now
-    clean_stale(out, older_than_s=STALE_S)
+    clean_stale(out)  # what a killed run left: the caller holds the lock, so no run is writing now
     ledger = Ledger(state / "ledger.sqlite")
     try:
         with nullcontext(executor) if executor else LocalExecutor(workers) as run:

@@ -1,9 +1,11 @@
-"""One pass at a time per output folder: an flock'ed file holding the pid of the pass that has it."""
+"""One watch pass at a time per output folder, and none beside a `process` run: an flock'ed file
+holding the pid of the pass that has it."""
 
 from __future__ import annotations
 
 import fcntl
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,20 +27,27 @@ os.register_at_fork(after_in_child=_close_in_child)
 
 
 class LockBusy(Exception):
-    """Another pass holds the lock; the message names the lock file and the holder's pid."""
+    """The lock is held: by another pass (the message names the lock file and its pid), or, for a
+    pass, by `process` or `ingest` runs writing into the folder (`by_runs`)."""
+
+    def __init__(self, message: str, by_runs: bool = False):
+        super().__init__(message)
+        self.by_runs = by_runs
 
 
 @contextmanager
 def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
-    """Hold an exclusive flock on `path` (created if need be) for the block; the kernel drops it if we die."""
+    """Hold an exclusive flock on `path` (created if need be) for the block; the kernel drops it if
+    we die. `process` and `ingest` runs hold it shared (`run_lock`: several may write into one
+    folder side by side, each leaving the others' young files), so that a watch pass, which removes
+    every leftover it finds, never runs beside one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides, as for every output: a group member may run a pass too
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-            raise LockBusy(f"another pass holds the lock {path} (pid {pid}); give --wait to wait for it") from None
+            raise _busy(fd, path) from None
         _HELD.add(fd)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -46,3 +55,36 @@ def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
     finally:
         _HELD.discard(fd)
         os.close(fd)  # releases the flock; the file (with the last pid) stays for the next pass
+
+
+def _busy(fd: int, path: Path) -> LockBusy:
+    try:  # a shared lock is granted beside shared holders only: then the holders are runs, not a pass
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return LockBusy(f"a gliderlog process or ingest run is writing into {path.parent.parent} "
+                        f"(lock {path}); give --wait to wait for it", by_runs=True)
+    except BlockingIOError:
+        pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        return LockBusy(f"another pass holds the lock {path} (pid {pid}); give --wait to wait for it")
+
+
+@contextmanager
+def run_lock(path: Path, quiet: bool = False) -> Iterator[None]:
+    """The shared lock of a `process` or `ingest` run, waited for while a watch pass holds it (said
+    on stderr unless `quiet`)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if not quiet:
+                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                print(f"gliderlog: waiting for the watch pass writing into {path.parent.parent} (pid {pid})",
+                      file=sys.stderr, flush=True)
+            fcntl.flock(fd, fcntl.LOCK_SH)
+        _HELD.add(fd)
+        yield
+    finally:
+        _HELD.discard(fd)
+        os.close(fd)

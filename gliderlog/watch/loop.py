@@ -14,7 +14,7 @@ from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
 from gliderlog.watch.job import PassResult, inbox_to_outputs
-from gliderlog.watch.lock import pass_lock
+from gliderlog.watch.lock import LockBusy, pass_lock
 
 
 def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: float = 30.0, wait: bool = False,
@@ -109,7 +109,14 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
     try:
         while not stop.is_set():
             wake.clear()
-            result = one_pass(inbox, out, wait=wait, **kw)
+            try:
+                result = one_pass(inbox, out, wait=wait, **kw)
+            except LockBusy as exc:
+                if not exc.by_runs:  # another watch on this folder: two services set up for one
+                    raise
+                print(f"gliderlog watch: {exc}; trying again in {min(interval_s, 60.0):g} s", file=sys.stderr)
+                wake.wait(min(interval_s, 60.0))
+                continue
             status = pass_status(result)
             # A deferred file is looked at again once it may have settled.
             timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
