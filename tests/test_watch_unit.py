@@ -359,3 +359,26 @@ def test_a_watch_pass_waits_for_a_process_run_writing_into_its_folder(sim, tmp_p
     assert main([*watch, "--wait"]) == 0  # waits for the run, then does the pass
     holder.join()
     assert list(out.glob("*/raw/*.parquet"))
+
+
+def test_a_pass_leaves_a_folder_process_made_of_another_mission_as_process_would(sim, tmp_path, capsys):
+    """`process` made OUT/<name> from another mission that starts the same minute; a pass whose
+    logs would go there refuses it as `process` does ("left as it was"), touching nothing (it
+    had placed its tables among the other mission's and navigated the mix), and places them once
+    the folder is gone."""
+    files, cache = sim
+    other = tmp_path / "other"
+    assert main(["simulate", "--out", str(other), "--days", "0.5", "--seed", "4", "--compress", "--quiet"]) == 0
+    out = tmp_path / "out"
+    assert main(["process", str(other / "dbd"), "--out", str(out), "--cache-dir", str(other / "cache"), "--quiet"]) == 0
+    [name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    before = _tree(out)
+    inbox = tmp_path / "in"
+    for f in files[:2]:
+        _drop(f, inbox)
+    r = _pass(inbox, out, cache)
+    assert r.rejected == {str(out / name): r.rejected[str(out / name)]} and "left as it was" in r.rejected[str(out / name)]
+    assert not r.decoded and not r.derived and _tree(out) == before
+    shutil.rmtree(out / name)
+    r = _pass(inbox, out, cache)
+    assert len(r.decoded) == 2 and r.derived == [name] and not r.rejected

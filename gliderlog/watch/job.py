@@ -36,7 +36,7 @@ from gliderlog.ingest.catalog import Deployment, Reject, group_deployments
 from gliderlog.ingest.narrow import companion_path, narrow_dir, prune
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
-from gliderlog.ingest.place import place_files
+from gliderlog.ingest.place import place_files, stale_reason
 from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
 from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256,
                                   named_deployments, pairs)
@@ -220,12 +220,29 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         replaced = replaced_rows(new, {k for k, r in staged_results.items() if r.reason is None}, rows, set(order))
         result.replaced = {n: o for o, n in replaced.items()}
 
-    # The deployments as process would find them, named by their first record.
-    idents = known()
-    results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
-    deps = group_deployments(list(idents.values()), gap_s)
-    named = named_deployments(deps, results, gap_s)
-    target = {str(log.path): name for name, d in named.items() for log in d.logs}
+    # The deployments as process would find them, named by their first record. A folder that
+    # holds tables of logs the ledger does not know (another mission's, made by `process`) is left
+    # as it was, as `process` leaves it, and the new logs bound for it wait for the next pass.
+    while True:  # each round drops logs from `new`: it ends
+        idents = known()
+        results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
+        deps = group_deployments(list(idents.values()), gap_s)
+        named = named_deployments(deps, results, gap_s)
+        target = {str(log.path): name for name, d in named.items() for log in d.logs}
+        foreign = {name: _foreign_tables(out, name, rows, [i for k, i in new.items() if target[k] == name])
+                   for name in {target[k] for k in new}}
+        foreign = {name: stale for name, stale in foreign.items() if stale}
+        if not foreign:
+            break
+        for name, stale in foreign.items():
+            result.rejected[str(inside(out, name))] = stale_reason(stale)
+        for key in [k for k in new if target[k] in foreign]:
+            r = staged_results.pop(key, None)
+            if r is not None and r.staged is not None:
+                r.staged.unlink(missing_ok=True)
+            del new[key]
+        replaced = {old: claimant for old, claimant in replaced.items() if claimant in new}
+        result.replaced = {n: o for o, n in replaced.items()}
 
     # Intent: dirty deployments and moves, in one transaction, before any file moves.
     moves = {k: target[k] for k, r in rows.items()
@@ -300,6 +317,17 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     result.failed.sort()
     _write_unassigned(out, ledger.files(), order)
     return result
+
+
+def _foreign_tables(out: Path, name: str, rows: dict[str, FileRow], arriving: list[LogIdentity]) -> list[str]:
+    """The raw tables in `name`'s folder that no pass placed (no ledger row names them) and no log
+    arriving now writes: another run's, which navigation would mix in."""
+    raw = inside(out, name) / "raw"
+    if not raw.is_dir():
+        return []
+    ours = {r.outputs[0].casefold() for r in rows.values() if r.outputs}
+    ours |= {f"{name}/raw/{i.output_name}".casefold() for i in arriving}
+    return sorted(p.name for p in raw.glob("*.parquet") if f"{name}/raw/{p.name}".casefold() not in ours)
 
 
 def _repair_pairs(ledger: Ledger, out: Path, named: dict[str, Deployment]) -> None:
