@@ -382,3 +382,24 @@ def test_a_pass_leaves_a_folder_process_made_of_another_mission_as_process_would
     shutil.rmtree(out / name)
     r = _pass(inbox, out, cache)
     assert len(r.decoded) == 2 and r.derived == [name] and not r.rejected
+
+
+def test_a_renamed_log_is_followed_and_its_raw_footer_names_it_as_process_would(sim, tmp_path):
+    """A log renamed in the inbox (01230001.dcd for its long name, as a dockserver writes) is the
+    same log: nothing decoded, and its raw table's footer names the new file as `process` writes
+    it (it kept the old name)."""
+    files, cache = sim
+    inbox, out, reference = tmp_path / "in", tmp_path / "out", tmp_path / "reference"
+    for f in files[:4]:
+        _drop(f, inbox)
+    _pass(inbox, out, cache)
+    renamed = inbox / f"01230001{files[1].suffix}"
+    (inbox / files[1].name).rename(renamed)
+    r = _pass(inbox, out, cache)
+    assert r.moved == {str(renamed): str(inbox / files[1].name)} and not r.decoded
+    assert main(["process", str(inbox), "--out", str(reference), "--cache-dir", str(cache), "--quiet"]) == 0
+    [name] = [d.name for d in out.iterdir() if not d.name.startswith(".")]
+    raw = f"{name}/raw/{files[1].name}.parquet"
+    got, want = (pq.read_schema(root / raw).metadata for root in (out, reference))
+    assert got[b"gliderlog.source_file"] == want[b"gliderlog.source_file"] == renamed.name.encode()
+    assert pq.read_table(out / raw).to_pandas().equals(pq.read_table(reference / raw).to_pandas())

@@ -145,6 +145,9 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     ledger.put(quiet_rows)
     moved = moved_files(candidates, rows, set(order))
     if moved:  # the same logs at new paths (the inbox reorganised or moved): the ledger follows them
+        for new_path, (old_path, row) in moved.items():  # the footer names its source, as `process` would
+            if Path(new_path).name != Path(old_path).name and row.outputs and (out / row.outputs[0]).is_file():
+                rewrite_footer(out / row.outputs[0], {"gliderlog.source_file": Path(new_path).name})
         ledger.rename(moved, {row.deployment for _, row in moved.values() if row.deployment})
         result.moved = {new: old for new, (old, _) in moved.items()}
         candidates = [(p, st) for p, st in candidates if str(p) not in moved]
@@ -339,16 +342,17 @@ def _repair_pairs(ledger: Ledger, out: Path, named: dict[str, Deployment]) -> No
             r = rows.get(str(path))
             if r is None or r.status != "done" or r.pair == pair or not r.outputs:
                 continue
-            rewrite_pair(out / r.outputs[0], pair)
+            rewrite_footer(out / r.outputs[0], {"gliderlog.pair": json.dumps(pair)})
             r.pair = pair
             fixed.append(r)
     ledger.put(fixed)
 
 
-def rewrite_pair(path: Path, pair: list[str]) -> None:
+def rewrite_footer(path: Path, updates: dict[str, str]) -> None:
+    """A raw table's footer with `updates` (write-then-rename; the records as they are)."""
     table = pq.read_table(path)
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
-    meta["gliderlog.pair"] = json.dumps(pair)
+    meta.update(updates)
     tmp = temp_path_beside(path)
     try:
         write_raw(table.replace_schema_metadata(None), meta, tmp, codec_of(path))
