@@ -134,6 +134,7 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
                          time.time() if now is None else now)
     finally:
         ledger.close()
+        clean_stale(out)  # the pass's empty staging folder; what a kill leaves is removed at the next start
 
 
 def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now) -> PassResult:
@@ -182,7 +183,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         ledger.mark_dirty({r.deployment for r in gone if r.deployment})  # intent first
         for r in gone:
             (out / r.outputs[0]).unlink(missing_ok=True)
-    ledger.put(settled_rows, forget=[r.path for r in gone if r.path not in {b.path for b in settled_rows}])
+    settled = {b.path for b in settled_rows}
+    ledger.put(settled_rows, forget=[r.path for r in gone if r.path not in settled])  # a skipped file: no row
     rows = ledger.files()
 
     broken = incomplete_deployments(out, rows)
@@ -202,14 +204,13 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         return idents | new
 
     staged_results: dict[str, FileResult] = {}
-    staging = None
     if new:
         deps = group_deployments(list(known().values()), gap_s)
         paired = {str(p): v for d in deps for p, v in pairs(d).items()}
-        decoded, staging = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
-                                       cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
-                                       raw_compression=raw_compression(config), narrow=narrow_columns(config))
-        staged_results = {str(path): r for path, r in decoded.items()}
+        decoded, _ = decode_logs({ident.path: (ident, paired[k]) for k, ident in new.items()}, out / STATE_DIR,
+                                 cache_dirs=cache_dirs, executor=executor, quiet=quiet, desc="watch",
+                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
+        staged_results = {str(path): r for path, r in decoded.items()}  # the staging folder goes with clean_stale
         for key, r in list(staged_results.items()):
             st = stats[key]
             if r.reason and ends_mid_block(r.reason) and now - st.st_mtime_ns / 1e9 < YOUNG_S:
@@ -290,8 +291,6 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         if old.outputs[0] not in owned:
             (out / old.outputs[0]).unlink(missing_ok=True)
     ledger.put(placed, forget=list(replaced))
-    if staging is not None:  # emptied by the placing (what was not placed is a reject's)
-        shutil.rmtree(staging, ignore_errors=True)
     _repair_pairs(ledger, out, named)
     if staged_results:  # a changed or replaced log's companion is no one's now
         prune(narrow_dir(out), [companion_path(narrow_dir(out), r.sha256, _raw_name(r.outputs[0]))
