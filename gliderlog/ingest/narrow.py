@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -115,8 +116,6 @@ def prune_orphans(out: Path, reports: dict[str, dict], older_than_s: float) -> i
     placed now (folder name -> report); every other deployment folder's own report.json counts
     too, and if one cannot be read nothing is removed. Companions newer than `older_than_s` are
     left: a concurrent run may be writing a deployment not reported yet."""
-    import time
-
     folder = narrow_dir(out)
     if not folder.is_dir():
         return 0
