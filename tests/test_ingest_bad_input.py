@@ -362,3 +362,32 @@ def test_a_csv_export_padded_after_its_commas_or_with_iso_times_navigates_as_the
     assert run(tmp_path / "slocum", "--out", tmp_path / "out-slocum") == 0
     table = pq.read_table(next((tmp_path / "out-slocum").glob("ok-*/raw/*.parquet")))
     assert table.column_names == ["time", "m_present_time", "m_depth"] and table.column("m_depth").to_pylist() == [1.5, 2.5]
+
+
+def test_a_cache_whose_lines_were_swapped_is_flagged_by_its_crc(tmp_path):
+    """A cache of the right shape but edited (two sensor lines of one size swapped) decodes, each
+    value under the other's name: its Slocum CRC no longer is its name, so the file is flagged
+    (it was read silently, latitudes of -12224). The glider's own caches are not flagged."""
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--out", str(sim), "--days", "0.1", "--quiet"]) == 0
+    flight = sorted((sim / "dbd").glob("*.dbd"))[0]
+    logs = tmp_path / "logs"
+    (logs / "cache").mkdir(parents=True)
+    shutil.copy(flight, logs)
+    for cac in (sim / "cache").iterdir():
+        lines = cac.read_text().splitlines(keepends=True)
+        if not any(line.split()[-2:] == ["m_gps_lat", "lat"] for line in lines):  # the science log's
+            shutil.copy(cac, logs / "cache")
+            continue
+        i = next(k for k, line in enumerate(lines) if line.split()[-2:] == ["m_gps_lat", "lat"])
+        j = next(k for k, line in enumerate(lines) if line.split()[-2:] == ["m_gps_lon", "lon"])
+        a, b = lines[i].rsplit(" ", 2), lines[j].rsplit(" ", 2)
+        lines[i], lines[j] = f"{a[0]} {b[1]} {b[2]}", f"{b[0]} {a[1]} {a[2]}"
+        (logs / "cache" / cac.name).write_text("".join(lines))
+    for folder, cache, flagged in ((sim / "dbd", sim / "cache", False), (logs, logs / "cache", True)):
+        out = tmp_path / f"out-{folder.name}"
+        assert run(folder, "--out", out, "--cache-dir", cache) == 0
+        [report] = out.glob("*/report.json")
+        flags = [fl for f in json.loads(report.read_text())["files"] if f["source"].endswith(flight.name)
+                 for fl in f["flags"]]
+        assert any("is not what the header's sensor_list_crc" in fl for fl in flags) == flagged, flags

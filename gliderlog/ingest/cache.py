@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import zlib
 from functools import lru_cache
 from pathlib import Path
 
@@ -124,6 +125,13 @@ SENSOR_SIZES = {1, 2, 4, 8}
 
 
 @lru_cache(maxsize=64)  # a mission's files share one list: parsing 1,700 lines a file cost a fifth of decoding it
+def list_crc(data: bytes) -> str:
+    """Slocum's CRC of sensor-list bytes (8 lowercase hex): the CRC-32 register without its final
+    inversion, ``zlib.crc32(data) ^ 0xFFFFFFFF``. It names real ``.cac`` files (their whole
+    content) and is the ``sensor_list_crc`` of real files with inline lists (all ``s:`` lines)."""
+    return f"{zlib.crc32(data) ^ 0xFFFFFFFF:08x}"
+
+
 def check_sensor_list(listing: bytes, total: int, per_cycle: int, where: str) -> None:
     """RejectedFile unless `listing` (the `s: T i j size name units` lines of a cache or an inline
     list) is a list a glider could write for a header of `total` sensors, `per_cycle` in the file:

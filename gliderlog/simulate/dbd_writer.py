@@ -19,11 +19,12 @@ belong in the stream (values only where the state is 2).
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from gliderlog.ingest.cache import list_crc  # noqa: F401 (the writer names its caches by it; tests import it here)
 
 from .tables import Sensor, SensorTable
 
@@ -53,16 +54,6 @@ def _sensor_list_bytes(sensors: Sequence[Sensor]) -> bytes:
             raise ValueError(f"sensor {s.name!r}: name and units must be non-empty without blanks")
         lines.append(f"s: T {i:4d} {i:4d} {s.size} {s.name} {s.units}\n")
     return "".join(lines).encode("ascii")
-
-
-def list_crc(data: bytes) -> str:
-    """Slocum's CRC of sensor-list bytes (8 lowercase hex).
-
-    The glider's value is the CRC-32 register without the final inversion, i.e.
-    ``zlib.crc32(data) ^ 0xFFFFFFFF``; this reproduces the names of real ``.cac`` files (their
-    whole content) and the ``sensor_list_crc`` of real files with inline lists (all ``s:`` lines).
-    """
-    return f"{zlib.crc32(data) ^ 0xFFFFFFFF:08x}"
 
 
 def sensor_list_crc(sensors: Sequence[Sensor]) -> str:
