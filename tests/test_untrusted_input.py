@@ -502,3 +502,36 @@ def test_process_again_after_a_log_turned_bad_drops_its_earlier_table(sim, tmp_p
         pd.testing.assert_frame_equal(pd.read_parquet(dep / "navigation" / f"{table}.parquet"),
                                       pd.read_parquet(_first_deployment(fresh) / "navigation" / f"{table}.parquet"))
     assert json.loads((dep / "report.json").read_text())["counts"]["rejected"] == 1
+
+
+def test_a_mission_with_one_fix_is_processed_and_viewed_with_its_unplaced_records(tmp_path):
+    """One valid fix in the whole mission: the smoother can place only the dives next to it and
+    leaves the others' positions blank. `view --save` fitted its map plane over every record and
+    crashed on the blanks (LinAlgError: SVD did not converge); the recording is now written."""
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--out", str(sim), "--days", "1", "--seed", "3", "--format", "dba", "--quiet"]) == 0
+    inbox = sim / "dba"
+    kept = False
+    for path in sorted(inbox.glob("*.dba")):
+        head, names, rows = _dba_rows(path.read_bytes())
+        if "m_gps_lat" not in names:
+            continue
+        cols = [names.index(c) for c in ("m_gps_lat", "m_gps_lon", "m_gps_status") if c in names]
+        status = names.index("m_gps_status")
+        good = [i for i, r in enumerate(rows) if r[status] == "0" and r[cols[0]].lower() != "nan"]
+        keep = good[len(good) // 2] if good and not kept else None  # one fix, mid-surfacing, stays
+        kept = kept or keep is not None
+        for i, r in enumerate(rows):
+            if i != keep:
+                for c in cols:
+                    r[c] = "NaN"
+        path.write_bytes(_dba_bytes(head, rows))
+    assert kept
+    out = tmp_path / "out"
+    assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 0
+    dep = _first_deployment(out)
+    traj = pq.read_table(dep / "navigation" / "trajectory.parquet").to_pandas()
+    assert traj.lat.isna().any() and traj.lat.notna().any()  # some records placed, some not
+    rrd = tmp_path / "mission.rrd"
+    assert main(["view", str(dep), "--save", str(rrd)]) == 0
+    assert rrd.stat().st_size > 0

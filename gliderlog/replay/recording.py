@@ -271,6 +271,10 @@ class RecordingBuilder:
             if len(ig) == 0:
                 return None
             g, p = g[ig], p[il, :2]
+        placed = np.isfinite(g).all(axis=1) & np.isfinite(p).all(axis=1)  # records navigation left unplaced: none
+        g, p = g[placed], p[placed]
+        if len(g) == 0:
+            return None
         design = np.column_stack([np.ones(len(g)), g[:, 0], g[:, 1]])
         coef, _, rank, _ = np.linalg.lstsq(design, p, rcond=None)
         if rank == 3:
