@@ -132,9 +132,10 @@ class BinaryAdapter:
         sizes = [int(s) for s in result["sensor_sizes"]]
         n = int(result["n_records"])
         flags = []
-        if cache.list_crc(listing) != crc.lower():  # two lines swapped decode silently, each under the other's name
+        got = cache.list_crc(listing)
+        if got != crc.lower():  # two lines swapped decode silently, each under the other's name
             flags.append(f"{where} is not what the header's sensor_list_crc {crc.lower()} names (its CRC is "
-                         f"{cache.list_crc(listing)}): edited, or another list? values may stand under the wrong names")
+                         f"{got}): edited, or another list? values may stand under the wrong names")
 
         data_start = self._data_offset(plain, end, 0 if factored else total)
         data_len = len(plain) - data_start

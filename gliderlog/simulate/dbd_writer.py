@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gliderlog.ingest.cache import list_crc  # noqa: F401 (the writer names its caches by it; tests import it here)
+from gliderlog.ingest.cache import list_crc  # the writer names its caches as ingest checks them
 
 from .tables import Sensor, SensorTable
 

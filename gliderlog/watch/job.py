@@ -227,13 +227,14 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     # The deployments as process would find them, named by their first record. A folder that
     # holds tables of logs the ledger does not know (another mission's, made by `process`) is left
     # as it was, as `process` leaves it, and the new logs bound for it wait for the next pass.
+    placed_by_passes = {r.outputs[0].casefold() for r in rows.values() if r.outputs}
     while True:  # each round drops logs from `new`: it ends
         idents = known()
         results = {Path(k): (staged_results[k] if k in staged_results else rows[k].result()) for k in idents}
         deps = group_deployments(list(idents.values()), gap_s)
         named = named_deployments(deps, results, gap_s)
         target = {str(log.path): name for name, d in named.items() for log in d.logs}
-        foreign = {name: _foreign_tables(out, name, rows, [i for k, i in new.items() if target[k] == name])
+        foreign = {name: _foreign_tables(out, name, placed_by_passes, [i for k, i in new.items() if target[k] == name])
                    for name in {target[k] for k in new}}
         foreign = {name: stale for name, stale in foreign.items() if stale}
         if not foreign:
@@ -321,14 +322,13 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     return result
 
 
-def _foreign_tables(out: Path, name: str, rows: dict[str, FileRow], arriving: list[LogIdentity]) -> list[str]:
-    """The raw tables in `name`'s folder that no pass placed (no ledger row names them) and no log
-    arriving now writes: another run's, which navigation would mix in."""
+def _foreign_tables(out: Path, name: str, placed: set[str], arriving: list[LogIdentity]) -> list[str]:
+    """The raw tables in `name`'s folder that no pass placed (`placed`: the ledger's outputs,
+    casefolded) and no log arriving now writes: another run's, which navigation would mix in."""
     raw = inside(out, name) / "raw"
     if not raw.is_dir():
         return []
-    ours = {r.outputs[0].casefold() for r in rows.values() if r.outputs}
-    ours |= {f"{name}/raw/{i.output_name}".casefold() for i in arriving}
+    ours = placed | {f"{name}/raw/{i.output_name}".casefold() for i in arriving}
     return sorted(p.name for p in raw.glob("*.parquet") if f"{name}/raw/{p.name}".casefold() not in ours)
 
 

@@ -57,6 +57,11 @@ def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
         os.close(fd)  # releases the flock; the file (with the last pid) stays for the next pass
 
 
+def _holder(fd: int) -> str:
+    """The pid the pass holding the lock wrote into it."""
+    return os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+
+
 def _busy(fd: int, path: Path) -> LockBusy:
     try:  # a shared lock is granted beside shared holders only: then the holders are runs, not a pass
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
@@ -64,8 +69,7 @@ def _busy(fd: int, path: Path) -> LockBusy:
         return LockBusy(f"a gliderlog process or ingest run is writing into {path.parent.parent} "
                         f"(lock {path}); give --wait to wait for it", by_runs=True)
     except BlockingIOError:
-        pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-        return LockBusy(f"another pass holds the lock {path} (pid {pid}); give --wait to wait for it")
+        return LockBusy(f"another pass holds the lock {path} (pid {_holder(fd)}); give --wait to wait for it")
 
 
 @contextmanager
@@ -79,8 +83,7 @@ def run_lock(path: Path, quiet: bool = False) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
             if not quiet:
-                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-                print(f"gliderlog: waiting for the watch pass writing into {path.parent.parent} (pid {pid})",
+                print(f"gliderlog: waiting for the watch pass writing into {path.parent.parent} (pid {_holder(fd)})",
                       file=sys.stderr, flush=True)
             fcntl.flock(fd, fcntl.LOCK_SH)
         _HELD.add(fd)
