@@ -431,3 +431,37 @@ def test_a_heading_less_deployment_places_a_surfacing_without_fixes_at_the_glide
         e = np.concatenate(errs)
         rms[method] = float(np.sqrt(np.nanmean(e ** 2)))
     assert rms["smoother"] <= rms["linear"]
+
+
+@pytest.mark.parametrize("end", ["log ends underwater", "log starts underwater"])
+def test_an_open_dive_carries_the_error_of_its_current_and_calibration(end):
+    """A dive with a surfacing at one end only (the glider still down in a watch pass, a log that
+    starts mid-dive) is reckoned from that surfacing with the calibrated DR and the current of its
+    neighbours: its pos_err_m must hold their uncertainty too. It held the surfacing's alone: 18 %
+    and 23 % of such records within 1 sigma, 15-40x too small on a longer dive."""
+    m = simulate_mission(2, 5)
+    under = m.aux.underwater.to_numpy().astype(int)
+    starts, ends = np.flatnonzero(np.diff(under) == 1) + 1, np.flatnonzero(np.diff(under) == -1) + 1
+
+    def mid(j):
+        return (starts[j] + ends[ends > starts[j]][0]) // 2
+
+    keep = np.zeros(len(under), bool)
+    keep[slice(0, mid(-2)) if end == "log ends underwater" else slice(mid(1), None)] = True
+    parts, o = [], 0
+    for s in m.segments:
+        c = s.flight.columns
+        k = keep[o:o + len(c["m_present_time"])]
+        o += len(k)
+        if k.any():
+            parts.append((s.name, c["m_present_time"][k], {name: v[k] for name, v in c.items()}))
+    cut = concat_segments(parts)
+    res = navigate(cut, SMOOTHER)
+    te, tn = truth_enu(m, res.origin)
+    tr = res.trajectory
+    err = np.hypot(tr.east_m - te[keep], tr.north_m - tn[keep]).to_numpy()
+    sig = tr.pos_err_m.to_numpy()
+    dr = (tr.source == "dead_reckoned").to_numpy()
+    assert dr.sum() > 500
+    assert np.mean(err[dr] <= sig[dr]) >= 0.6, (np.median(err[dr]), np.median(sig[dr]))
+    assert np.median(sig[dr]) < 5 * np.median(err[dr])  # measured 2.8x and 2.1x

@@ -95,7 +95,9 @@ def functionals(p: Problem, J, steps):
         Wk = W.tocoo()
         Tp = partial_sums(lambda rows: (col * dt[rows] for col in p.tide_columns(rows)), p.n, start,
                           rec)  # (nd, nf, 2 nq)
-        lv = live.astype(float)
+        # every dive with a surfacing at either end reckons its DR and current from it (`tracks`):
+        # an open one (the glider still down, a log starting underwater) carries their whole error
+        lv = ((sb >= 0) | (sa >= 0)).astype(float)
         kb, mb = np.nonzero(np.broadcast_to((sb >= 0)[:, None], (nd, nf)))
         ka, ma = np.nonzero(np.broadcast_to((sa >= 0)[:, None], (nd, nf)))
         kr = np.repeat(Wk.row, nf)
