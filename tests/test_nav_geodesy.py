@@ -104,6 +104,21 @@ def test_runs_surrogate_edges():
     assert np.hypot(de, dn).max() < 1e-3
 
 
+@pytest.mark.parametrize("lon0", [179.99, -179.99])
+def test_runs_over_the_antimeridian_give_longitudes_within_180(lon0):
+    """A glider working across 180 deg: the positions either side of it are pymap3d's, in
+    [-180, 180] (the polynomial's ran on to 180.02 and -180.02 degrees east, and so did the
+    trajectory's lon)."""
+    e = np.linspace(-3_000.0, 3_000.0, 200)
+    n = np.zeros_like(e)
+    lat, lon, _, _ = enu_m_to_geodetic_runs(e, n, [0], [-17.0], [lon0])
+    assert np.abs(lon).max() <= 180.0
+    assert (lon > 0).any() and (lon < 0).any()
+    ref_lat, ref_lon = enu_m_to_geodetic(e, n, -17.0, lon0)
+    de, dn = geodetic_to_enu_m(lat, lon, ref_lat, ref_lon)
+    assert np.hypot(de, dn).max() < 1e-3
+
+
 def test_magnetic_to_true_axes():
     var = math.radians(-14.0)  # m_gps_mag_var off Monterey: declination 14 deg east
     # a current flowing to magnetic north flows to true 14 deg (east of north)

@@ -272,6 +272,9 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
+    lon = out[1]  # the polynomial's longitudes run on over the antimeridian; pymap3d's are wrapped
+    lon[lon > 180.0] -= 360.0
+    lon[lon < -180.0] += 360.0
     return _with_frame(out, shape)
 
 
