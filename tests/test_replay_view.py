@@ -37,9 +37,10 @@ def _north(i):  # a meander, so that the track spans both axes
     return 2.0 * i + 300.0 * np.sin(i / 40.0)
 
 
-def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: bool = True) -> Path:
+def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: bool = True, lon0: float = LON0) -> Path:
     """A small deployment: records every 30 s on a meandering eastward track with yo depth, a fix
-    before and after each of three dives (one rejected), one current per dive."""
+    before and after each of three dives (one rejected), one current per dive; starting at lon0
+    (longitudes wrapped to [-180, 180), as navigation writes them)."""
     from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
     from foxglove_schemas_protobuf.Log_pb2 import Log
     from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
@@ -56,7 +57,8 @@ def write_mcap(path: Path, *, records: int = 240, currents: bool = True, fixes: 
         return t
 
     def geo(east, north):
-        return LAT0 + north / m_per_deg, LON0 + east / (m_per_deg * math.cos(math.radians(LAT0)))
+        lon = lon0 + east / (m_per_deg * math.cos(math.radians(LAT0)))
+        return LAT0 + north / m_per_deg, (lon + 180.0) % 360.0 - 180.0
 
     def at(i):  # geo position of (fractional) record i
         return geo(_east(i), _north(i))
@@ -182,6 +184,29 @@ def test_map_shows_the_whole_mission_fitted_to_the_deployment(saved):
                       for row in rb.column("GeoPoints:positions").to_pylist()])
     width_pt = 256 * 2 ** m["zoom"] * np.ptp(track[:, 1]) / 360  # the track's east-west extent on screen
     assert 100 < width_pt < 600, (m["zoom"], width_pt)  # neither a dot nor off the view
+
+
+def test_a_track_over_the_antimeridian_is_mapped_the_short_way_round(tmp_path):
+    """A deployment crossing 180 deg (its positions 179.99 and -179.99 deg east): the map draws
+    it as one short line and is zoomed to it. Its box had been the whole world (zoom 1) and the
+    viewer, which centres the map on the points' box, showed an empty stretch of ocean."""
+    folder = tmp_path / "out" / "sim_0180"
+    write_mcap(folder / "replay" / "sim_0180.mcap", lon0=179.99)
+    rrd = tmp_path / "m.rrd"
+    assert main(["view", str(folder), "--save", str(rrd)]) == 0
+    e = _read_rrd(rrd)
+    [m] = [v for v in blueprint_views(rrd).values() if v.get("class") == "Map"]
+    drawn = {}
+    for entity in ("/track/reconstructed", "/gps/fix", "/currents/location"):
+        drawn[entity] = np.array([p for rb in e[entity]["chunks"] if "GeoPoints:positions" in rb.schema.names
+                                  for row in rb.column("GeoPoints:positions").to_pylist() for p in row])
+    arrows = np.array([p for rb in e["/currents/arrows_geo"]["chunks"] if "GeoLineStrings:line_strings" in rb.schema.names
+                       for row in rb.column("GeoLineStrings:line_strings").to_pylist() for line in row for p in line])
+    lon = np.concatenate([d[:, 1] for d in drawn.values()] + [arrows[:, 1]])
+    assert np.ptp(lon) < 0.1, (lon.min(), lon.max())  # the track spans 0.025 deg
+    assert (lon > 180.0).any()  # east of 180 drawn as such, beside the start
+    width_pt = 256 * 2 ** m["zoom"] * np.ptp(drawn["/track/reconstructed"][:, 1]) / 360
+    assert 100 < width_pt < 600, (m["zoom"], width_pt)
 
 
 def test_time_series_span_the_whole_mission_with_angles_in_degrees_and_depth_down(saved):

@@ -60,6 +60,7 @@ class RecordingBuilder:
         self.geo_box = np.array([np.inf, np.inf, -np.inf, -np.inf])  # lat, lon min; lat, lon max (map)
         self.local_box = np.array([[np.inf] * 3, [-np.inf] * 3])  # x, y, z min; max (3D view)
         self.drift_s: float | None = None
+        self.lon_ref: float | None = None  # the first longitude drawn; the map's are kept next to it
 
     def send_messages(self, mcap: Path, summary) -> None:
         """Every message of a channel whose schema is drawn (decode_topics.KINDS), batch by batch:
@@ -89,6 +90,7 @@ class RecordingBuilder:
         import rerun as rr
 
         t, latlon = topics.location_fixes(buf, start, end, log_ns)
+        latlon[:, 1] = self._near_lon(latlon[:, 1])
         self._send(topic, t, rr.GeoPoints.columns(positions=latlon))
         if topic in _MAP_EXTENT:
             self._span_geo(latlon)
@@ -170,6 +172,20 @@ class RecordingBuilder:
                        pa.array([[{"first": k, "second": v} for k, v in values.items()]], pa.list_(pa.field("item", pair, False))))
             for name, values in metadata.items()], static=True)
 
+    def _near_lon(self, lon: np.ndarray) -> np.ndarray:
+        """Longitudes moved by a turn to within 180 deg of the first one drawn: a track over the
+        antimeridian (179.9 and -179.9 deg east) is then one short line on the map, which the
+        viewer centres on it; wrapped, its box was the whole world and the view empty."""
+        if self.lon_ref is None:
+            seen = lon[np.isfinite(lon)]
+            if not len(seen):
+                return lon
+            self.lon_ref = float(seen[0])
+        lon = np.array(lon, "float64")
+        lon[lon - self.lon_ref > 180.0] -= 360.0
+        lon[lon - self.lon_ref < -180.0] += 360.0
+        return lon
+
     def _span_geo(self, latlon: np.ndarray):
         ok = np.isfinite(latlon).all(axis=1)
         if ok.any():
@@ -237,6 +253,7 @@ class RecordingBuilder:
         if not ok.any():
             return
         t, u, v, lat, lon = (a[ok] for a in (t, u, v, lat, lon))
+        lon = self._near_lon(lon)
         self.drift_s = nice_drift_s(self._span_m())
         east, north = u * self.drift_s, v * self.drift_s
 
