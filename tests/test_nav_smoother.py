@@ -338,6 +338,31 @@ def test_surfacings_further_apart_than_max_tie_tie_nothing(meridian):
     assert np.nanmax(np.hypot(c.u_mps.to_numpy()[rest] - 0.0, c.v_mps.to_numpy()[rest] - 0.1)) < 1e-3
 
 
+@pytest.mark.parametrize("gap_d", [4.95, 20.0])
+def test_a_gap_in_the_records_at_the_surface_leaves_the_next_dive_tied(meridian, gap_d):
+    """Records that stop mid-surfacing for days (the glider on deck, files missing) and resume
+    there before it dives: the dive after is an ordinary one, closed, its current as exact as the
+    others'. It was left unclosed (current NaN) once the gap, the surfacing and the dive together
+    passed max_tie_s: a gap of 4.95 days blanked a dive that one of 4.5 kept."""
+    under = meridian.aux.underwater.to_numpy()
+    t_all = meridian.aux.time.astype("int64").to_numpy() / 1e9
+    half = len(meridian.segments) // 2
+    k0 = np.searchsorted(t_all, float(meridian.segments[half].flight.columns["m_present_time"][0]))
+    last = k0 - 1 - np.argmax(under[:k0][::-1] == 0)  # the surfacing before segment `half` dives
+    first = last - np.argmax(under[:last + 1][::-1])
+    cut = t_all[(first + last) // 2]  # its middle (12 minutes at the surface; a dive of 2 h after)
+
+    def later(r):
+        k = np.searchsorted(r.time_s, cut)
+        r.time_s[k:] += gap_d * 86400.0
+        r.sensors["m_present_time"][k:] += gap_d * 86400.0
+
+    res = navigate(with_errors(meridian, edit=later), SMOOTHER)
+    c = res.currents
+    assert len(c) == len(meridian.truth_currents) and c.u_mps.notna().all(), c[["dive", "t_start", "u_mps"]]
+    assert np.hypot(c.u_mps - 0.0, c.v_mps - 0.1).max() < 1e-3
+
+
 def test_prediction_at_surfacing_uses_the_calibrated_dr(calibration):
     """A constant current: DR with the calibration and the previous dive's current predicts each
     surfacing; raw DR would miss by the 5 % speed and 2 deg compass errors (~hundreds of metres).

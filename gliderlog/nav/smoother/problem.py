@@ -207,13 +207,14 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     ta[sa[sa >= 0]] = t[end[sa >= 0]]
     td[sb[sb >= 0]] = t[start[sb >= 0]]
     closed = (sb >= 0) & (sa >= 0)
-    if nd and ns:  # on the surfacings' own arrivals, before they are cut
-        closed &= ta[sa] - ta[sb] <= cfg.max_tie_s
     pc = drift_pieces(t, lo, hi, ta, td, cfg.drift_piece_s)
     lo, hi, ta, td = pc.lo, pc.hi, pc.ta, pc.td
     if ns:  # a dive leaves a surfacing's last piece and comes up into the next one's first
         sb = np.where(sb >= 0, pc.last[np.maximum(sb, 0)], -1)
         sa = np.where(sa >= 0, pc.first[np.maximum(sa, 0)], -1)
+    if nd and ns:  # from the piece it leaves: a long stay at the surface before it (days adrift,
+        # a gap in the files) is that surfacing's, in pieces; a clock jump at its start is not
+        closed &= ta[sa] - ta[sb] <= cfg.max_tie_s
     ns = len(lo)
     tau = td - ta  # each piece's drift time
 
