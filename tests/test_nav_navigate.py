@@ -351,3 +351,28 @@ def test_declination_from_the_igrf_where_the_logs_never_carry_it(short_mission):
     # a log with m_gps_mag_var turns every heading by it: no declination is looked up or reported
     logged = navigate(records_of(m), NavParams(method="linear")).report
     assert logged["declination_deg"] is None and not any("mag_var" in w for w in logged["warnings"])
+
+
+def test_records_left_out_for_a_clock_stepping_back_are_counted_and_said(short_mission):
+    """A clock set back 30 minutes mid-segment: the records until it passes its old time again are
+    left out (time must increase), and the report says how many, where and by how much; they
+    had gone without a word (449 records of a day's mission in the review)."""
+    parts = []
+    for i, s in enumerate(short_mission.segments):
+        c = {k: v.copy() for k, v in s.flight.columns.items()}
+        if i == 1:
+            k = len(c["m_present_time"]) // 2
+            c["m_present_time"][k:] -= 1800.0
+        parts.append((s.name, c["m_present_time"], c))
+    records = concat_segments(parts)
+    t1 = short_mission.segments[1].flight.columns["m_present_time"]
+    k = len(t1) // 2
+    expected = int(np.sum(t1[k:] - 1800.0 <= t1[k - 1]))
+    assert records.clock_dropped == {short_mission.segments[1].name: expected} and expected > 100
+    assert records.clock_back_s == pytest.approx(1800.0 + t1[k - 1] - t1[k], abs=1e-6)
+    rep = navigate(records, NavParams()).report
+    assert rep["clock_dropped"]["records"] == expected
+    assert any(f"{expected} record(s) left out" in w and short_mission.segments[1].name in w for w in rep["warnings"])
+    clean = navigate(concat_segments([(s.name, s.flight.columns["m_present_time"], s.flight.columns)
+                                      for s in short_mission.segments]), NavParams()).report
+    assert clean["clock_dropped"]["records"] == 0 and not any("clock" in w for w in clean["warnings"])

@@ -46,6 +46,9 @@ class FlightRecords:
     segment_names: list[str]
     sensors: dict[str, np.ndarray] = field(default_factory=dict)
     impossible: dict[str, int] = field(default_factory=dict)  # sensor -> readings outside PHYSICAL_LIMITS, dropped
+    # records dropped as their clock did not advance: how many, the largest step back (s), per segment name
+    clock_dropped: dict[str, int] = field(default_factory=dict)
+    clock_back_s: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.time_s)
@@ -89,7 +92,13 @@ def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int
     finite = np.isfinite(time_s)
     running_max = np.maximum.accumulate(np.where(finite, time_s, -np.inf)) if n else time_s
     kept = finite & (time_s >= running_max) & np.r_[True, time_s[1:] > running_max[:-1]] if n else finite
+    clock_dropped, clock_back_s = {}, 0.0
     if not kept.all():  # the usual case keeps every record: nothing is taken apart
+        back = finite & ~kept
+        if back.any():
+            clock_back_s = float(np.max(np.maximum(running_max, np.r_[-np.inf, running_max[:-1]])[back] - time_s[back]))
+            per = np.bincount(segment[back], minlength=len(names))
+            clock_dropped = {names[i]: int(per[i]) for i in np.flatnonzero(per)}
         time_s, segment = time_s[kept], segment[kept]
     out = np.r_[0, np.cumsum([np.count_nonzero(kept[a:b]) for a, b in zip(bounds[:-1], bounds[1:])],
                              dtype=np.int64)]
@@ -113,7 +122,7 @@ def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int
             for name, count in drop_impossible({k: part}).items():
                 impossible[name] = impossible.get(name, 0) + count
     return FlightRecords(time_s, segment, names, dict(sorted(sensors.items())),
-                         {k: impossible[k] for k in PHYSICAL_LIMITS if k in impossible})
+                         {k: impossible[k] for k in PHYSICAL_LIMITS if k in impossible}, clock_dropped, clock_back_s)
 
 
 def _not_updated_as_nan(values: np.ndarray) -> np.ndarray:

@@ -111,6 +111,17 @@ def _shares_span(correction) -> np.ndarray:
     return shared
 
 
+def _clock_warning(records: FlightRecords) -> list[str]:
+    """What navigation left out for a clock that did not advance (records in time order only)."""
+    if not records.clock_dropped:
+        return []
+    n = sum(records.clock_dropped.values())
+    where = sorted(records.clock_dropped)
+    names = ", ".join(where[:3]) + (f" and {len(where) - 3} more" if len(where) > 3 else "")
+    return [f"{n} record(s) left out: the clock did not advance (stepped back up to {records.clock_back_s:.0f} s, "
+            f"or repeated a time) in {names}"]
+
+
 def navigation_report(params: NavParams, records: FlightRecords, phases: Phases, fixes: Fixes, dr: DeadReckoning,
                       correction: Correction, track: Track, currents: Currents) -> dict:
     dives = phases.dives
@@ -154,6 +165,8 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
         "prediction_error_m": _stats(pred),
         "glider_ini_err_m": _stats(glider_ini),
         "per_dive": per_dive,
-        "warnings": fixes.warnings + dr.warnings,
+        "clock_dropped": {"records": sum(records.clock_dropped.values()), "largest_step_back_s": records.clock_back_s,
+                          "per_segment": records.clock_dropped},
+        "warnings": _clock_warning(records) + fixes.warnings + dr.warnings,
         **correction.report,
     }
