@@ -391,3 +391,25 @@ def test_a_cache_whose_lines_were_swapped_is_flagged_by_its_crc(tmp_path):
         flags = [fl for f in json.loads(report.read_text())["files"] if f["source"].endswith(flight.name)
                  for fl in f["flags"]]
         assert any("is not what the header's sensor_list_crc" in fl for fl in flags) == flagged, flags
+
+
+def test_a_merged_dba_has_each_clock_checked_on_its_own(tmp_path):
+    """A merged DBA (flight rows, then science rows) whose flight clock steps back is flagged
+    naming that clock and the file's record; the step from the last flight row to the first
+    science row is no clock going backwards. Merged files had no clock check at all."""
+    from gliderlog.simulate.dba_writer import write_dba
+    from gliderlog.simulate.files import merged_table
+    from gliderlog.simulate.mission import simulate_mission
+
+    seg = simulate_mission(0.2, 4).segments[0]
+    clocks = []
+    for case in ("as logged", "stepped"):
+        if case == "stepped":
+            seg.flight.columns["m_present_time"][41:] -= 100.0  # a clock set back 100 s at the 42nd record
+        (tmp_path / case).mkdir()
+        write_dba(merged_table(seg.flight, seg.science), tmp_path / case / f"{seg.name}.dba")
+        assert run(tmp_path / case, "--out", tmp_path / f"out {case}") == 0
+        [p] = (tmp_path / f"out {case}").glob("*/raw/*.parquet")
+        clocks.append([f for f in json.loads(read_footer(p).get("gliderlog.flags", "[]")) if "backwards" in f])
+    assert clocks[0] == [] and len(clocks[1]) == 1, clocks
+    assert clocks[1][0].startswith("m_present_time goes backwards 1 times (first after record 41)"), clocks

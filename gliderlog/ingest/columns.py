@@ -82,13 +82,14 @@ def merged_time(columns: dict[str, np.ndarray]) -> np.ndarray:
     return out
 
 
-def clock_flags(seconds: np.ndarray) -> list[str]:
-    """A flag when the record clock steps backwards (kept, not rejected: the data may still be good)."""
-    finite = seconds[np.isfinite(seconds)]
-    back = np.flatnonzero(np.diff(finite) < 0)
+def clock_flags(seconds: np.ndarray, clock: str = "clock") -> list[str]:
+    """A flag when the record clock steps backwards (kept, not rejected: the data may still be good);
+    the record named is the file's (1-based), whatever records between have no time."""
+    rows = np.flatnonzero(np.isfinite(seconds))
+    back = np.flatnonzero(np.diff(seconds[rows]) < 0)
     if not back.size:
         return []
-    return [f"clock goes backwards {back.size} times (first after record {int(back[0]) + 1})"]
+    return [f"{clock} goes backwards {back.size} times (first after record {int(rows[back[0]]) + 1})"]
 
 
 def name_flags(names: list[str]) -> list[str]:

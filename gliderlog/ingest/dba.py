@@ -101,6 +101,10 @@ class DbaAdapter:
             arrays.append(col)
         seconds = merged_time({t: table.column(t).to_numpy(zero_copy_only=False) for t in TIME_SENSORS if t in names})
         out = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *names])
-        flags = [] if ident.kind == "merged" else clock_flags(seconds)  # merged: flight rows, then science rows
+        if ident.kind == "merged":  # flight rows, then science rows: each clock on its own
+            flags = [f for t in TIME_SENSORS if t in names
+                     for f in clock_flags(table.column(t).to_numpy(zero_copy_only=False).astype("float64"), t)]
+        else:
+            flags = clock_flags(seconds)
         flags += name_flags(names)
         return DecodedLog(table=out, sensors=list(zip(names, units, sizes)), header=fields, flags=flags)
