@@ -384,6 +384,38 @@ def test_a_pass_leaves_a_folder_process_made_of_another_mission_as_process_would
     assert len(r.decoded) == 2 and r.derived == [name] and not r.rejected
 
 
+def test_the_rejects_of_no_deployment_keep_each_run_s_own(sim, tmp_path):
+    """`process` of one folder and `watch` of an inbox into the same --out: OUT/report.json lists
+    the rejects of no deployment of both, each run replacing only those of what it looked at.
+    A pass had removed the list the `process` left (and a `process` the pass's)."""
+    files, cache = sim
+    out, other, inbox = tmp_path / "out", tmp_path / "other", tmp_path / "in"
+    _drop(files[0], other)
+    junk = other / "garbage-2015-174-7-9.dbd"  # no header: of no deployment
+    junk.write_bytes(b"not a slocum file\n" * 50)
+    assert main(["process", str(other), "--out", str(out), "--cache-dir", str(cache), "--quiet"]) == 1
+    for f in files[2:4]:
+        _drop(f, inbox)
+    bad = inbox / "00000042.dcd"
+    bad.write_bytes(b"\x00\x10" + b"\xff" * 16)
+    os.utime(bad, (PAST, PAST))
+
+    def listed():
+        return sorted(Path(r["source"]).name for r in json.loads((out / "report.json").read_text())["rejects"])
+
+    _pass(inbox, out, cache)
+    assert listed() == sorted([junk.name, bad.name])
+    assert main(["process", str(other), "--out", str(out), "--cache-dir", str(cache), "--quiet"]) == 1
+    assert listed() == sorted([junk.name, bad.name])  # the process's replaced, the pass's kept
+    junk.unlink()
+    assert main(["process", str(other), "--out", str(out), "--cache-dir", str(cache), "--quiet"]) == 0
+    assert listed() == [bad.name]
+    bad.write_bytes(files[4].read_bytes())  # the log it should have been
+    os.utime(bad, (PAST, PAST))
+    _pass(inbox, out, cache)
+    assert not (out / "report.json").exists()
+
+
 def test_a_renamed_log_is_followed_and_its_raw_footer_names_it_as_process_would(sim, tmp_path):
     """A log renamed in the inbox (01230001.dcd for its long name, as a dockserver writes) is the
     same log: nothing decoded, and its raw table's footer names the new file as `process` writes

@@ -42,6 +42,39 @@ def is_unassigned_report(path: Path) -> bool:
         return False
 
 
+def write_unassigned(out: Path, rejects: list[dict], looked_at: list[Path]) -> None:
+    """`out/report.json`: the rejects that belong to no deployment, of every run into `out`. A run
+    replaces the entries of what it looked at (sources under `looked_at`: a `process`'s inputs, a
+    `watch` pass's inbox) and keeps the others' whose file is still there: a pass of one inbox had
+    removed the list a `process` of other logs left in the same `--out`, and the other way round.
+    Removed when no entry is left; written only if changed."""
+    from gliderlog.atomic import write_json
+
+    path = out / "report.json"
+    old = None
+    if path.exists() and is_unassigned_report(path):
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError):
+            old = None
+    roots = [Path(p).resolve() for p in looked_at]
+
+    def others(r) -> bool:
+        if not isinstance(r, dict) or not isinstance(r.get("source"), str):
+            return False
+        source = Path(r["source"]).resolve()
+        return source.exists() and not any(source == root or source.is_relative_to(root) for root in roots)
+
+    listed = old.get("rejects") if isinstance(old, dict) else None
+    entries = [r for r in (listed if isinstance(listed, list) else []) if others(r)] + rejects
+    if not entries:
+        if old is not None:
+            path.unlink(missing_ok=True)
+        return
+    if old != {"rejects": entries}:
+        write_json(path, {"rejects": entries})
+
+
 def reject_json(r: Reject) -> dict:
     return {"source": str(r.path), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
 

@@ -35,7 +35,7 @@ from gliderlog.ingest.narrow import narrow_dir, prune_orphans, write_companion
 from gliderlog.ingest.parquet import footer, write_raw
 from gliderlog.ingest.place import DeploymentResult, place_deployment, stale_raw, stale_reason
 from gliderlog.ingest.registry import ADAPTERS
-from gliderlog.ingest.report import is_unassigned_report, reject_json
+from gliderlog.ingest.report import reject_json, write_unassigned
 from gliderlog.ingest.timecheck import implausible_times
 
 STATE_DIR = ".gliderlog"
@@ -328,11 +328,9 @@ def raw_parquet_of(
     all_rejects = list(outside)
     for d in deployments:
         all_rejects.extend(d.rejects)
-    top = out / "report.json"
-    if outside:  # no deployment could be told for these, or theirs was left as it was
-        write_json(top, {"rejects": [reject_json(r) for r in outside]})
-    elif top.exists() and is_unassigned_report(top):  # an earlier run's, no longer true
-        top.unlink()
+    # no deployment could be told for these, or theirs was left as it was; an earlier run's, no
+    # longer true, go
+    write_unassigned(out, [reject_json(r) for r in outside], [*inputs, out])
     for reject in all_rejects:
         print(f"gliderlog: rejected {reject.path}: {reject.reason}", file=sys.stderr)
     return IngestResult(deployments, all_rejects)

@@ -30,14 +30,14 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from gliderlog.atomic import inside, temp_path_beside, write_json
+from gliderlog.atomic import inside, temp_path_beside
 from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments
 from gliderlog.ingest.narrow import companion_path, narrow_dir, prune
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
 from gliderlog.ingest.place import place_files, stale_reason
-from gliderlog.ingest.report import ingest_report, is_unassigned_report, reject_json
+from gliderlog.ingest.report import ingest_report, reject_json, write_unassigned
 from gliderlog.ingest.run import (STATE_DIR, FileResult, clean_stale, decode_logs, file_sha256,
                                   named_deployments, pairs)
 from gliderlog.executors import Executor
@@ -192,7 +192,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         ledger.mark_dirty(broken)
     dirty = set(ledger.dirty())
     if not new and not dirty and not touched:
-        _write_unassigned(out, rows, order)
+        _write_unassigned(out, inbox, rows, order)
         return result
 
     # Every known log, old ones from the ledger; pairing and grouping come from all of them.
@@ -318,7 +318,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
             ledger.clear_dirty(name)
     result.derived.sort()
     result.failed.sort()
-    _write_unassigned(out, ledger.files(), order)
+    _write_unassigned(out, inbox, ledger.files(), order)
     return result
 
 
@@ -367,17 +367,9 @@ def _sha_or_none(path: Path) -> str | None:
         return None
 
 
-def _write_unassigned(out: Path, rows: dict[str, FileRow], order: list[str]) -> None:
-    """`out/report.json`: rejects that belong to no deployment, only when there are some, only if changed."""
+def _write_unassigned(out: Path, inbox: Path, rows: dict[str, FileRow], order: list[str]) -> None:
+    """`out/report.json`: this inbox's rejects that belong to no deployment (`write_unassigned`)."""
     rank = {k: i for i, k in enumerate(order)}
     lost = sorted((r for r in rows.values() if r.status == "rejected" and r.identity is None),
                   key=lambda r: (rank.get(r.path, len(rank)), r.path))
-    path = out / "report.json"
-    if not lost:
-        if path.exists() and is_unassigned_report(path):  # the rejects it listed have since been read
-            path.unlink()
-        return
-    report = {"rejects": [reject_json(Reject(Path(r.path), r.reason)) for r in lost]}
-    text = json.dumps(report, indent=2, default=str) + "\n"
-    if not path.exists() or path.read_text() != text:
-        write_json(path, report)
+    write_unassigned(out, [reject_json(Reject(Path(r.path), r.reason)) for r in lost], [inbox])
