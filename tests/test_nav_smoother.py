@@ -172,6 +172,33 @@ def test_one_surfacing_no_fixes_no_heading_are_graceful():
     assert len(res.trajectory) == 0 and len(res.currents) == 0
 
 
+def test_a_dive_no_fix_brackets_has_no_current():
+    """The current of a dive before the first fix or after the last is the prior's, not a
+    measurement: NaN, as the linear method has it, with its err_mps and closing error. A
+    deployment of one fix had every dive's current at 0 +- 2.8 m/s (and the DAC export passed
+    the zeros on); the last dive of a mission whose last surfacing got no fix, likewise."""
+    m = simulate_mission(1, 3)
+    r = records_of(m)
+    valid = np.flatnonzero(np.isfinite(r.sensors["m_gps_lat"]))
+    one = records_of(m)
+    keep = valid[len(valid) // 2]
+    for name in ("m_gps_lat", "m_gps_lon"):
+        v = one.sensors[name][keep]
+        one.sensors[name][:] = np.nan
+        one.sensors[name][keep] = v
+    c = navigate(one, SMOOTHER).currents
+    assert len(c) > 3 and c.u_mps.isna().all() and c.err_mps.isna().all() and c.closing_error_m.isna().all()
+    # the fixes of the last surfacing gone: its dive has no current, the others theirs
+    full = navigate(r, SMOOTHER).currents
+    last_dive_end = full.t_end.iloc[-1].timestamp()
+    late = r.time_s > last_dive_end
+    for name in ("m_gps_lat", "m_gps_lon"):
+        r.sensors[name][late] = np.nan
+    c = navigate(r, SMOOTHER).currents
+    assert np.isnan(c.u_mps.iloc[-1]) and np.isnan(c.closing_error_m.iloc[-1])
+    assert np.isfinite(c.u_mps.iloc[:-1]).all() and np.isfinite(full.u_mps).all()
+
+
 def test_outputs_follow_the_contracts():
     m = simulate_mission(2, 5)
     res = navigate(records_of(m), SMOOTHER)

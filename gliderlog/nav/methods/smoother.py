@@ -60,6 +60,13 @@ def correct(phases: Phases, fixes: Fixes, dr: DeadReckoning, params: NavParams) 
         for a in (sm.east_m, sm.north_m, sm.dr_east_m, sm.dr_north_m, sm.pos_err_m, sm.u_mps, sm.v_mps, sm.err_mps,
                   sm.df_e_m, sm.df_n_m):
             a[:] = np.nan
+    elif nd:  # a dive no fix follows (or none precedes) has the prior's current, not a measured one:
+        # 0 +- 2.8 m/s from a deployment of one fix, which the DAC export would have passed on as 0
+        ft = t[fixes.record[given]]
+        out = np.ones(nd, bool) if not len(ft) else \
+            (t[phases.dives.i_start.to_numpy()] < ft.min()) | (t[phases.dives.i_end.to_numpy()] > ft.max())
+        for a in (sm.u_mps, sm.v_mps, sm.err_mps, sm.df_e_m, sm.df_n_m):
+            a[out] = np.nan
     nan = np.full(n, np.nan)
     if origin is not None and n:
         lat, lon, _, _ = enu_m_to_geodetic_runs(np.column_stack([sm.east_m, sm.dr_east_m]),
