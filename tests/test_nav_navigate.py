@@ -229,9 +229,13 @@ def test_pitch_speed_and_declination_fallbacks(short_mission):
     np.testing.assert_allclose(res.currents.glider_u_mps, base.currents.glider_u_mps, atol=1e-6)
 
 
-def test_without_a_compass_there_is_no_current(short_mission):
-    res = navigate(records_of(short_mission, drop=("m_heading",)))
-    assert res.currents.u_mps.isna().all() and res.currents.closing_error_m.notna().all()
+@pytest.mark.parametrize("method", ["surface", "linear", "smoother"])
+def test_without_a_compass_there_is_no_current(short_mission, method):
+    """No m_heading: no dead reckoning, so neither a current nor a closing error (how far DR
+    missed the next surfacing: it had been the whole distance each dive went, 4.4 km)."""
+    res = navigate(records_of(short_mission, drop=("m_heading",)), NavParams(method=method))
+    assert len(res.currents) and res.currents.u_mps.isna().all() and res.currents.closing_error_m.isna().all()
+    assert res.report["closing_error_m"] == {"n": 0}
     assert "m_heading never logged" in " ".join(res.report["warnings"])
     under = res.trajectory[res.trajectory.phase == "underwater"]
     assert "corrected" not in set(under.source) and "interpolated" in set(under.source)
@@ -376,3 +380,4 @@ def test_records_left_out_for_a_clock_stepping_back_are_counted_and_said(short_m
     clean = navigate(concat_segments([(s.name, s.flight.columns["m_present_time"], s.flight.columns)
                                       for s in short_mission.segments]), NavParams()).report
     assert clean["clock_dropped"]["records"] == 0 and not any("clock" in w for w in clean["warnings"])
+

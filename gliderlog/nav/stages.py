@@ -250,6 +250,8 @@ def estimate_currents(records: FlightRecords, phases: Phases, dr: DeadReckoning,
         table["u_mps"], table["v_mps"], table["err_mps"] = u, v, err
         table["field_u_mps"], table["field_v_mps"] = running(u, v)
     if len(dives) and dr.blind.any():
-        table.loc[dr.blind, ["u_mps", "v_mps", "err_mps"]] = np.nan
+        # a dive without dead reckoning has no closing error either: the fix-DR discrepancy was
+        # the whole distance it went (4.4 km per dive with no m_heading)
+        table.loc[dr.blind, ["u_mps", "v_mps", "err_mps", "closing_error_m"]] = np.nan
         table["field_u_mps"], table["field_v_mps"] = running(table.u_mps.to_numpy(), table.v_mps.to_numpy())
     return Currents(table, in_use)
