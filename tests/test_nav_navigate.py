@@ -381,3 +381,17 @@ def test_records_left_out_for_a_clock_stepping_back_are_counted_and_said(short_m
                                       for s in short_mission.segments]), NavParams()).report
     assert clean["clock_dropped"]["records"] == 0 and not any("clock" in w for w in clean["warnings"])
 
+
+def test_a_dive_s_mid_point_between_records_either_side_of_the_antimeridian():
+    """lat_uv/lon_uv are interpolated at mid-dive between two records; across 180 deg the
+    longitudes' mean was 0 deg (the other side of the Earth)."""
+    import pandas as pd
+
+    from gliderlog.nav.currents import dive_currents
+
+    t = np.array([0.0, 100.0, 200.0, 300.0])
+    lat = np.array([-17.0, -17.0, -17.0, -17.0])
+    lon = np.array([179.998, 179.999, -179.999, -179.998])
+    dives = pd.DataFrame({"dive": [0], "i_start": [0], "i_end": [3]})
+    c = dive_currents(t, dives, [-1], [], [], [], [], lat, lon, np.zeros(4), 0.0)
+    assert abs(c.lon_uv.iloc[0]) == pytest.approx(180.0, abs=1e-9)
