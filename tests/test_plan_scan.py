@@ -78,3 +78,22 @@ def test_scan_plan_rejects_a_csv_without_positions(tmp_path, capsys):
     csv.write_text("x,y\n1,2\n")
     assert main(["scan-plan", str(csv), "--out", str(tmp_path / "o")]) == 2
     assert "lat and a lon column" in capsys.readouterr().err
+
+
+def test_a_survey_across_the_antimeridian_is_planned_in_its_own_plane(tmp_path):
+    """Stations either side of 180 deg: the plane is centred among them (their longitudes'
+    plain mean, 0 deg, put it on the other side of the Earth); the route is the one the same
+    stations get at any other longitude."""
+    rng = np.random.default_rng(2)
+    lat, east = 36.7 + rng.uniform(0, 0.25, 40), rng.uniform(0, 0.3, 40)
+    plans = {}
+    for where, lon0 in (("pacific", 179.85), ("atlantic", -30.0)):
+        lon = (lon0 + east + 180.0) % 360.0 - 180.0
+        csv = tmp_path / f"{where}.csv"
+        csv.write_text("Name,Latitude,Longitude\n" + "".join(f"s{i},{a},{b}\n" for i, (a, b) in enumerate(zip(lat, lon))))
+        assert main(["scan-plan", str(csv), "--threshold", "0.2", "--out", str(tmp_path / where), "--quiet"]) == 0
+        plans[where] = json.loads((tmp_path / where / "plan.json").read_text())
+    assert plans["pacific"]["scale_m"] == pytest.approx(plans["atlantic"]["scale_m"], rel=1e-3)
+    assert plans["pacific"]["max_distance_m"] <= plans["pacific"]["threshold_m"] * (1 + 1e-9)
+    wl = read_goto_list(tmp_path / "pacific" / "goto_l10.ma")
+    assert np.all(np.abs(np.asarray(wl["lon_deg"])) > 179.0)  # the waypoints are where the stations are

@@ -48,7 +48,8 @@ def run_scan(points: Path, out: Path, *, threshold: float = 0.1, threshold_m: fl
     if speed_mps <= 0 or (threshold_m is None and threshold <= 0) or (threshold_m is not None and threshold_m <= 0):
         raise PlanError("--speed and the threshold must be positive")
     lat, lon, names, skipped = read_points(points)
-    frame = Frame(float(np.mean(lat)), float(np.mean(lon)))
+    # the points' mean direction, not their longitudes' mean: across 180 deg that is 0 deg
+    frame = Frame(float(np.mean(lat)), float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(lon)))))))
     p = np.column_stack(frame.to_enu(lat, lon))
     scale = scale_m(p)
     d = float(threshold_m) if threshold_m is not None else threshold * scale
