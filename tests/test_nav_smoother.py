@@ -199,6 +199,22 @@ def test_a_dive_no_fix_brackets_has_no_current():
     assert np.isfinite(c.u_mps.iloc[:-1]).all() and np.isfinite(full.u_mps).all()
 
 
+def test_a_short_mission_s_errors_hold_the_calibration_it_cannot_yet_estimate():
+    """Under MIN_CALIBRATION_DIVES the compass bias and speed factor are held at 0 for the solve,
+    but they are not known: err_mps holds their priors. It had held them as exact: a 1-day
+    mission's currents, off by the simulator's sensor errors (1.8 cm/s), had err_mps of 0.2 cm/s,
+    no dive within 1 sigma (now all, at about twice the error: the priors are wider than the
+    simulator's errors)."""
+    m = simulate_mission(1, 4)
+    res = navigate(records_of(m), SMOOTHER)
+    s = res.report["smoother"]
+    assert not s["calibrated"] and abs(s["speed_factor"] - 1.0) < 1e-9 and abs(s["compass_bias_deg"]) < 1e-9
+    assert 0.02 < s["speed_factor_err"] <= SmootherConfig().speed_sigma  # the prior, a little narrowed (0.069)
+    ce, err = current_errors(res, m), res.currents.err_mps.to_numpy()
+    assert np.mean(ce <= err) >= 0.6, (ce, err)
+    assert np.median(err) < 4 * np.median(ce)
+
+
 def test_outputs_follow_the_contracts():
     m = simulate_mission(2, 5)
     res = navigate(records_of(m), SMOOTHER)

@@ -56,7 +56,7 @@ Here the Gauss-Newton / IRLS loop that ties the parts: `problem` (the unknowns' 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -145,6 +145,13 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         noise = best
 
     tr = tracks(p, x, steps)
+    if not p.calibrated:
+        # held at 0 for the solve (a handful of dives only trade them against the current), the
+        # compass bias and speed factor are still unknown: their priors belong in every error
+        # (a 1-day mission's err_mps had been 6-15x too small, its currents off by the sensors' bias)
+        p = replace(p, g_sigma=p.g_sigma_believed)
+        A, b, _ = assemble(p, g, wfix, D, J, noise)
+        H, F, _ = solve(p, A, b)
     err, err_given, pos_err, gvar = posterior_errors(p, H, F, J, steps)
     unknown = ~(pos_err <= _UNKNOWN_M)
     for a in (tr.east_m, tr.north_m, tr.dr_east_m, tr.dr_north_m, pos_err):

@@ -91,6 +91,8 @@ class Problem:
     calibrated: bool
     with_dev: bool
     g_sigma: np.ndarray
+    # as believed of the glider, held or not: what its uncertainty adds to the outputs' errors
+    g_sigma_believed: np.ndarray
 
     @property
     def n(self) -> int:
@@ -267,9 +269,10 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
     calibrated = int(np.sum(live)) >= MIN_CALIBRATION_DIVES
     with_dev = calibrated and r2 <= cfg.deviation_max_r2
     held = 1e-9
-    g_sigma = np.array([math.radians(cfg.bias_sigma_deg) if calibrated else held,
-                        *(2 * [math.radians(cfg.deviation_sigma_deg) if with_dev else held]),
-                        cfg.speed_sigma if calibrated else held])
+    believed = np.array([math.radians(cfg.bias_sigma_deg),
+                         *(2 * [math.radians(cfg.deviation_sigma_deg) if r2 <= cfg.deviation_max_r2 else held]),
+                         cfg.speed_sigma])
+    g_sigma = np.where([calibrated, with_dev, with_dev, calibrated], believed, held)
     ve, vn = np.asarray(ve_mps, "float64")[st], np.asarray(vn_mps, "float64")[st]  # moving steps of seeing dives
     dist = np.bincount(dstep[st], np.hypot(ve, vn) * dt[st], minlength=nd) if nd else np.zeros(0)
     del ve, vn
@@ -280,5 +283,5 @@ def build_problem(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step,
                    nd=nd, i0=i0, i1=i1, start=start, end=end, T=T, sb=sb, sa=sa, blind=blind, closed=closed,
                    live=live, csig=csig, conv=conv, ns=ns, pieces=pc, tau=tau, k_t0=k_t0, nk=nk,
                    kj=kj, kf=kf, tides=tides, omega=omega, nb=nb, W=W, fs=fs, fsig=fsig, fz=fz, ftau=ftau, r2=r2,
-                   calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma)
+                   calibrated=calibrated, with_dev=with_dev, g_sigma=g_sigma, g_sigma_believed=believed)
 
