@@ -2,7 +2,7 @@
 
 m_heading is magnetic; the glider logs the GPS's magnetic variation only at the surface, and
 decimated or exported files often leave it out altogether. Taken as 0, every heading is off by
-the declination: 5.3 deg west on the West Florida Shelf in 2019 (usf-sam, usf-bass), 12.7 deg east
+the declination: 7.2 deg west off Cape Canaveral in 2019 (usf-sam; usf-bass 6.9 in 2016), 12.7 deg east
 off Monterey in 2025. The International Geomagnetic Reference Field (IGRF-14, through `ppigrf`)
 gives it at each valid fix on the deployment's first date (the field drifts ~0.1 deg a year),
 interpolated in time between fixes, so that a long transect follows the declination's change.
