@@ -106,6 +106,7 @@ def test_the_report_carries_the_calibration(calibration):
         assert np.isfinite(s[k]), k
     assert s["deviation_estimated"] and s["heading_r2"] < 0.5  # the box spreads headings round the compass
     assert rep["method"] == "smoother" and rep["parameters"]["smoother_knot_s"] == 3600.0
+    assert s["converged"] and s["iterations"] < SmootherConfig().max_iter
 
 
 def test_no_deviation_on_a_back_and_forth_line(meridian):

@@ -166,7 +166,9 @@ def smooth(time_s, moving, ve_mps, vn_mps, heading_mag_rad, dive_of_step, dives,
         "deviation_cos_deg": deg(g[1]), "deviation_cos_err_deg": deg(math.sqrt(gvar[1])),
         "deviation_sin_deg": deg(g[2]), "deviation_sin_err_deg": deg(math.sqrt(gvar[2])),
         "speed_factor": 1.0 + g[3], "speed_factor_err": math.sqrt(gvar[3]),
-        "iterations": iters, "passes": npass,
+        # whether the last pass's Gauss-Newton met its tolerance (1e-9 on the globals, 1e-4 on the
+        # fixes' robust weights) before max_iter: usf-sam and usf-bass stop at 30, 2e-4 deg off
+        "iterations": iters, "converged": bool(done), "passes": npass,
         "current_noise_factor": noise[0], "dr_noise_factor": noise[1], "knots": nk, "unknowns": p.nx, "tides": tides,
         "tide_amplitude_mps": {q: float(np.hypot(*C[nk + i]) + np.hypot(*C[nk + len(tides) + i])) / np.sqrt(2)
                                for i, q in enumerate(tides)},
