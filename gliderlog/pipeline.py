@@ -215,8 +215,10 @@ def derive_deployments(deployments: list[tuple[Path, dict]], config: dict, param
     """`derive_deployment` for each (folder, ingest report), one unit each on the executor:
     (folder, None or why it failed) as each finishes, a failure named on stderr; the stages'
     progress on stderr unless `quiet`."""
-    units = [(folder, report, config, params, not quiet) for folder, report in deployments]
+    given = {Path(folder).absolute(): folder for folder, _ in deployments}  # a Dask worker has its own cwd
+    units = [(Path(folder).absolute(), report, config, params, not quiet) for folder, report in deployments]
     for folder, reason in executor.map_unordered(derive_unit, units):
+        folder = given.get(folder, folder)
         if reason:
             print(f"gliderlog: {folder.name}: {reason} (traceback in its report.json)", file=sys.stderr)
         yield folder, reason

@@ -54,6 +54,29 @@ def test_without_a_scheduler_dask_starts_a_local_cluster_and_reads_the_environme
     assert_same_outputs(dask, local)
 
 
+def test_workers_in_another_folder_are_given_absolute_paths(mission, tmp_path, monkeypatch):
+    """`process mission --out out --cache-dir ...` typed with relative paths, on workers started
+    in another folder (a `dask worker` of a unit file, another machine): the outputs are the local
+    run's. The paths went out as typed: every log an internal error, exit 5, and into an --out of
+    a good earlier run its raw tables removed and its trajectory rewritten empty."""
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    rel = os.path.relpath(mission, tmp_path)
+    local = tmp_path / "local"
+    assert main(["process", rel, "--out", "local", "--cache-dir", os.path.join(rel, "cache"), "--quiet"]) == 0
+    shutil.copytree(local, tmp_path / "out")  # the good earlier run
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c, \
+            c.get_client() as client:
+        client.run(os.chdir, str(elsewhere))
+        assert set(client.run(os.getcwd).values()) == {str(elsewhere)}
+        assert main(["process", rel, "--out", "out", "--cache-dir", os.path.join(rel, "cache"),
+                     "--executor", "dask", "--scheduler", c.scheduler_address, "--quiet"]) == 0
+    assert_same_outputs(tmp_path / "out", local)
+
+
 def test_a_worker_killed_mid_run_leaves_the_same_outputs(mission, tmp_path):
     """SIGKILL one worker process while units run: Dask re-runs what it held, outputs are whole."""
     local = tmp_path / "local"

@@ -17,7 +17,7 @@ import time
 import traceback
 from collections import Counter
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -255,16 +255,23 @@ def decode_logs(logs: dict[Path, tuple[LogIdentity, list[str]]], state: Path, *,
     the files and then removes. `ingest`, `process` and `watch` all decode through here."""
     for name in sorted({lib for ident, _ in logs.values() for lib in getattr(ADAPTERS[ident.adapter], "libraries", ())}):
         importlib.import_module(name)  # before the workers fork: one import they share (`base.Adapter`)
+    # every path a unit is given is absolute: a Dask worker started in another folder resolves a
+    # relative one in its own (every log an internal error, an earlier run's tables removed)
+    state = Path(state).absolute()
     staging = Path(tempfile.mkdtemp(prefix="staging-", dir=state))
     scratch = Path(tempfile.mkdtemp(prefix="scratch-", dir=state))  # caches normalised for the decoder
     try:
-        ctx = ReadContext(cache_dirs=tuple(Path(c) for c in cache_dirs), scratch_cache=scratch, raw_compression=raw_compression,
-                          narrow=frozenset(narrow), narrow_dir=narrow_dir(state.parent) if narrow else None)
-        tasks = sorted(((ident, ctx, staging, pair) for ident, pair in logs.values()), key=lambda t: -_size(t[0].path))
+        ctx = ReadContext(cache_dirs=tuple(Path(c).absolute() for c in cache_dirs), scratch_cache=scratch,
+                          raw_compression=raw_compression, narrow=frozenset(narrow),
+                          narrow_dir=narrow_dir(state.parent) if narrow else None)
+        given = {ident.path.absolute(): ident for ident, _ in logs.values()}
+        tasks = sorted(((replace(ident, path=ident.path.absolute()), ctx, staging, pair) for ident, pair in logs.values()),
+                       key=lambda t: -_size(t[0].path))
         with tqdm(total=len(tasks), unit="file", desc=desc, disable=quiet or not tasks, file=sys.stderr) as progress, \
                 (nullcontext(executor) if executor else LocalExecutor(workers)) as run:
             results = {}
             for r in run.map_unordered(ingest_one, tasks, on_crash=_decoder_crashed):
+                r.ident = given[r.ident.path]  # the path as the run was given it, in its reports
                 results[r.ident.path] = r
                 progress.update()
     except BaseException:

@@ -130,7 +130,7 @@ def inbox_to_outputs(inbox: Path, out: Path, *, config: dict, cache_dirs: tuple[
     ledger = Ledger(state / "ledger.sqlite")
     try:
         with nullcontext(executor) if executor else LocalExecutor(workers) as run:
-            return _pass(inbox, out, ledger, config, tuple(Path(c) for c in cache_dirs), settle_s, quiet, run,
+            return _pass(inbox, out, ledger, config, tuple(Path(c).resolve() for c in cache_dirs), settle_s, quiet, run,
                          time.time() if now is None else now)
     finally:
         ledger.close()
