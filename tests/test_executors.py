@@ -183,3 +183,28 @@ def test_a_decoder_crash_is_a_reject_naming_the_file(tmp_path, monkeypatch):
     (reject,) = result.rejects
     assert reject.path == target and "the decoder crashed on it" in reject.reason and not reject.traceback
     assert len(list(out.glob("*/raw/*.parquet"))) == len(list((REPO / "sample_logs" / "dbd").iterdir())) - 1
+
+
+def test_an_internal_error_keeps_the_log_s_earlier_table(tmp_path, monkeypatch):
+    """A log a run fails on through a bug of ours (exit 5) says nothing of the log: the table an
+    earlier run made of it stays in raw/ (a rejected log's goes). It had been removed, with the
+    earlier run's navigation remade without it."""
+    from gliderlog.ingest import run as ingest_run
+    from gliderlog.ingest.registry import ADAPTERS
+
+    out = tmp_path / "out"
+    assert main(["ingest", str(REPO / "sample_logs"), "--out", str(out), "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.glob("*/raw/*.parquet")}
+    target = sorted((REPO / "sample_logs" / "dbd").glob("*.dbd"))[2]
+    real = ADAPTERS["binary"].read
+
+    def broken(ident, ctx):
+        if ident.path.name == target.name:
+            raise RuntimeError("a bug")
+        return real(ident, ctx)
+
+    monkeypatch.setattr(ADAPTERS["binary"], "read", broken)
+    result = ingest_run.logs_to_raw_parquet([REPO / "sample_logs"], out, workers=1, quiet=True)
+    (reject,) = result.rejects
+    assert reject.traceback and "internal error" in reject.reason
+    assert {p.name: p.read_bytes() for p in out.glob("*/raw/*.parquet")} == before

@@ -63,7 +63,7 @@ def place_files(dep: Deployment, results: dict[Path, FileResult],
                 raw: Path) -> tuple[list[FileResult], list[Reject], list[FileResult]]:
     """Rename each staged file of `dep` into `raw/`; a result without a staged file is already in place.
     A rejected log's table from an earlier run goes (`process` over the inputs would have none),
-    unless another log of the same output name is placed.
+    unless another log of the same output name is placed or the failure was ours (an internal error).
     A byte-identical copy of a log placed before it is neither placed nor rejected: its result's
     `same_as` names that log.
 
@@ -97,7 +97,9 @@ def place_files(dep: Deployment, results: dict[Path, FileResult],
                 r.staged.unlink(missing_ok=True)
         if r.reason is not None:
             rejects.append(Reject(log.path, r.reason, r.traceback))
-            if key not in taken:  # its table from an earlier run: the log it came from is no more
+            # its table from an earlier run: the log it came from is no more; unless the failure was
+            # ours (an internal error says nothing of the log: its good table stays)
+            if key not in taken and not r.traceback:
                 _remove_earlier(raw, log.output_name)
             continue
         if r.staged is not None:
