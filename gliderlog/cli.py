@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from gliderlog.executors.registry import EXECUTORS
-from gliderlog.status import INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE
+from gliderlog.status import INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE, UsageError
 
 
 def _ingest(args) -> int:
@@ -386,7 +386,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except UsageError as exc:  # an executor, an output folder...: what each command does not name itself
+        print(f"gliderlog {args.command}: {exc}", file=sys.stderr)
+        return USAGE
+    except Exception:  # a bug of ours: its own status, which monitoring tells from a rejected input (1)
+        import traceback
+
+        traceback.print_exc()
+        print("gliderlog: internal error (a bug of ours, please report it with the traceback above)", file=sys.stderr)
+        return INTERNAL_ERROR
 
 
 if __name__ == "__main__":

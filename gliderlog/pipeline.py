@@ -26,6 +26,7 @@ from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import STATE_DIR, IngestResult, internal_error, raw_parquet_of
+from gliderlog.status import UsageError
 from gliderlog.resources import pipelines_dir
 from gliderlog.watch.lock import run_lock
 
@@ -35,7 +36,7 @@ if TYPE_CHECKING:
 DEFAULT_PIPELINE = pipelines_dir() / "default.toml"
 
 
-class PipelineError(ValueError):
+class PipelineError(UsageError, ValueError):
     """A pipeline file that cannot be used; the message names the file and the key."""
 
 

@@ -208,3 +208,39 @@ def test_an_internal_error_keeps_the_log_s_earlier_table(tmp_path, monkeypatch):
     (reject,) = result.rejects
     assert reject.traceback and "internal error" in reject.reason
     assert {p.name: p.read_bytes() for p in out.glob("*/raw/*.parquet")} == before
+
+
+def test_where_the_work_cannot_go_is_a_usage_error_naming_it(tmp_path, monkeypatch, capsys):
+    """A scheduler address that is none, or one with no worker (which had held the run, and the
+    folder's lock, for ever), --scheduler on a local run, an --out that cannot hold outputs: exit 2
+    with a line naming it; they had been tracebacks with exit 1, the status of a rejected input."""
+    from gliderlog.executors import dask as gl_dask
+
+    logs = str(REPO / "sample_logs")
+    assert main(["process", logs, "--out", str(tmp_path / "o"), "--executor", "dask", "--scheduler", "notanaddress"]) == 2
+    assert "cannot reach the Dask scheduler at 'notanaddress'" in capsys.readouterr().err
+    monkeypatch.setattr(gl_dask, "WORKERS_S", 2.0)
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=":0") as empty:
+        assert main(["process", logs, "--out", str(tmp_path / "o"), "--executor", "dask",
+                     "--scheduler", empty.scheduler_address, "--quiet"]) == 2
+        assert f"no worker joined the Dask scheduler at {empty.scheduler_address}" in capsys.readouterr().err
+    assert main(["process", logs, "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "is for --executor dask" in capsys.readouterr().err
+    (tmp_path / "a file").write_text("")
+    assert main(["watch", logs, "--out", str(tmp_path / "a file"), "--once", "--quiet"]) == 2
+    assert "cannot hold the outputs: Not a directory" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").glob("*/raw"))
+
+
+def test_an_error_no_command_names_is_exit_5_with_its_traceback(tmp_path, monkeypatch, capsys):
+    """Anything a command does not catch is a bug of ours: exit 5 (INTERNAL_ERROR, which
+    monitoring watches for), with the traceback; it was Python's 1, a rejected input's status."""
+    import gliderlog.pipeline as pipeline
+
+    def boom(*a, **k):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(pipeline, "build_catalog", boom)
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "o"), "--quiet"]) == 5
+    err = capsys.readouterr().err
+    assert "RuntimeError: a bug" in err and "internal error" in err

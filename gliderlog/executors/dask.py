@@ -13,17 +13,34 @@ import sys
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from gliderlog.status import UsageError
+
+CONNECT_S = 20.0  # to reach the scheduler
+WORKERS_S = 60.0  # for its first worker
+
 
 class DaskExecutor:
     name = "dask"
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, quiet: bool = False):
-        from distributed import Client, LocalCluster
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise UsageError("--executor dask needs Dask's distributed: pip install 'gliderlog[dask]'") from None
 
         address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
         self._cluster = None
         if address:
-            self._client = Client(address)
+            try:
+                self._client = Client(address, timeout=CONNECT_S)
+            except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address
+                raise UsageError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+            try:  # a scheduler with no worker would hold the run (and the folder's lock) for ever
+                self._client.wait_for_workers(1, timeout=WORKERS_S)
+            except (TimeoutError, OSError):
+                self._client.close()
+                raise UsageError(f"no worker joined the Dask scheduler at {address} within {WORKERS_S:g} s "
+                                 f"(start some: dask worker {address})") from None
         else:
             self._cluster = LocalCluster(n_workers=max(1, workers or os.cpu_count() or 1), threads_per_worker=1,
                                          processes=True, dashboard_address=":0")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from gliderlog.executors.base import Executor
+from gliderlog.status import UsageError
 
 EXECUTORS = ("local", "dask")
 
@@ -12,9 +13,12 @@ def make_executor(kind: str = "local", *, workers: int | None = None, scheduler:
     if kind == "local":
         from gliderlog.executors.local import LocalExecutor
 
+        if scheduler:
+            raise UsageError(f"--scheduler {scheduler} is for --executor dask (this run is local)")
+
         return LocalExecutor(workers)
     if kind == "dask":
         from gliderlog.executors.dask import DaskExecutor
 
         return DaskExecutor(workers, scheduler, quiet=quiet)
-    raise ValueError(f"unknown executor {kind!r}; choose from {', '.join(EXECUTORS)}")
+    raise UsageError(f"unknown executor {kind!r}; choose from {', '.join(EXECUTORS)}")

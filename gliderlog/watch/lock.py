@@ -10,6 +10,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from gliderlog.status import UsageError
+
 
 _HELD: set[int] = set()  # lock fds of this process: a forked decoder must not keep the lock alive
 
@@ -35,14 +37,24 @@ class LockBusy(Exception):
         self.by_runs = by_runs
 
 
+def _open(path: Path) -> int:
+    """The lock file's descriptor (made with its folder if need be; the umask decides its mode, as
+    for every output: a group member may run a pass too); an output folder that cannot hold it (a
+    file, a read-only or missing place) is the command's usage error, named."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise UsageError(f"{path.parent.parent} cannot hold the outputs: {exc.strerror or exc} ({exc.filename or path})") from None
+
+
 @contextmanager
 def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
     """Hold an exclusive flock on `path` (created if need be) for the block; the kernel drops it if
     we die. `process` and `ingest` runs hold it shared (`run_lock`: several may write into one
     folder side by side, each leaving the others' young files), so that a watch pass, which removes
     every leftover it finds, never runs beside one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides, as for every output: a group member may run a pass too
+    fd = _open(path)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -76,8 +88,7 @@ def _busy(fd: int, path: Path) -> LockBusy:
 def run_lock(path: Path, quiet: bool = False) -> Iterator[None]:
     """The shared lock of a `process` or `ingest` run, waited for while a watch pass holds it (said
     on stderr unless `quiet`)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    fd = _open(path)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
