@@ -21,6 +21,7 @@ from gliderlog.pipeline import load_pipeline
 from gliderlog.watch.job import ends_mid_block, inbox_to_outputs
 from gliderlog.watch.ledger import Ledger
 from gliderlog.watch.lock import LockBusy, pass_lock
+from tests.outputs_check import assert_same_outputs
 
 PAST = time.time() - 7200
 
@@ -414,6 +415,29 @@ def test_the_rejects_of_no_deployment_keep_each_run_s_own(sim, tmp_path):
     os.utime(bad, (PAST, PAST))
     _pass(inbox, out, cache)
     assert not (out / "report.json").exists()
+
+
+def test_a_changed_pipeline_re_derives_what_process_would_write_with_it(sim, tmp_path):
+    """A pass with another pipeline file (a navigation method, the replay's sensors) and nothing
+    new in the inbox: its deployments are derived again, equal to `process` with that pipeline;
+    the next pass with it has nothing to do. It had said "nothing new" and kept the old method's
+    tables until a log arrived."""
+    files, cache = sim
+    inbox, out, ref = tmp_path / "in", tmp_path / "out", tmp_path / "ref"
+    for f in files[:4]:
+        _drop(f, inbox)
+    linear = tmp_path / "linear.toml"
+    linear.write_text('[navigation]\nmethod = "linear"\n')
+    watch = ["watch", str(inbox), "--out", str(out), "--once", "--settle", "0", "--cache-dir", str(cache), "--quiet"]
+    assert main(watch) == 0
+    assert main([*watch, "--pipeline", str(linear)]) == 0
+    assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--pipeline", str(linear), "--quiet"]) == 0
+    assert_same_outputs(out, ref)
+    [report] = out.glob("*/report.json")
+    assert json.loads(report.read_text())["navigation"]["method"] == "linear"
+    before = _tree(out)
+    r = inbox_to_outputs(inbox, out, config=load_pipeline(linear), cache_dirs=(cache,), settle_s=0.0, quiet=True)
+    assert not r.derived and _tree(out) == before
 
 
 def test_a_renamed_log_is_followed_and_its_raw_footer_names_it_as_process_would(sim, tmp_path):

@@ -20,6 +20,7 @@ so that a pass killed at any moment leaves a consistent state that the next pass
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from gliderlog import __version__
 from gliderlog.atomic import inside, temp_path_beside
 from gliderlog.ingest.base import LogIdentity, RejectedFile
 from gliderlog.ingest.catalog import Deployment, Reject, group_deployments
@@ -190,9 +192,13 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     broken = incomplete_deployments(out, rows)
     if broken:
         ledger.mark_dirty(broken)
+    derived_with = derivation_digest(config)
+    if ledger.meta("derived_with") != derived_with:  # another pipeline or version: `process` would write other outputs
+        ledger.mark_dirty({r.deployment for r in rows.values() if r.deployment and r.status == "done"})
     dirty = set(ledger.dirty())
     if not new and not dirty and not touched:
         _write_unassigned(out, inbox, rows, order)
+        ledger.set_meta("derived_with", derived_with)
         return result
 
     # Every known log, old ones from the ledger; pairing and grouping come from all of them.
@@ -319,7 +325,15 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     result.derived.sort()
     result.failed.sort()
     _write_unassigned(out, inbox, ledger.files(), order)
+    ledger.set_meta("derived_with", derived_with)  # the failed stay dirty: derived again, with it
     return result
+
+
+def derivation_digest(config: dict) -> str:
+    """What a deployment's outputs are derived with besides its logs: the pipeline's navigation,
+    replay and export sections and the version (its ingest section decides the logs' tables)."""
+    text = json.dumps({k: config.get(k) for k in ("navigation", "replay", "export")}, sort_keys=True, default=str)
+    return hashlib.sha256(f"{__version__}\n{text}".encode()).hexdigest()
 
 
 def _foreign_tables(out: Path, name: str, placed: set[str], arriving: list[LogIdentity]) -> list[str]:

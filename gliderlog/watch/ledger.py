@@ -46,6 +46,10 @@ CREATE TABLE IF NOT EXISTS deployments(
     dirty INTEGER NOT NULL,  -- 1: its outputs must be re-derived (set before any change, cleared after all are in place)
     updated_utc TEXT
 );
+CREATE TABLE IF NOT EXISTS meta(
+    key TEXT PRIMARY KEY,    -- derived_with: the digest of the pipeline sections and version the outputs were derived with
+    value TEXT
+);
 """
 
 COLUMNS = ("path", "size", "mtime_ns", "sha256", "status", "reason", "deployment", "outputs", "updated_utc",
@@ -179,6 +183,15 @@ class Ledger:
         self.db.executemany("INSERT INTO deployments(name, dirty, updated_utc) VALUES (?, 1, ?) "
                             "ON CONFLICT(name) DO UPDATE SET dirty = 1, updated_utc = excluded.updated_utc",
                             [(n, now) for n in sorted(set(names))])
+
+    def meta(self, key: str) -> str | None:
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else row[0]
+
+    def set_meta(self, key: str, value: str) -> None:
+        with self._tx():
+            self.db.execute("INSERT INTO meta(key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+                            (key, value))
 
     def clear_dirty(self, name: str) -> None:
         with self._tx():
