@@ -26,6 +26,7 @@ from gliderlog.executors.local import LocalExecutor
 from gliderlog.ingest.catalog import build_catalog
 from gliderlog.ingest.parquet import CODECS
 from gliderlog.ingest.run import STATE_DIR, IngestResult, internal_error, raw_parquet_of
+from gliderlog.pipeline_values import check_values
 from gliderlog.status import UsageError
 from gliderlog.resources import pipelines_dir
 from gliderlog.watch.lock import run_lock
@@ -46,21 +47,31 @@ def load_pipeline(path: Path | None = None) -> dict:
     if path is None:
         return config
     try:
-        given = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+        given = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise PipelineError(f"{path}: {exc}") from None
     for section, values in given.items():
         if section not in config:
             raise PipelineError(f"{path}: unknown section [{section}]; known: {', '.join(config)}")
+        if not isinstance(values, dict):
+            raise PipelineError(f"{path}: {section} = {values!r} must be a section, [{section}]")
         unknown = set(values) - set(config[section])
         if unknown:
             raise PipelineError(f"{path}: unknown key(s) {', '.join(sorted(unknown))} in [{section}]")
+    problems = check_values(given, config)
+    if problems:
+        raise PipelineError(f"{path}: " + "; ".join(problems))
+    for section, values in given.items():
         config[section] = {**config[section], **values}
     meta = config["export"].get("metadata", "")
     if meta and not Path(meta).is_absolute():  # relative to the pipeline file, wherever the run starts
         config["export"]["metadata"] = str(Path(path).resolve().parent / meta)
     check_export(config, path)
     raw_compression(config)
+    try:
+        nav_params(config)  # its choices (method, dr_step, ...), before any log is read
+    except (TypeError, ValueError) as exc:
+        raise PipelineError(f"{path}: [navigation] {exc}") from None
     return config
 
 

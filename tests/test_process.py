@@ -135,6 +135,42 @@ def test_pipeline_file_selects_the_method_and_unknown_keys_are_refused(tmp_path,
     assert "methd" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("text, named", [
+    ("[navigation]\nmax_speed_mps = -3.0", "max_speed_mps = -3.0: must be a finite number above 0"),
+    ("[navigation]\nmax_speed_mps = nan", "max_speed_mps = nan"),
+    ("[navigation]\nmax_speed_mps = '3.0'", "must be a number, not text"),
+    ("[navigation]\nuse_x_dr_state = 'no'", "use_x_dr_state = 'no': must be true or false"),
+    ("[navigation]\nqc_neighbours = 1000000000", "qc_neighbours = 1000000000"),
+    ("[navigation]\nqc_neighbours = 2.5", "must be an integer"),
+    ("[navigation]\nsmoother_knot_s = 0.001", "smoother_knot_s = 0.001"),
+    ("[navigation]\nmethod = 'kalman'", "method must be one of"),
+    ("[navigation]\ndeclination_deg = 'east'", "declination_deg must be a number"),
+    ("navigation = 'linear'", "must be a section, [navigation]"),
+    ("[ingest]\ndeployment_gap_days = 0", "deployment_gap_days = 0"),
+    ("[replay]\nsensors = 'm_depth'", "must be a list of names"),
+    ("[replay]\nsensors = ['m_depth', 'm_depth']", "names a sensor twice"),
+    ("[export]\nprofile_min_points = -5", "profile_min_points = -5"),
+])
+def test_a_pipeline_value_of_the_wrong_type_or_range_is_refused_before_any_log_is_read(tmp_path, capsys, text, named):
+    """Each of these had decoded every log and then failed as an internal error (exit 5), run
+    with nonsense and exit 0 (a negative max_speed_mps rejected every fix; "no" meant yes), or
+    allocated until the machine ran out of memory. Exit 2 naming the file, key and why; no output."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text + "\n")
+    out = tmp_path / "out"
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(out), "--pipeline", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and named in err, err
+    assert not out.exists()
+
+
+def test_a_pipeline_file_that_is_not_text_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\xff\xfe[navigation]\n")
+    assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "o"), "--pipeline", str(bad), "--quiet"]) == 2
+    assert "utf-8" in capsys.readouterr().err
+
+
 def test_every_real_deployment_processes_without_an_error(real_logs, tmp_path, capsys):
     out = tmp_path / "out"
     status = main(["process", str(real_logs), "--out", str(out), "--quiet"])
