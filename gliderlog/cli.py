@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -64,9 +65,6 @@ def _watch(args) -> int:
 
     if not args.inbox.is_dir():
         print(f"gliderlog watch: {args.inbox} is not a folder", file=sys.stderr)
-        return USAGE
-    if args.interval <= 0 or args.settle < 0:
-        print("gliderlog watch: --interval must be positive and --settle not negative", file=sys.stderr)
         return USAGE
     try:
         return watch(args.inbox, args.out, once=args.once, interval_s=args.interval, settle_s=args.settle,
@@ -152,6 +150,26 @@ def _simulate_knobs(args) -> dict:
     if args.gps_interval is not None:
         knobs["gps_interval_s"] = args.gps_interval
     return knobs
+
+
+def _number(low: float, high: float, low_open: bool = True, kind=float):
+    """An argparse type: a finite number (kind) in (low, high] ((low, high] or [low, high]); NaN and
+    infinities had passed checks such as `<= 0` (a watch loop polling without pause, a simulated
+    mission of NaN days filling the memory)."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {'an integer' if kind is int else 'a number'}: {text!r}") from None
+        if not math.isfinite(v) or v < low or v > high or (low_open and v == low):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {'above' if low_open else 'at least'} {low:g} "
+                                             f"and at most {high:g}")
+        return v
+    return parse
+
+
+_COUNT = _number(1, 100_000, low_open=False, kind=int)  # processes, runs...
+_WEEK_S = 7 * 86400.0
 
 
 def _minutes_range(text: str) -> tuple[float, float]:
@@ -245,7 +263,7 @@ def _log_inputs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, type=Path, help="output folder; one subfolder per deployment")
     p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
                    help="folder of sensor-list caches (.cac/.ccc); may repeat. Also searched: cache/ beside or above the logs")
-    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
+    p.add_argument("--workers", type=_COUNT, default=None, help="decoding processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -276,8 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inbox", type=Path, metavar="INBOX", help="folder the logs arrive in (searched recursively)")
     p.add_argument("--out", required=True, type=Path, help="output folder, as for process; its state in DIR/.gliderlog/")
     p.add_argument("--once", action="store_true", help="one pass, then exit (for cron or a systemd timer)")
-    p.add_argument("--interval", type=float, default=60.0, metavar="S", help="seconds between polls when not woken by file events (default 60)")
-    p.add_argument("--settle", type=float, default=30.0, metavar="S", help="a file modified less than S seconds ago is still arriving (default 30)")
+    p.add_argument("--interval", type=_number(0.0, _WEEK_S), default=60.0, metavar="S", help="seconds between polls when not woken by file events (default 60)")
+    p.add_argument("--settle", type=_number(0.0, _WEEK_S, low_open=False), default=30.0, metavar="S", help="a file modified less than S seconds ago is still arriving (default 30)")
     p.add_argument("--wait", action="store_true", help="wait for another pass holding the lock instead of exiting 3")
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML (default: pipelines/default.toml)")
     p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
@@ -294,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--metadata", type=Path, default=None, metavar="FILE",
                    help="deployment metadata, TOML or JSON (pipelines/metadata.example.toml); default: the pipeline's [export] metadata")
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML whose [export] section sets the profile splitting")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=_COUNT, default=None,
                    help="processes (default: one per core): writing one deployment's profile files, or one deployment each")
     p.add_argument("--quiet", action="store_true")
     _executor_options(p)
@@ -302,23 +320,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--days", type=float, default=1.0)
+    p.add_argument("--days", type=_number(0.0, 400.0), default=1.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--format", default="dbd", help="comma-separated: dbd (binary .dbd/.ebd + cache), dba, csv")
     p.add_argument("--byte-order", choices=["little", "big"], default="little")
     p.add_argument("--inline-sensor-list", action="store_true", help="write the sensor list in each file instead of a .cac cache")
     p.add_argument("--compress", action="store_true", help="write LZ4-compressed .dcd/.ecd instead of .dbd/.ebd")
     p.add_argument("--ideal", action="store_true", help="no sensor or GPS errors and a constant current (exactness tests)")
-    p.add_argument("--extra-sensors", type=int, default=0, metavar="N",
+    p.add_argument("--extra-sensors", type=_number(0, 60_000, low_open=False, kind=int), default=0, metavar="N",
                    help="pad flight logs with N rarely updated sensors, to the width of a real full-resolution .dbd (~1700)")
     p.add_argument("--no-x-dr-state", action="store_true", help="leave x_dr_state out of the flight logs (as many exports do)")
-    p.add_argument("--surface-depth-offset", type=float, default=None, metavar="M",
+    p.add_argument("--surface-depth-offset", type=_number(0.0, 100.0, low_open=False), default=None, metavar="M",
                    help="each surface record's m_depth reads up to M metres deep (uniform 0..M), as real pressure sensors do")
     p.add_argument("--surface-minutes", type=_minutes_range, default=None, metavar="MIN[,MAX]",
                    help="length of each surface interval after a dive, minutes (default 10,20)")
-    p.add_argument("--descent-fixes", type=float, default=None, metavar="P",
+    p.add_argument("--descent-fixes", type=_number(0.0, 1.0, low_open=False), default=None, metavar="P",
                    help="probability per dive of a good fix logged a few seconds into the descent (default 0)")
-    p.add_argument("--gps-interval", type=float, default=None, metavar="S", help="seconds between surface fixes (default 60)")
+    p.add_argument("--gps-interval", type=_number(0.0, 86400.0), default=None, metavar="S", help="seconds between surface fixes (default 60)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
 
@@ -341,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pipeline", type=Path, default=None, help="pipeline TOML whose [navigation] parameters every method shares")
     p.add_argument("--cache-dir", action="append", default=[], type=Path, metavar="DIR",
                    help="folder of sensor-list caches (.cac/.ccc); may repeat")
-    p.add_argument("--workers", type=int, default=None, help="decoding processes (default: one per core)")
+    p.add_argument("--workers", type=_COUNT, default=None, help="decoding processes (default: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (the table is still printed)")
     p.set_defaults(func=_evaluate)
 

@@ -71,3 +71,26 @@ def test_wheel_in_a_fresh_venv_processes_views_and_watches_from_another_folder(w
     (watched,) = (elsewhere / "watched").glob("sim_unit_01-*")
     assert watched.name == deployment.name
     assert pq.read_table(watched / "navigation" / "currents.parquet").equals(pq.read_table(deployment / "navigation" / "currents.parquet"))
+
+
+@pytest.mark.parametrize("args", [
+    ["watch", ".", "--out", "o", "--once", "--interval", "nan"],  # had polled without pause
+    ["watch", ".", "--out", "o", "--once", "--interval", "inf"],  # had crashed the loop (OverflowError)
+    ["watch", ".", "--out", "o", "--once", "--settle", "nan"],
+    ["simulate", "--out", "o", "--days", "nan"],  # had filled the memory
+    ["simulate", "--out", "o", "--days", "0"],  # had been a traceback
+    ["simulate", "--out", "o", "--extra-sensors", "-5"],
+    ["process", ".", "--out", "o", "--workers", "0"],
+    ["ingest", ".", "--out", "o", "--workers", "-2"],
+])
+def test_numbers_a_command_cannot_use_are_usage_errors(tmp_path, monkeypatch, capsys, args):
+    """NaN, infinities and out-of-range counts are refused by the parser (exit 2, naming the
+    option) before anything runs."""
+    from gliderlog.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert f"argument {next(a for a in args if a.startswith('--') and a not in ('--out', '--once'))}" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

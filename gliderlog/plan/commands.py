@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -72,7 +73,7 @@ def run_plan(currents: Path, start: tuple[float, float], end: tuple[float, float
              waypoints: int = 5, checkpoints: int = 0, uncertainty_m: float = 0.0, runs: int = 20,
              start_time: str | None = None, method: str = "SLSQP", seed: int = 0, wpt_dist_m: float = 100.0) -> dict:
     """Plan, write the outputs to `out`, return the summary (`plan.json`)."""
-    if speed_mps <= 0:
+    if not speed_mps > 0 or not math.isfinite(speed_mps):  # NaN too
         raise PlanError("--speed must be positive (m/s through water)")
     if waypoints < 0 or checkpoints < 0 or runs < 1 or uncertainty_m < 0:
         raise PlanError("--waypoints and --checkpoints must not be negative, --runs at least 1, --uncertainty-m >= 0")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -45,7 +46,7 @@ def run_scan(points: Path, out: Path, *, threshold: float = 0.1, threshold_m: fl
              method: str = "furthest-line", speed_mps: float = 0.3, start_time: str | None = None) -> dict:
     if method not in METHODS + BASELINES:
         raise PlanError(f"unknown method {method!r}")
-    if speed_mps <= 0 or (threshold_m is None and threshold <= 0) or (threshold_m is not None and threshold_m <= 0):
+    if not all(x > 0 and math.isfinite(x) for x in (speed_mps, threshold if threshold_m is None else threshold_m)):  # NaN too
         raise PlanError("--speed and the threshold must be positive")
     lat, lon, names, skipped = read_points(points)
     # the points' mean direction, not their longitudes' mean: across 180 deg that is 0 deg
