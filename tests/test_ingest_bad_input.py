@@ -8,11 +8,13 @@ from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
+import pytest
 
 from gliderlog.cli import main
 from gliderlog.ingest.parquet import read_footer
 
 FACTORED = "smerckel__dbdreader/amadeus-2014-204-05-002.sbd"  # cache 093bd5ed.cac
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs"
 
 
 def run(*args) -> int:
@@ -413,3 +415,29 @@ def test_a_merged_dba_has_each_clock_checked_on_its_own(tmp_path):
         clocks.append([f for f in json.loads(read_footer(p).get("gliderlog.flags", "[]")) if "backwards" in f])
     assert clocks[0] == [] and len(clocks[1]) == 1, clocks
     assert clocks[1][0].startswith("m_present_time goes backwards 1 times (first after record 41)"), clocks
+
+
+@pytest.mark.parametrize("mapping, why", [
+    ("not = toml = at all", "cannot be read"),
+    ('name = "x"\ntime = "timeofday"\n', "no [columns.NAME] tables"),
+    ('time = "timeofday"\n[columns.timeofday]\nunits = "s"\n', "lacks its sensor"),
+    ('time = "clock"\n[columns.timeofday]\nsensor = "m_present_time"\n', "names none of its columns"),
+])
+def test_a_broken_csv_mapping_rejects_the_csv_that_needs_it_naming_the_mapping(tmp_path, monkeypatch, capsys, mapping, why):
+    """A mapping file that cannot be used (not TOML, no columns, no sensor, a time column it does
+    not have) had failed the whole run with a traceback, the binary logs beside the CSV unread."""
+    import gliderlog.ingest.csv as gl_csv
+
+    maps = tmp_path / "mappings"
+    maps.mkdir()
+    (maps / "broken.toml").write_text(mapping)
+    monkeypatch.setattr(gl_csv, "MAPPINGS_DIR", maps)
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    (inputs / "ok-2024-001-0-0.csv").write_text("timeofday,depth\n1700000000.0,1.5\n")
+    shutil.copytree(SAMPLE / "dbd", inputs / "dbd")
+    shutil.copytree(SAMPLE / "cache", inputs / "cache")
+    assert run(inputs, "--out", tmp_path / "out") == 1
+    line = next(l for l in capsys.readouterr().err.splitlines() if "ok-2024-001-0-0.csv" in l)
+    assert "broken.toml" in line and why in line, line
+    assert len(list((tmp_path / "out").glob("sim_unit_01-*/raw/*.parquet"))) == len(list((SAMPLE / "dbd").iterdir()))

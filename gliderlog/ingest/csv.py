@@ -27,8 +27,29 @@ MAPPINGS_DIR = pipelines_dir() / "mappings"
 LONG_NAME_IN = re.compile(r"(.+?-\d{4}-\d{1,3}-\d+-\d+)")
 
 
-def load_mappings(folder: Path = MAPPINGS_DIR) -> list[dict]:
-    return [tomllib.loads(p.read_text()) | {"_file": p.name} for p in sorted(folder.glob("*.toml"))]
+def load_mappings(folder: Path | None = None) -> list[dict]:
+    """The CSV column mappings (`pipelines/mappings/*.toml`), each checked: a broken one had failed
+    the whole run with a traceback; now each CSV that needs the mappings is rejected naming it."""
+    return [_checked_mapping(p) for p in sorted((folder or MAPPINGS_DIR).glob("*.toml"))]
+
+
+def _checked_mapping(path: Path) -> dict:
+    try:
+        m = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise RejectedFile(f"the CSV mapping {path} cannot be read: {exc}") from None
+    columns = m.get("columns")
+    why = None
+    if not isinstance(columns, dict) or not columns:
+        why = "it has no [columns.NAME] tables"
+    elif not all(isinstance(spec, dict) and isinstance(spec.get("sensor"), str) and spec["sensor"]
+                 for spec in columns.values()):
+        why = "a [columns.NAME] table lacks its sensor = \"...\""
+    elif not isinstance(m.get("time"), str) or m["time"] not in columns:
+        why = "its time = \"...\" names none of its columns"
+    if why:
+        raise RejectedFile(f"the CSV mapping {path} cannot be used: {why}")
+    return m | {"_file": path.name}
 
 
 _PADDED = re.compile(rb"[ \t],|,[ \t]")
