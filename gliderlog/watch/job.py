@@ -193,12 +193,14 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     if broken:
         ledger.mark_dirty(broken)
     derived_with = derivation_digest(config)
-    if ledger.meta("derived_with") != derived_with:  # another pipeline or version: `process` would write other outputs
+    same_pipeline = ledger.meta("derived_with") == derived_with
+    if not same_pipeline:  # another pipeline or version: `process` would write other outputs
         ledger.mark_dirty({r.deployment for r in rows.values() if r.deployment and r.status == "done"})
     dirty = set(ledger.dirty())
     if not new and not dirty and not touched:
         _write_unassigned(out, inbox, rows, order)
-        ledger.set_meta("derived_with", derived_with)
+        if not same_pipeline:  # a quiet pass writes nothing
+            ledger.set_meta("derived_with", derived_with)
         return result
 
     # Every known log, old ones from the ledger; pairing and grouping come from all of them.
@@ -325,7 +327,8 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     result.derived.sort()
     result.failed.sort()
     _write_unassigned(out, inbox, ledger.files(), order)
-    ledger.set_meta("derived_with", derived_with)  # the failed stay dirty: derived again, with it
+    if not same_pipeline:  # the failed stay dirty: derived again, with it
+        ledger.set_meta("derived_with", derived_with)
     return result
 
 
