@@ -153,9 +153,9 @@ def _simulate_knobs(args) -> dict:
 
 
 def _number(low: float, high: float, low_open: bool = True, kind=float):
-    """An argparse type: a finite number (kind) in (low, high] ((low, high] or [low, high]); NaN and
-    infinities had passed checks such as `<= 0` (a watch loop polling without pause, a simulated
-    mission of NaN days filling the memory)."""
+    """An argparse type: a finite number of `kind` in (low, high], or in [low, high] when not
+    `low_open`; NaN and infinities had passed checks such as `<= 0` (a watch loop polling without
+    pause, a simulated mission of NaN days filling the memory)."""
     def parse(text: str):
         try:
             v = kind(text)
