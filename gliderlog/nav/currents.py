@@ -17,7 +17,7 @@ import pandas as pd
 
 from gliderlog.nav.arrays import ffill
 from gliderlog.nav.deadreckon import magnetic_variation_rad
-from gliderlog.nav.geodesy import magnetic_to_true
+from gliderlog.nav.geodesy import magnetic_to_true, wrap_lon_deg
 
 __all__ = ["CURRENT_COLUMNS", "dive_currents", "glider_currents", "glider_current_in_use", "running_field",
            "to_datetime"]
@@ -120,12 +120,8 @@ def dive_currents(time_s, dives: pd.DataFrame, span_of_dive, df_e_m, df_n_m, dur
         j = np.clip(np.searchsorted(t, t_uv), 1, len(t) - 1)
         w = (t_uv - t[j - 1]) / np.where(t[j] > t[j - 1], t[j] - t[j - 1], 1.0)
         lat_uv = lat[j - 1] + w * (lat[j] - lat[j - 1])
-        d_lon = lon[j] - lon[j - 1]
-        d_lon[d_lon > 180.0] -= 360.0  # two records either side of the antimeridian
-        d_lon[d_lon < -180.0] += 360.0
-        lon_uv = lon[j - 1] + w * d_lon
-        lon_uv[lon_uv > 180.0] -= 360.0
-        lon_uv[lon_uv < -180.0] += 360.0
+        d_lon = wrap_lon_deg(lon[j] - lon[j - 1])  # two records either side of the antimeridian
+        lon_uv = wrap_lon_deg(lon[j - 1] + w * d_lon)
     else:  # no dive, or a deployment of one record (all its others dropped as impossible)
         lat_uv, lon_uv = np.asarray(lat, "float64")[i0], np.asarray(lon, "float64")[i0]
     gu, gv = glider_uv if glider_uv is not None else (np.full(nd, np.nan), np.full(nd, np.nan))

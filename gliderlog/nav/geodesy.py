@@ -28,6 +28,7 @@ __all__ = [
     "enu_m_to_geodetic",
     "enu_m_to_geodetic_runs",
     "magnetic_to_true",
+    "wrap_lon_deg",
 ]
 
 NMEA_SENTINEL = 69696969.0  # m_gps_lat/lon value "never set"
@@ -272,9 +273,7 @@ def enu_m_to_geodetic_runs(east_m, north_m, run_start, origin_lat_deg, origin_lo
         if frame_deg is not None:
             out[2, far], out[3, far] = geodetic_to_enu_m(out[0, far], out[1, far], *frame_deg)
     out[:, ~finite] = np.nan
-    lon = out[1]  # the polynomial's longitudes run on over the antimeridian; pymap3d's are wrapped
-    lon[lon > 180.0] -= 360.0
-    lon[lon < -180.0] += 360.0
+    wrap_lon_deg(out[1])  # the polynomial's longitudes run on over the antimeridian; pymap3d's are wrapped
     return _with_frame(out, shape)
 
 
@@ -283,6 +282,14 @@ def _with_frame(out, shape):
     gets NaN for the last two."""
     nan = np.broadcast_to(np.nan, shape)
     return tuple(out.reshape((len(out),) + shape)) + (nan, nan)[:4 - len(out)]
+
+
+def wrap_lon_deg(lon_deg: np.ndarray) -> np.ndarray:
+    """Longitudes (degrees, float array, changed in place and returned) moved by a turn into
+    [-180, 180]; those already there are left to the bit (`(x + 180) % 360 - 180` is not)."""
+    lon_deg[lon_deg > 180.0] -= 360.0
+    lon_deg[lon_deg < -180.0] += 360.0
+    return lon_deg
 
 
 def magnetic_to_true(x_mps, y_mps, mag_var_rad):
