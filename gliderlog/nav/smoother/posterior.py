@@ -29,7 +29,7 @@ def functionals(p: Problem, J, steps):
     the outputs need: per dive its mean current x duration (east, north), per evaluation point
     the position (east, north), the globals. J, steps: `dr_sums` at the solution's globals."""
     ns, nk, nb, nd, iP, iD, iQ, iC, iG = p.ns, p.nk, p.nb, p.nd, p.iP, p.iD, p.iQ, p.iC, p.iG
-    sb, sa, tau, T, W, live, closed = p.sb, p.sa, p.tau, p.T, p.W, p.live, p.closed
+    sb, sa, tau, T, W, closed = p.sb, p.sa, p.tau, p.T, p.W, p.closed
     cu, start, end, t, ta, td, kj, kf, dt, dstep = p.cu, p.start, p.end, p.t, p.pieces.ta, p.pieces.td, p.kj, p.kf, p.dt, p.dstep
     R = Rows()
     nx = p.nx
