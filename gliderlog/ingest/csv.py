@@ -72,13 +72,14 @@ def _choose(columns: list[str]) -> dict | None:
     """dbd2csv when the header names a Slocum clock; else the mapping that shares most columns."""
     if any(t in columns for t in TIME_SENSORS):
         return None
-    scored = [(len(set(m["columns"]) & set(columns)), m) for m in load_mappings()]
+    mappings = load_mappings()
+    scored = [(len(set(m["columns"]) & set(columns)), m) for m in mappings]
     scored = [s for s in scored if s[0] > 0]
     if not scored:
         if len(columns) == 1 and (sep := next((d for d in (";", "\t", "|") if d in columns[0]), None)):
             raise RejectedFile(f"CSV header is one column holding {sep!r}: gliderlog reads comma-separated "
                                "files (export with ',' as the delimiter and '.' as the decimal mark)")
-        known = ", ".join(f"{m['_file']} (time column {m['time']!r})" for m in load_mappings())
+        known = ", ".join(f"{m['_file']} (time column {m['time']!r})" for m in mappings)
         raise RejectedFile(
             f"CSV header names no Slocum clock (m_present_time/sci_m_present_time) and matches no mapping; "
             f"known mappings: {known or 'none'}"
