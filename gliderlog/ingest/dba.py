@@ -99,11 +99,11 @@ class DbaAdapter:
             if pa.types.is_floating(col.type):
                 col = pc.fill_null(col, np.nan)  # not updated is NaN in float columns, as from binaries
             arrays.append(col)
-        seconds = merged_time({t: table.column(t).to_numpy(zero_copy_only=False) for t in TIME_SENSORS if t in names})
+        clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in names}
+        seconds = merged_time(clocks)
         out = pa.Table.from_arrays([time_from_seconds(seconds), *arrays], names=["time", *names])
         if ident.kind == "merged":  # flight rows, then science rows: each clock on its own
-            flags = [f for t in TIME_SENSORS if t in names
-                     for f in clock_flags(table.column(t).to_numpy(zero_copy_only=False).astype("float64"), t)]
+            flags = [f for t, column in clocks.items() for f in clock_flags(column, t)]
         else:
             flags = clock_flags(seconds)
         flags += name_flags(names)
