@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from gliderlog.executors.registry import EXECUTORS
-from gliderlog.status import INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE, UsageError
+from gliderlog.status import (EXECUTOR_LOST, INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE, ExecutorLost,
+                              UsageError)
 
 
 def _ingest(args) -> int:
@@ -409,6 +410,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:  # an executor, an output folder...: what each command does not name itself
         print(f"gliderlog {args.command}: {exc}", file=sys.stderr)
         return USAGE
+    except ExecutorLost as exc:
+        print(f"gliderlog {args.command}: {exc}", file=sys.stderr)
+        return EXECUTOR_LOST
     except Exception:  # a bug of ours: its own status, which monitoring tells from a rejected input (1)
         import traceback
 

@@ -108,6 +108,33 @@ def test_a_worker_killed_mid_run_leaves_the_same_outputs(mission, tmp_path):
     assert_same_outputs(out, local)
 
 
+def test_a_scheduler_lost_mid_run_is_its_own_exit_status_and_a_rerun_completes(mission, tmp_path):
+    """The scheduler stops while units run: one line saying so and how far the run got, exit 6
+    (it was exit 5 with Dask's traceback, "a bug of ours"); what finished is whole, and the same
+    command run again (here locally) brings the outputs to a clean run's."""
+    local = tmp_path / "local"
+    assert main(["process", str(mission), "--out", str(local), "--quiet"]) == 0
+    out = tmp_path / "dask"
+    c = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0")
+    try:
+        run = subprocess.Popen([sys.executable, "-m", "gliderlog", "process", str(mission), "--out", str(out),
+                                "--executor", "dask", "--scheduler", c.scheduler_address, "--quiet"],
+                               stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and run.poll() is None and \
+                not any(w.processing for w in c.scheduler.workers.values()):
+            time.sleep(0.02)
+        assert run.poll() is None, "the run ended before the scheduler could be stopped"
+    finally:
+        c.close()
+    _, err = run.communicate(timeout=300)
+    assert run.returncode == 6, err
+    assert "lost the Dask scheduler at " in err and "run the command again" in err
+    assert "Traceback" not in err and "internal error" not in err
+    assert main(["process", str(mission), "--out", str(out), "--quiet"]) == 0
+    assert_same_outputs(out, local)
+
+
 def test_bad_input_is_a_reject_with_dask_exactly_as_locally(real_logs, cluster, tmp_path):
     damaged = [real_logs / "smerckel__dbdreader" / "02450137.tcd", real_logs / "mousebrains__dbd2netcdf-python" / "01330005.tcd"]
     good = real_logs / "SECOORA__GUTILS"

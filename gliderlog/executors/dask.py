@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from gliderlog.status import UsageError
+from gliderlog.status import ExecutorLost, UsageError
 
 CONNECT_S = 20.0  # to reach the scheduler
 WORKERS_S = 60.0  # for its first worker
@@ -30,6 +30,7 @@ class DaskExecutor:
 
         address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
         self._cluster = None
+        self._where = f"the Dask scheduler at {address}" if address else "the LocalCluster"
         if address:
             try:
                 self._client = Client(address, timeout=CONNECT_S)
@@ -53,6 +54,8 @@ class DaskExecutor:
 
     def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple],
                       on_crash: Callable[[tuple, str], Any] | None = None) -> Iterator[Any]:
+        from concurrent.futures import CancelledError
+
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
@@ -62,6 +65,7 @@ class DaskExecutor:
         # pure=False: the same arguments twice (a re-run) must run again, not be answered from memory
         futures = self._client.map(lambda args: fn(*args), tasks, pure=False)
         task_of = {f.key: t for f, t in zip(futures, tasks)}
+        done = 0
         for future in as_completed(futures):
             try:
                 result = future.result()
@@ -69,6 +73,15 @@ class DaskExecutor:
                 if on_crash is None:
                     raise
                 result = on_crash(task_of[future.key], f"every worker running it died ({exc})")
+            except Exception as exc:
+                # nothing of ours cancels a unit: a cancelled one, or any failure once the client
+                # has lost its scheduler, is the cluster gone, not the unit's fault
+                if not isinstance(exc, CancelledError) and self._client.status == "running":
+                    raise
+                raise ExecutorLost(f"lost {self._where} after {done} of {len(tasks)} units of work "
+                                   f"({type(exc).__name__}); the units that finished have their outputs "
+                                   f"in place: run the command again for the rest") from None
+            done += 1
             yield result
             future.release()
 

@@ -80,7 +80,8 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
 
     Units run on `executor` ("local" or "dask" at `scheduler`), kept from pass to pass in loop mode;
     only this process writes the ledger. Raises `PipelineError` for a bad pipeline file and
-    `LockBusy` when another pass holds the lock.
+    `LockBusy` when another pass holds the lock, `ExecutorLost` when the Dask scheduler goes away
+    mid-pass (the loop ends: what restarts it reconnects).
     """
     config = load_pipeline(pipeline)
     with make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
