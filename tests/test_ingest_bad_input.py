@@ -160,6 +160,22 @@ def test_a_folder_holding_no_log_is_named_not_passed_as_done(tmp_path, capsys):
     assert run(logs, logs / ".", "--out", tmp_path / "out2") == 0
 
 
+def test_a_csv_of_its_header_only_is_kept_and_flagged(tmp_path):
+    """An export that stopped before its data: not a reject (its columns are read), but said, where
+    a binary log of no record (a science computer left idle) is not."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n")
+    (logs / "ok-2024-001-0-1.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    assert run(logs, "--out", tmp_path / "out") == 0
+    flags = {p.name.split(".")[0][-1]: json.loads(read_footer(p)["gliderlog.flags"])
+             for p in (tmp_path / "out").glob("*/raw/*.parquet")}
+    assert flags == {"0": ["no records: the file holds its header row only"], "1": []}, flags
+    [report] = (tmp_path / "out").glob("*/report.json")
+    counts = json.loads(report.read_text())["counts"]
+    assert counts["flagged"] == 1 and counts["records"] == 1, counts
+
+
 def test_truncated_binary_is_rejected_and_earlier_outputs_survive(real_logs, tmp_path):
     src = real_logs / "SECOORA__GUTILS" / "modena-2015-174-7-0.dbd"
     logs = tmp_path / "logs"

@@ -177,6 +177,8 @@ class CsvAdapter:
             metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
         out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
         flags = clock_flags(seconds)
+        if not out.num_rows:  # a binary log of no record is an idle computer; a CSV of none, an export cut short
+            flags.append("no records: the file holds its header row only")
         if mapping is None:  # dbd2csv: Slocum's names (a mapped export names its columns its own way)
             flags += name_flags(list(table.column_names))
         garbled = {k: v for k, v in garbled.items() if v}
