@@ -22,7 +22,7 @@ BOUNDS = {
     **{("navigation", k): _POSITIVE for k in (
         "accuracy_max_m", "hdop_max", "max_speed_mps", "uere_m", "min_surface_s", "fit_window_s",
         "smoother_current_change_mps", "smoother_current_curvature_mps", "smoother_current_sigma_mps",
-        "smoother_drift_sigma_mps", "smoother_drift_change_mps", "smoother_drift_rate_mps2",
+        "smoother_unmeasured_current_sigma_mps", "smoother_drift_sigma_mps", "smoother_drift_change_mps", "smoother_drift_rate_mps2",
         "smoother_fix_sigma_m", "smoother_first_fix_sigma_m", "smoother_dr_sigma_frac",
         "smoother_bias_sigma_deg", "smoother_deviation_sigma_deg", "smoother_speed_sigma")},
     ("navigation", "qc_neighbours"): (1, 50, False),

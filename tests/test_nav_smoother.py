@@ -534,3 +534,34 @@ def test_an_open_dive_carries_the_error_of_its_current_and_calibration(end):
     assert dr.sum() > 500
     assert np.mean(err[dr] <= sig[dr]) >= 0.6, (np.median(err[dr]), np.median(sig[dr]))
     assert np.median(sig[dr]) < 5 * np.median(err[dr])  # measured 2.8x and 2.1x
+
+
+def test_a_log_of_its_first_dive_only_bounds_pos_err_by_the_ocean_s_currents():
+    """The first dive after a launch, the glider still down (a watch pass an hour in): no dive has
+    measured the current, whose 10 m/s prior (there only to keep empty knots defined) gave
+    pos_err_m of 23 km for an error of 314 m. Where nothing measures the current the prior is the
+    open ocean's (0.3 m/s); the track itself does not move."""
+    m = simulate_mission(1, 7)
+    under = m.aux.underwater.to_numpy().astype(int)
+    start = np.flatnonzero(np.diff(under) == 1)[0] + 1
+    end = start + np.flatnonzero(under[start:] == 0)[0]
+    keep = np.arange(len(under)) < (start + end) // 2
+    parts, o = [], 0
+    for s in m.segments:
+        c = s.flight.columns
+        k = keep[o:o + len(c["m_present_time"])]
+        o += len(k)
+        if k.any():
+            parts.append((s.name, c["m_present_time"][k], {name: v[k] for name, v in c.items()}))
+    cut = concat_segments(parts)
+    res = navigate(cut, SMOOTHER)
+    te, tn = truth_enu(m, res.origin)
+    tr = res.trajectory
+    err = np.hypot(tr.east_m - te[keep], tr.north_m - tn[keep]).to_numpy()
+    sig = tr.pos_err_m.to_numpy()
+    dr = (tr.source == "dead_reckoned").to_numpy()
+    assert dr.sum() > 500 and res.currents.u_mps.isna().all()
+    assert np.mean(err[dr] <= sig[dr]) >= 0.6, (np.median(err[dr]), np.median(sig[dr]))
+    assert np.median(sig[dr]) < 5 * np.median(err[dr]), (np.median(err[dr]), np.median(sig[dr]))  # 2.3x; was 75x
+    wide = navigate(cut, NavParams(method="smoother", smoother_unmeasured_current_sigma_mps=10.0)).trajectory
+    assert np.array_equal(wide.east_m, tr.east_m, equal_nan=True) and np.array_equal(wide.north_m, tr.north_m, equal_nan=True)

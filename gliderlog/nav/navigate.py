@@ -110,6 +110,7 @@ class NavParams:
     smoother_current_change_mps: float = 0.03
     smoother_current_curvature_mps: float = 0.01
     smoother_current_sigma_mps: float = 10.0
+    smoother_unmeasured_current_sigma_mps: float = 0.3
     smoother_drift_sigma_mps: float = 10.0
     smoother_drift_change_mps: float = 0.3
     smoother_drift_rate_mps2: float = 1e-5

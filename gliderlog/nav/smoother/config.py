@@ -17,6 +17,10 @@ class SmootherConfig:
     current_change_mps: float = 0.03  # random walk of the current per sqrt(hour)
     current_curvature_mps: float = 0.01  # its second difference per hour squared (an M2 tide of 4 cm/s: 1 cm/s)
     current_sigma_mps: float = 10.0  # zero-mean prior on the current: only keeps empty knots defined
+    # the same where no dive measures the current (a log of its first dive, a glider without a
+    # compass): nothing to bias, so it is what pos_err_m takes instead of metres per second; the
+    # open ocean's depth-averaged currents, ~0.1 m/s typical, boundary currents up to 1
+    unmeasured_current_sigma_mps: float = 0.3
     drift_sigma_mps: float = 10.0  # likewise for the drift (its random walk does the work)
     drift_change_mps: float = 0.3  # random walk of the surface drift between surfacings
     # the drift's change within a surfacing (m/s per s): a tide turning the surface current over a

@@ -159,7 +159,8 @@ def assemble(p: Problem, g, wfix, D, J, noise):
             R.add(rows, iC(np.arange(1, nk - 1), ax), -2 * wa)
             R.add(rows, iC(np.arange(nk - 2), ax), wa)
         rows = R.new(nk)
-        R.add(rows, iC(np.arange(nk), ax), 1.0 / cfg.current_sigma_mps)
+        R.add(rows, iC(np.arange(nk), ax), 1.0 / (cfg.current_sigma_mps if p.live.any()
+                                                 else cfg.unmeasured_current_sigma_mps))
         if nb > nk:
             rows = R.new(nb - nk)
             R.add(rows, iC(np.arange(nk, nb), ax), 1.0 / cfg.tide_sigma_mps)
