@@ -241,12 +241,12 @@ def derive_unit(folder: Path, report: dict, config: dict, params: NavParams,
     return folder, derive_deployment(folder, report, config, params, progress=progress)
 
 
-def export_stage(folder: Path, section: dict) -> dict:
+def export_stage(folder: Path, section: dict, report: dict) -> dict:
     from gliderlog.export.registry import checked_metadata, export_deployment, profile_params
 
     formats = list(section["formats"])
     meta = checked_metadata(formats, section.get("metadata") or None)
-    return export_deployment(folder, formats, meta, params=profile_params(section))
+    return export_deployment(folder, formats, meta, params=profile_params(section), report=report)
 
 
 def derive_deployment(folder: Path, report: dict, config: dict, params: NavParams | None = None,
@@ -272,7 +272,7 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
         formats = list(config.get("export", {}).get("formats", []))
         if formats:  # watch re-derives only dirty deployments, so it re-exports only what changed
             stage = "export"
-            report["export"] = export_stage(folder, config["export"])
+            report["export"] = export_stage(folder, config["export"], report)
     except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
         why, trace = internal_error(exc)
         if isinstance(exc, OSError) and exc.filename:  # the machine's, not ours: a full disk, a folder made read-only

@@ -219,3 +219,59 @@ def test_ctd_comes_from_the_science_log_where_the_flight_log_carries_a_copy(real
     assert len(obs) == len(science)
     # the rows of a CTD not sampling yet (p, T and C all exactly 0) are no observations
     assert len(placeholders) > 0 and not np.isin(obs.time, placeholders).any()
+
+
+def test_a_re_sent_log_is_exported_with_its_new_content_by_process(real_logs, tmp_path):
+    """A science log first received cut in half (a partial transfer), then whole: `process` with
+    [export] exported its old half (400 CTD rows of 827, one profile of two). The export read the
+    previous run's report.json, written after it, whose sha256 named the old log's companion."""
+    import shutil
+
+    from gliderlog.export.observations import build_observations
+
+    gutils = real_logs / "SECOORA__GUTILS"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for f in gutils.glob("modena-*"):
+        shutil.copy(f, logs)
+    shutil.copytree(gutils / "cache", logs / "cache")
+    whole = logs / "modena-2015-174-7-0.ebd"
+    data = whole.read_bytes()
+    whole.write_bytes(data[:len(data) // 2])
+    pipeline = tmp_path / "pipeline.toml"
+    pipeline.write_text(f'[export]\nformats = ["ngdac", "og1"]\nmetadata = "{EXAMPLE}"\n')
+    out = tmp_path / "out"
+    run = ["process", str(logs), "--out", str(out), "--pipeline", str(pipeline), "--quiet"]
+    assert main(run) in (0, 1)
+    [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    half = len(xr.open_dataset(next((dep / "export" / "og1").glob("*.nc"))).PRES.dropna("N_MEASUREMENTS"))
+    whole.write_bytes(data)
+    assert main(run) in (0, 1)
+    fresh = build_observations(dep)  # from the report.json now on disk: the whole log's
+    og1 = xr.open_dataset(next((dep / "export" / "og1").glob("*.nc")))
+    assert len(og1.PRES.dropna("N_MEASUREMENTS")) == len(fresh) > half
+    assert len(_ngdac_files(dep)) == len(set(xr.open_dataset(f).profile_id.item() for f in _ngdac_files(dep)))
+
+
+def test_a_deployment_whose_ctd_rows_are_all_placeholders_is_skipped_not_a_crash(real_logs, tmp_path, capsys):
+    """usf-bass's one-record surface .tbd files hold the science computer's all-zero row and nothing
+    else: the export failed with an IndexError (exit 5, also under process with [export])."""
+    import shutil
+
+    gutils = real_logs / "SECOORA__GUTILS"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for f in gutils.glob("usf-bass-2016-252-1-1.*"):
+        shutil.copy(f, logs)
+    shutil.copytree(gutils / "cache", logs / "cache")
+    out = tmp_path / "out"
+    assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
+    [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    capsys.readouterr()
+    assert main(["export", str(dep), "--format", "ngdac,og1", "--metadata", str(EXAMPLE)]) == 1
+    assert "no CTD records" in capsys.readouterr().err
+    pipeline = tmp_path / "pipeline.toml"
+    pipeline.write_text(f'[export]\nformats = ["ngdac", "og1"]\nmetadata = "{EXAMPLE}"\n')
+    assert main(["process", str(logs), "--out", str(tmp_path / "out2"), "--pipeline", str(pipeline), "--quiet"]) == 0
+    [report] = (tmp_path / "out2").glob("*/report.json")
+    assert all("no CTD records" in v["skipped"] for v in json.loads(report.read_text())["export"].values())

@@ -109,9 +109,13 @@ def track_position(traj: pd.DataFrame, t: np.ndarray) -> tuple[np.ndarray, np.nd
     return out_lat, (out_lon + 180.0) % 360.0 - 180.0
 
 
-def build_observations(folder: Path) -> Observations:
-    """The deployment's CTD records with position, depth, salinity, density and flags."""
-    report = json.loads((folder / "report.json").read_text()) if (folder / "report.json").exists() else {}
+def build_observations(folder: Path, report: dict | None = None) -> Observations:
+    """The deployment's CTD records with position, depth, salinity, density and flags. `report`:
+    the deployment's report as the run deriving it holds it (its report.json on disk, where not
+    given, is the previous run's until the derivation ends: its files' sha256 name the companions
+    of logs since re-sent)."""
+    if report is None:
+        report = json.loads((folder / "report.json").read_text()) if (folder / "report.json").exists() else {}
     tables = _ctd_tables(folder / "raw", companions(folder.parent, report))
     if not tables:
         raise ExportError(f"{folder.name}: no CTD records ({CTD['pressure']} in no raw file)")
@@ -136,6 +140,9 @@ def build_observations(folder: Path) -> Observations:
     # all three exactly 0: the science computer's row for a CTD not sampling yet (powering up, in
     # air), not a measurement: 0 degC, 0 S/m at 0 dbar would pass every range check as good
     keep &= ~((cols["pressure"] == 0) & (cols["temperature"] == 0) & (cols["conductivity"] == 0))
+    if not keep.any():
+        raise ExportError(f"{folder.name}: no CTD records (every row of {CTD['pressure']} is empty or the science "
+                          f"computer's all-zero row of a CTD not sampling)")
     order = np.argsort(cols["time"][keep], kind="stable")
     cols = {k: v[keep][order] for k, v in cols.items()}
     # the formats need strictly increasing time: a repeated timestamp (a segment logged by two

@@ -44,14 +44,15 @@ def profile_params(section: dict) -> ProfileParams:
 
 
 def export_deployment(folder: Path, formats, meta: Metadata, *, params: ProfileParams = ProfileParams(),
-                      workers: int | None = None) -> dict:
-    """Write each format's files for the processed deployment in `folder`; the report's export section.
+                      workers: int | None = None, report: dict | None = None) -> dict:
+    """Write each format's files for the processed deployment in `folder` (of `report`, where the
+    caller holds one newer than its report.json); the report's export section.
 
     A deployment a format cannot be made from (no CTD records) is reported with the reason and
     raises nothing; any other exception is a bug of ours and propagates."""
     section = {}
     try:
-        obs = build_observations(folder)
+        obs = build_observations(folder, report)
     except ExportError as exc:
         return {f: {"skipped": str(exc)} for f in formats}
     for exporter in exporters_for(formats):
