@@ -171,6 +171,45 @@ def test_a_missing_required_attribute_is_named_and_nothing_is_written(processed,
     assert "platform.serial_number" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("extra, named", [
+    ('id = "my-dataset"\n', "id: computed from the data"),
+    ('time_coverage_start = "1999-01-01T00:00:00Z"\ngeospatial_lat_min = 0.0\n', "geospatial_lat_min, time_coverage_start"),
+    ('featureType = "point"\n', "featureType"),
+    ('"a b/c" = "x"\n', "'a b/c': not an attribute name"),
+    ('"" = "y"\n', "'': not an attribute name"),
+    ('iridium_imei = 300234063350000\n', "iridium_imei: integers beyond 32 bits"),
+    ('Title = "another"\n', "Title and title are one attribute in og1"),
+])
+def test_metadata_keys_the_files_cannot_hold_are_named_before_anything_is_written(processed, tmp_path, capsys, extra, named):
+    """Keys each export computes from the data were written a second time (NGDAC: two `id`s, the
+    metadata's read first) or replaced the data's silently (OG1's featureType); names NetCDF tools
+    refuse were written; an integer beyond 32 bits failed mid-export (exit 5)."""
+    meta = tmp_path / "meta.toml"
+    meta.write_text(EXAMPLE.read_text().replace("[deployment]\n", "[deployment]\n" + extra, 1))
+    out = tmp_path / "copy"
+    for sub in ("raw", "navigation"):
+        (out / sub).mkdir(parents=True)
+        for f in (processed / sub).iterdir():
+            (out / sub / f.name).write_bytes(f.read_bytes())
+    capsys.readouterr()
+    assert main(["export", str(out), "--format", "ngdac,og1", "--metadata", str(meta)]) == 2
+    assert named in capsys.readouterr().err
+    assert not (out / "export").exists()
+
+
+def test_a_numeric_wmo_id_is_written_as_text(processed, tmp_path):
+    meta = tmp_path / "meta.toml"
+    meta.write_text(re.sub(r"(?m)^wmo_id = .*$", "wmo_id = 4800000", EXAMPLE.read_text()))
+    out = tmp_path / "copy"
+    for sub in ("raw", "navigation"):
+        (out / sub).mkdir(parents=True)
+        for f in (processed / sub).iterdir():
+            (out / sub / f.name).write_bytes(f.read_bytes())
+    assert main(["export", str(out), "--format", "ngdac", "--metadata", str(meta), "--quiet"]) == 0
+    ds = xr.open_dataset(_ngdac_files(out)[0])
+    assert ds.attrs["wmo_id"] == "4800000" and ds.platform.attrs["wmo_id"] == "4800000"
+
+
 def test_default_pipeline_exports_nothing_and_needs_no_metadata(tmp_path):
     assert main(["process", str(SAMPLE), "--out", str(tmp_path), "--quiet"]) == 0
     assert not (tmp_path / DEPLOYMENT / "export").exists()

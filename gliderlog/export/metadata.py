@@ -14,11 +14,20 @@ it, and nothing is ever made up in its place. Sections:
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 SECTIONS = ("deployment", "platform", "ctd", "ngdac", "og1")
+GLOBAL_SECTIONS = ("deployment", "ngdac", "og1")  # their keys become global attribute names
+# attributes each export computes from the data (per profile file or per deployment): a metadata
+# file giving one would write a second attribute of the name, or silently replace the data's own
+COMPUTED = frozenset({"id", "featureType", "date_created", "date_issued", "date_modified", "start_date",
+                      "time_coverage_start", "time_coverage_end",
+                      *(f"geospatial_{a}_{m}" for a in ("lat", "lon", "vertical") for m in ("min", "max"))})
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.+@-]*\Z")  # NetCDF's names, without the odd characters it also allows
+_INT32 = (-(2**31), 2**31 - 1)
 
 
 class MetadataError(ValueError):
@@ -65,5 +74,25 @@ def load_metadata(path: Path | str) -> Metadata:
         bad = [k for k, v in section.items() if not isinstance(v, (str, int, float)) or isinstance(v, bool)]
         if bad:  # NetCDF attributes are text or numbers
             raise MetadataError(f"{path}: [{name}] {', '.join(bad)}: values must be text or numbers")
+        big = [k for k, v in section.items() if isinstance(v, int) and not _INT32[0] <= v <= _INT32[1]]
+        if big:  # NetCDF-3 integers are 32-bit; an IMEI or a serial is an identifier, text
+            raise MetadataError(f"{path}: [{name}] {', '.join(big)}: integers beyond 32 bits; write them as text "
+                                f"(in quotes)")
+        if name not in GLOBAL_SECTIONS:
+            continue
+        bad = [repr(k) for k in section if not _NAME.match(k)]
+        if bad:
+            raise MetadataError(f"{path}: [{name}] {', '.join(bad)}: not an attribute name (a letter or _, then "
+                                f"letters, digits, _ . + @ -)")
+        computed = sorted(set(section) & COMPUTED)
+        if computed:
+            raise MetadataError(f"{path}: [{name}] {', '.join(computed)}: computed from the data by each export; "
+                                f"leave them out")
+    for fmt in ("og1",):  # OG1 writes its attribute names lower case
+        seen: dict[str, str] = {}
+        given = {**raw.get("deployment", {}), **raw.get(fmt, {})}
+        clash = [f"{seen[k.lower()]} and {k}" for k in given if seen.setdefault(k.lower(), k) != k]
+        if clash:
+            raise MetadataError(f"{path}: {'; '.join(clash)} are one attribute in {fmt} (its names are lower case)")
     return Metadata(source=str(path), deployment=raw.get("deployment", {}), platform=raw.get("platform", {}),
                     ctd=raw.get("ctd", {}), formats={f: raw.get(f, {}) for f in ("ngdac", "og1")})

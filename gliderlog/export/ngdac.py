@@ -172,6 +172,7 @@ class _Job:
         self.out = folder / "export" / "ngdac"
         self.specs = variables(obs, meta)
         globals_ = {**DEFAULT_GLOBALS, **meta.global_attrs("ngdac")}
+        globals_["wmo_id"] = str(globals_["wmo_id"])  # an identifier (text in NGDAC v2), though TOML may give a number
         # the content a file is compared by leaves out when it was written (history, date_*)
         self.digest_salt = cdf.attribute_items(globals_)[1] + b"".join(s.attrs for s in self.specs)
         globals_["history"] = (str(globals_["history"]) + "\n" if "history" in globals_ else "") + \
