@@ -35,6 +35,8 @@ if TYPE_CHECKING:
     from gliderlog.nav.navigate import NavParams
 
 DEFAULT_PIPELINE = pipelines_dir() / "default.toml"
+# [export]'s metadata file as read when the pipeline was loaded (its sections, as `Metadata` holds them)
+METADATA_CONTENT = "metadata_content"
 
 
 class PipelineError(UsageError, ValueError):
@@ -83,10 +85,12 @@ def check_export(config: dict, path: Path | None = None) -> None:
 
     section = config["export"]
     try:
-        checked_metadata(list(section["formats"]), section.get("metadata") or None)
+        meta = checked_metadata(list(section["formats"]), section.get("metadata") or None)
         profile_params(section)
     except (MetadataError, TypeError) as exc:
         raise PipelineError(f"{path or DEFAULT_PIPELINE}: [export] {exc}") from None
+    if meta is not None:  # read once, as the pipeline is: a unit never meets a file edited since
+        section[METADATA_CONTENT] = dataclasses.asdict(meta)
 
 
 def raw_compression(config: dict) -> str:
@@ -242,10 +246,12 @@ def derive_unit(folder: Path, report: dict, config: dict, params: NavParams,
 
 
 def export_stage(folder: Path, section: dict, report: dict) -> dict:
+    from gliderlog.export.metadata import Metadata
     from gliderlog.export.registry import checked_metadata, export_deployment, profile_params
 
     formats = list(section["formats"])
-    meta = checked_metadata(formats, section.get("metadata") or None)
+    given = section.get(METADATA_CONTENT)
+    meta = Metadata(**given) if given else checked_metadata(formats, section.get("metadata") or None)
     return export_deployment(folder, formats, meta, params=profile_params(section), report=report)
 
 

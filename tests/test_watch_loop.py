@@ -157,3 +157,49 @@ def test_a_stop_that_python_swallows_still_ends_the_loop(mission, tmp_path):
                           cwd=REPO, capture_output=True, text=True, timeout=DEADLINE_S)
     assert "Exception ignored" in proc.stderr  # the interrupt was indeed swallowed
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_the_loop_exports_with_the_metadata_it_started_with(mission, tmp_path):
+    """The long-running watch reads its pipeline file, and the [export] metadata file, when it
+    starts. It read the metadata again in every derivation: an operator's edit that left out a
+    required key made each later pass 'export failed: internal error (a gliderlog bug)', exit 5,
+    re-deriving the deployment every pass."""
+    import json
+    import shutil
+
+    files = sorted((mission / "dbd").iterdir())
+    inbox, out, ref = tmp_path / "inbox", tmp_path / "out", tmp_path / "ref"
+    inbox.mkdir()
+    cache = mission / "cache"
+    meta = tmp_path / "meta.toml"
+    shutil.copy(REPO / "pipelines" / "metadata.example.toml", meta)
+    pipeline = tmp_path / "pipeline.toml"
+    pipeline.write_text('[export]\nformats = ["ngdac", "og1"]\nmetadata = "meta.toml"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
+                             "--settle", "0", "--cache-dir", str(cache), "--pipeline", str(pipeline), "--quiet"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        half = len(files) // 2
+        for f in files[:half]:
+            _drop(f, inbox)
+        _wait_until_done(proc, out, {f.name for f in files[:half]})
+        original = meta.read_text()
+        meta.write_text("\n".join(line for line in original.splitlines() if not line.startswith("wmo_id")))
+        for f in files[half:]:
+            _drop(f, inbox)
+        _wait_until_done(proc, out, {f.name for f in files})
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and "internal error" not in stderr, stderr[-2000:]
+    meta.write_text(original)
+    assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--pipeline", str(pipeline),
+                 "--quiet"]) == 0
+    [dep] = [d.name for d in ref.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    report = json.loads((out / dep / "report.json").read_text())
+    assert all("error" not in v and "skipped" not in v for v in report["export"].values()), report["export"]
+    names = lambda root: sorted(p.name for p in (root / dep / "export" / "ngdac").glob("*.nc"))  # noqa: E731
+    assert names(out) == names(ref) and len(names(ref)) > 1
