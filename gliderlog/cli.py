@@ -106,9 +106,13 @@ def _export(args) -> int:
                 if "skipped" in summary:
                     skipped = True
                     print(f"gliderlog export: {folder}: {fmt}: not written: {summary['skipped']}", file=sys.stderr)
-                elif not args.quiet:
-                    print(f"{folder / summary['folder']}: {summary['written']} written, "
-                          f"{summary['unchanged']} unchanged, {summary['removed']} removed")
+                else:
+                    if summary.get("left_out_without_position"):
+                        print(f"gliderlog export: {folder}: {fmt}: {summary['left_out_without_position']} profile(s) "
+                              "left out: the track does not reach them (no flight log of their time)", file=sys.stderr)
+                    if not args.quiet:
+                        print(f"{folder / summary['folder']}: {summary['written']} written, "
+                              f"{summary['unchanged']} unchanged, {summary['removed']} removed")
     return REJECTED if skipped else OK
 
 

@@ -314,3 +314,29 @@ def test_a_deployment_whose_ctd_rows_are_all_placeholders_is_skipped_not_a_crash
     assert main(["process", str(logs), "--out", str(tmp_path / "out2"), "--pipeline", str(pipeline), "--quiet"]) == 0
     [report] = (tmp_path / "out2").glob("*/report.json")
     assert all("no CTD records" in v["skipped"] for v in json.loads(report.read_text())["export"].values())
+
+
+def test_profiles_the_track_does_not_reach_are_left_out_and_counted(real_logs, tmp_path, capsys):
+    """usf-bass's last science logs have no flight log, so its track ends before them: 28 NGDAC
+    files had every position, profile_lat and profile_lon at -999 (the DAC requires them), with exit 0
+    and nothing said. They are left out, counted in the report and said on stderr."""
+    import shutil
+
+    gutils = real_logs / "SECOORA__GUTILS"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for f in gutils.glob("usf-bass-*"):
+        shutil.copy(f, logs)
+    shutil.copytree(gutils / "cache", logs / "cache")
+    out = tmp_path / "out"
+    assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
+    [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    capsys.readouterr()
+    assert main(["export", str(dep), "--format", "ngdac", "--metadata", str(EXAMPLE)]) == 0
+    err = capsys.readouterr().err
+    left = int(re.search(r"ngdac: (\d+) profile\(s\) left out: the track does not reach them", err).group(1))
+    files = _ngdac_files(dep)
+    assert left > 0 and len(files) > 100
+    for f in files:
+        ds = xr.open_dataset(f)
+        assert np.isfinite(ds.profile_lat.item()) and np.isfinite(ds.profile_lon.item()), f.name

@@ -31,10 +31,14 @@ class ExportResult:
     written: list[Path] = field(default_factory=list)
     unchanged: int = 0  # files left as they were: their content would be the same
     removed: list[Path] = field(default_factory=list)  # files of profiles that no longer exist
+    unplaced: int = 0  # profiles left out: the track does not reach them (no position to give)
 
     def summary(self, root: Path) -> dict:
-        return {"folder": str(self.folder.relative_to(root)), "written": len(self.written),
-                "unchanged": self.unchanged, "removed": len(self.removed)}
+        out = {"folder": str(self.folder.relative_to(root)), "written": len(self.written),
+               "unchanged": self.unchanged, "removed": len(self.removed)}
+        if self.unplaced:
+            out["left_out_without_position"] = self.unplaced
+        return out
 
 
 class Exporter(Protocol):

@@ -269,22 +269,25 @@ class NgdacExporter:
         job = _Job(folder, obs, meta, profiles, currents, _time.time() if now is None else now)
         job.out.mkdir(parents=True, exist_ok=True)
         manifest = Manifest(job.out)
-        n = len(profiles)
+        # a profile the track does not reach (science logs after the last flight log) has no
+        # position, which the DAC requires of every file: left out, and counted
+        placed = np.flatnonzero(np.isfinite(job.plat) & np.isfinite(job.plon))
+        n = len(placed)
         workers = min(workers or os.cpu_count() or 1, max(n // 32, 1))  # a pool pays for itself past a few dozen
         # a daemonic process (a Dask worker) may have no children: its deployment is the unit then
         if workers > 1 and "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon:
             _ACTIVE = job
             try:
                 # contiguous chunks, a few per worker, so the slower one is not left with the tail
-                chunks = np.array_split(np.arange(n), workers * 4)
+                chunks = np.array_split(placed, workers * 4)
                 with multiprocessing.get_context("fork").Pool(workers) as pool:
                     parts = pool.map(_work, [(c, manifest.previous) for c in chunks])
             finally:
                 _ACTIVE = None
             done = [d for p in parts for d in p]
         else:
-            done = job.run(range(n), manifest.previous)
-        result = ExportResult(job.out)
+            done = job.run(placed, manifest.previous)
+        result = ExportResult(job.out, unplaced=len(profiles) - n)
         for name, digest, wrote in done:
             manifest.current[name] = digest
             if wrote:
