@@ -295,6 +295,68 @@ def test_missing_or_unreadable_input_is_exit_1_naming_the_path(tmp_path, capsys)
     assert not (tmp_path / "c.rrd").exists()
 
 
+def _chunk_index_sizes_at(data: bytes) -> list[int]:
+    """Offsets of the uncompressed_size field of each Chunk Index record (its last 8 bytes)."""
+    import struct
+
+    summary_start = struct.unpack("<Q", data[-37 + 9:-37 + 17])[0]
+    at, found = summary_start, []
+    while at < len(data) - 37:
+        op, length = data[at], struct.unpack("<Q", data[at + 1:at + 9])[0]
+        if op == 0x08:
+            found.append(at + 9 + length - 8)
+        at += 9 + length
+    return found
+
+
+def test_a_damaged_mcap_is_exit_1_and_an_earlier_recording_is_kept(deployment, tmp_path, capsys):
+    """Bytes damaged inside a chunk (a bad disk, a partial copy) were zstandard's traceback (exit
+    5), and a chunk index claiming 1 TiB allocated it; either left a partial .rrd in place of the
+    one asked for."""
+    import struct
+
+    good = (deployment / "replay" / "sim_0001.mcap").read_bytes()
+    rrd = tmp_path / "mission.rrd"
+    assert main(["view", str(deployment), "--save", str(rrd)]) == 0
+    before = rrd.read_bytes()
+    sizes = _chunk_index_sizes_at(good)
+    assert sizes
+    from mcap.reader import make_reader
+
+    with open(deployment / "replay" / "sim_0001.mcap", "rb") as f:
+        [ci, *_] = make_reader(f).get_summary().chunk_indexes
+    assert ci.compression == "zstd"
+    damaged = bytearray(good)
+    mid = ci.chunk_start_offset + ci.chunk_length // 2
+    damaged[mid:mid + 8] = b"\xde\xad\xbe\xef" * 2
+    huge = bytearray(good)
+    huge[sizes[0]:sizes[0] + 8] = struct.pack("<Q", 1 << 40)
+    for name, data in (("damaged", damaged), ("huge", huge)):
+        bad = tmp_path / f"{name}.mcap"
+        bad.write_bytes(bytes(data))
+        capsys.readouterr()
+        assert main(["view", str(bad), "--save", str(rrd)]) == 1, name
+        err = capsys.readouterr().err
+        assert f"{bad}: cannot read as MCAP" in err and "Traceback" not in err, err
+        assert rrd.read_bytes() == before
+        assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no partial recording
+
+
+def test_save_onto_its_input_or_a_folder_is_refused_and_the_input_kept(deployment, tmp_path, capsys):
+    """`view X.mcap --save X.mcap` truncated the input and then removed it; a folder, or a place
+    that cannot be written, was Rerun's RuntimeError (exit 5)."""
+    mcap = tmp_path / "copy.mcap"
+    mcap.write_bytes((deployment / "replay" / "sim_0001.mcap").read_bytes())
+    before = mcap.read_bytes()
+    assert main(["view", str(mcap), "--save", str(mcap)]) == 1
+    assert "is the MCAP being read" in capsys.readouterr().err
+    assert mcap.read_bytes() == before
+    assert main(["view", str(mcap), "--save", str(tmp_path)]) == 1
+    assert "a folder" in capsys.readouterr().err
+    assert main(["view", str(mcap), "--save", "/proc/gliderlog-cannot.rrd"]) == 1
+    assert "cannot write it" in capsys.readouterr().err
+
+
 def test_without_a_display_view_exits_with_its_own_status_and_points_to_save(deployment, monkeypatch, capsys):
     from gliderlog.cli import NO_VIEWER
 

@@ -24,6 +24,8 @@ from gliderlog.replay.protobuf_decode import PAD_BYTES
 __all__ = ["McapError", "Batch", "read_summary", "batches"]
 
 _MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log time, publish time
+# zstd's best on repetitive data is some hundreds to one; a recording's chunks are 3-10 to one
+_MAX_RATIO = 1024
 _GROUP_BYTES = 4 << 20  # decompressed bytes per batch: within a core's L2 cache, which every pass over a batch reads
 
 
@@ -54,6 +56,10 @@ def read_summary(path: Path):
     for ci in summary.chunk_indexes:
         if ci.uncompressed_size > 0 and not ci.message_index_offsets:
             raise McapError(f"chunk at {ci.chunk_start_offset} has no message index")
+        if ci.uncompressed_size > _MAX_RATIO * ci.compressed_size + (16 << 20):
+            # the index says how much to allocate before a byte is decompressed
+            raise McapError(f"chunk at {ci.chunk_start_offset} claims {ci.uncompressed_size} bytes from "
+                            f"{ci.compressed_size} compressed: not a chunk of a real recording")
     return summary, metadata
 
 
@@ -63,11 +69,17 @@ def _decompress(data: memoryview, compression: str, size: int) -> bytes:
     if compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        try:
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        except zstandard.ZstdError as exc:  # bytes damaged on a disk or in a copy
+            raise McapError(f"a zstd chunk does not decompress ({exc})") from None
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(data)
+        try:
+            return lz4.frame.decompress(data)
+        except RuntimeError as exc:
+            raise McapError(f"an lz4 chunk does not decompress ({exc})") from None
     raise McapError(f"chunk compression {compression!r} is not supported")
 
 

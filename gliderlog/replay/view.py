@@ -98,10 +98,19 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
 
     recording_id = uuid.uuid4()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    partial = None
     if save is not None:
         save = Path(save)
-        save.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(save)
+        if save.exists() and (save.is_dir() or save.samefile(mcap)):
+            raise ViewError(f"--save {save}: " + ("a folder; name the .rrd file" if save.is_dir()
+                                                  else "is the MCAP being read; name another file"))
+        # written beside, renamed into place once whole: a failure leaves an earlier .rrd as it was
+        partial = save.parent / f".{save.name}.{recording_id.hex[:8]}.tmp"
+        try:
+            save.parent.mkdir(parents=True, exist_ok=True)
+            rec.save(partial)
+        except (OSError, RuntimeError) as exc:  # Rerun's "Failed to create file"
+            raise ViewError(f"--save {save}: cannot write it ({str(exc).splitlines()[0]})") from None
     else:
         try:
             rec.spawn() if spawn else rec.connect_grpc()
@@ -114,9 +123,6 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
         try:
             collect.send_messages(mcap, summary)
         except (McapError, DecodeError, ProtobufDecodeError) as exc:
-            if save is not None:  # no half recording left behind
-                rec.disconnect()
-                save.unlink(missing_ok=True)
             raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
         collect.send_mcap_records(summary, metadata)
         collect.send_derived()
@@ -135,9 +141,14 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
         rec.flush()
         if save is None:
             _cursor_to_start(f"Recording:{APPLICATION_ID}:{recording_id}", collect.time_ns[0])
-    finally:
-        if save is not None:
-            rec.disconnect()  # closes the file: footer and manifest written
+    except BaseException:
+        if partial is not None:  # no half recording left behind
+            rec.disconnect()
+            partial.unlink(missing_ok=True)
+        raise
+    if partial is not None:
+        rec.disconnect()  # closes the file: footer and manifest written
+        os.replace(partial, save)
     return ViewResult(mcap=mcap, rrd=save, entities=dict(collect.rows))
 
 
