@@ -203,3 +203,68 @@ def test_the_loop_exports_with_the_metadata_it_started_with(mission, tmp_path):
     assert all("error" not in v and "skipped" not in v for v in report["export"].values()), report["export"]
     names = lambda root: sorted(p.name for p in (root / dep / "export" / "ngdac").glob("*.nc"))  # noqa: E731
     assert names(out) == names(ref) and len(names(ref)) > 1
+
+
+def test_a_pass_by_hand_beside_the_loop_delays_it_and_a_second_loop_is_refused(mission, tmp_path):
+    """The README invites a pass by hand beside the service; when the loop met its lock it exited 3
+    ('another pass holds the lock'), as it did for a second loop on the folder, but only if the two
+    happened to collide: two loops had run side by side for as long as they did not."""
+    files = sorted((mission / "dbd").iterdir())
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    inbox.mkdir()
+    cache = mission / "cache"
+    with _watch_loop(inbox, out, cache) as proc:
+        for f in files[:2]:
+            _drop(f, inbox)
+        _wait_until_done(proc, out, {f.name for f in files[:2]})
+        second = subprocess.run([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out),
+                                 "--interval", "1", "--cache-dir", str(cache), "--quiet"],
+                                cwd=REPO, capture_output=True, text=True, timeout=DEADLINE_S)
+        assert second.returncode == 3 and "another long-running watch serves" in second.stderr, second.stderr
+        for f in files[2:]:
+            _drop(f, inbox)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30 and proc.poll() is None:  # passes by hand, over and over
+            assert main(["watch", str(inbox), "--out", str(out), "--once", "--wait", "--settle", "0",
+                         "--cache-dir", str(cache), "--quiet"]) in (0, 1)
+            files_state, dirty = _ledger_state(out)
+            if {f.name for f in files} <= {n for n, s in files_state.items() if s == "done"} and not dirty:
+                break
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        _stop_cleanly(proc)
+
+
+def test_a_file_written_slowly_is_looked_at_once_per_quiet_spell_not_per_event(tmp_path):
+    """Every write of a log arriving slowly (1 KiB every 0.1 s) woke a pass: 97 passes in 10 s,
+    each saying the file was still arriving."""
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    inbox.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out),
+                             "--interval", "60", "--settle", "2"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3)  # the first pass, of an empty inbox
+        with open(inbox / "slow-2024-001-0-0.dbd", "ab") as f:
+            for _ in range(60):
+                f.write(b"\0" * 1024)
+                f.flush()
+                time.sleep(0.1)
+        time.sleep(1)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    passes = stdout.count("nothing new") + stdout.count("decoded")
+    assert 1 <= passes <= 6, (passes, stdout[-2000:], stderr[-2000:])
+
+
+def test_an_output_folder_inside_the_inbox_is_refused(tmp_path, capsys):
+    """Its own outputs woke the loop: 578 passes in 10 idle seconds at 67 % CPU."""
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    for once in (["--once"], []):
+        assert main(["watch", str(inbox), "--out", str(inbox / "out"), *once, "--quiet"]) == 2
+        assert "is inside the inbox" in capsys.readouterr().err
+    assert not (inbox / "out").exists()

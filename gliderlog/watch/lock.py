@@ -69,6 +69,27 @@ def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
         os.close(fd)  # releases the flock; the file (with the last pid) stays for the next pass
 
 
+@contextmanager
+def loop_lock(path: Path) -> Iterator[None]:
+    """Held by a long-running watch for its life (`path` beside the pass lock): a second loop
+    serving the same folder (two services set up for one) is refused at its start, while a pass
+    run by hand beside the loop only delays the loop's next pass."""
+    fd = _open(path)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise LockBusy(f"another long-running watch serves {path.parent.parent} (pid {_holder(fd)}, "
+                           f"lock {path})") from None
+        _HELD.add(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        _HELD.discard(fd)
+        os.close(fd)
+
+
 def _holder(fd: int) -> str:
     """The pid the pass holding the lock wrote into it."""
     return os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"

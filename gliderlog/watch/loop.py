@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 from gliderlog.ingest.report import say_copies
@@ -12,9 +13,9 @@ from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
 from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
-from gliderlog.status import INTERNAL_ERROR, OK, REJECTED
+from gliderlog.status import INTERNAL_ERROR, OK, REJECTED, UsageError
 from gliderlog.watch.job import PassResult, inbox_to_outputs
-from gliderlog.watch.lock import LockBusy, pass_lock
+from gliderlog.watch.lock import LockBusy, loop_lock, pass_lock
 
 
 def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: float = 30.0, wait: bool = False,
@@ -67,6 +68,17 @@ def _wake_on_events(inbox: Path, wake: threading.Event):
     return observer
 
 
+def _quiet_for(wake: threading.Event, stop: threading.Event, quiet_s: float, most_s: float) -> None:
+    """Return once no event has come for quiet_s (or stop is set), or after most_s whatever comes:
+    a log written slowly for an hour still sees a pass every most_s."""
+    end = time.monotonic() + most_s
+    while not stop.is_set():
+        wake.clear()
+        left = end - time.monotonic()
+        if left <= 0 or not wake.wait(min(quiet_s, left)):
+            return
+
+
 def pass_status(result) -> int:
     return INTERNAL_ERROR if result.errors or result.failed else (REJECTED if result.rejected else OK)
 
@@ -79,15 +91,21 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
     the traceback is in the report).
 
     Units run on `executor` ("local" or "dask" at `scheduler`), kept from pass to pass in loop mode;
-    only this process writes the ledger. Raises `PipelineError` for a bad pipeline file and
-    `LockBusy` when another pass holds the lock, `ExecutorLost` when the Dask scheduler goes away
-    mid-pass (the loop ends: what restarts it reconnects).
+    only this process writes the ledger. Raises `PipelineError` for a bad pipeline file,
+    `UsageError` for an `out` inside the inbox, `LockBusy` when another pass holds the lock (with
+    `once`; the loop tries again) or another loop serves `out`, `ExecutorLost` when the Dask
+    scheduler goes away mid-pass (the loop ends: what restarts it reconnects).
     """
+    if out.resolve().is_relative_to(inbox.resolve()):
+        raise UsageError(f"--out {out} is inside the inbox {inbox}: every output written would be watched as "
+                         "an arriving file; put the output folder beside the inbox")
     config = load_pipeline(pipeline)
-    with make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
+    if once:
+        with make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
+            return pass_status(one_pass(inbox, out, wait=wait, config=config, cache_dirs=tuple(cache_dirs),
+                                        settle_s=settle_s, quiet=quiet, executor=run))
+    with loop_lock(out / STATE_DIR / "watch-loop"), make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
         kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet, executor=run)
-        if once:
-            return pass_status(one_pass(inbox, out, wait=wait, **kw))
         return _loop(inbox, out, interval_s, settle_s, wait, kw)
 
 
@@ -112,9 +130,7 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
             wake.clear()
             try:
                 result = one_pass(inbox, out, wait=wait, **kw)
-            except LockBusy as exc:
-                if not exc.by_runs:  # another watch on this folder: two services set up for one
-                    raise
+            except LockBusy as exc:  # a run or a pass by hand: another loop was refused at the start
                 print(f"gliderlog watch: {exc}; trying again in {min(interval_s, 60.0):g} s", file=sys.stderr)
                 wake.wait(min(interval_s, 60.0))
                 continue
@@ -122,7 +138,8 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
             # A deferred file is looked at again once it may have settled.
             timeout = min(interval_s, max(settle_s, 1.0)) if result.deferred else interval_s
             if wake.wait(timeout):
-                wake.wait(min(1.0, settle_s))  # let a burst of events go by
+                # a file arriving needs settle_s of quiet before a pass takes it: let the burst go by
+                _quiet_for(wake, stop, max(settle_s, 1.0), interval_s)
         return status
     except KeyboardInterrupt:
         return status
