@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -407,8 +408,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_POSITION_OPTIONS = ("--from", "--to")
+
+
+def _joined_positions(argv: list[str]) -> list[str]:
+    """`--from -33.9,151.3` as `--from=-33.9,151.3`: argparse takes a value starting with '-' and
+    holding a comma for an option, so a southern or western start could not be typed."""
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] in _POSITION_OPTIONS and k + 1 < len(argv) and re.match(r"-[\d.]", argv[k + 1]):
+            out.append(f"{argv[k]}={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_joined_positions(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
     except UsageError as exc:  # an executor, an output folder...: what each command does not name itself

@@ -149,6 +149,45 @@ def test_plan_infeasible_is_exit_1_with_the_legs_said(tmp_path, capsys):
     s = json.loads((out / "plan.json").read_text())  # valid JSON: no Infinity
     assert s["feasible"] is False and s["straight_line"]["time_s"] is None
     assert any(not leg["feasible"] for leg in s["legs"])
+    # the GeoJSON too (it held Infinity and NaN, which strict parsers such as a browser's refuse)
+    json.loads((out / "plan.geojson").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in plan.geojson"))
+    # checkpoints asked for: none to plan around, said, the outputs still written (it was exit 2, nothing)
+    out2 = tmp_path / "out2"
+    assert main(["plan", "--currents", str(field), "--from", "41.0,-70.0", "--to", "41.0,-69.9", "--speed", "0.3",
+                 "--waypoints", "2", "--checkpoints", "2", "--out", str(out2)]) == 1
+    s = json.loads((out2 / "plan.json").read_text())
+    assert "no checkpoints" in s["uncertainty"]["skipped"]
+    assert sorted(p.name for p in out2.iterdir()) == ["goto_l10.ma", "plan.geojson", "plan.json", "plan.mcap"]
+
+
+def test_plan_southern_and_western_positions_are_typed_as_written(tmp_path):
+    """`--from -33.9,151.3` was argparse's 'expected one argument': a value starting with '-' and
+    holding a comma reads as an option. Only `--from=-33.9,151.3` worked, and nothing said so."""
+    field = tmp_path / "f.json"
+    field.write_text('{"kind": "uniform"}')
+    out = tmp_path / "o"
+    assert main(["plan", "--currents", str(field), "--from", "-33.9,151.3", "--to", "-34.0,151.4", "--speed", "0.3",
+                 "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "plan.json").read_text())
+    assert s["from"] == [-33.9, 151.3] and s["to"] == [-34.0, 151.4]
+
+
+def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_path, capsys):
+    """The route is planned in the tangent plane at its start: 1,113 km along the equator came out
+    0.5 % short, a destination 40 deg away 5.9 km off, an antipodal one at 0 km; and a start the
+    MCAP could not hold (1969) failed after half the outputs were written."""
+    field = tmp_path / "f.json"
+    field.write_text('{"kind": "uniform"}')
+    out = tmp_path / "o"
+    assert main(["plan", "--currents", str(field), "--from", "0,0", "--to", "0,1", "--speed", "0.3", "--out", str(out),
+                 "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for to, start in (("0,10", "2025-01-01T00:00"), ("0,180", "2025-01-01T00:00"), ("0,1", "1969-12-31T00:00")):
+        capsys.readouterr()
+        assert main(["plan", "--currents", str(field), "--from", "0,0", "--to", to, "--speed", "0.3", "--start", start,
+                     "--out", str(out)]) == 2, to
+        assert "too far for one plan" in capsys.readouterr().err or start.startswith("1969")
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 @pytest.mark.parametrize("args", [["--from", "91,0"], ["--from", "north"], ["--speed", "0"]])

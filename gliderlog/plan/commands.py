@@ -8,16 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gliderlog.plan.errors import PlanError
 from gliderlog.plan.field import Frame, load_currents, load_field_file
 from gliderlog.plan.outputs import Layer, Plan, write_plan
 from gliderlog.plan.route import plan_route
 from gliderlog.plan.uncertainty import monte_carlo
 
 __all__ = ["PlanError", "parse_position", "parse_time", "open_field", "run_plan"]
-
-
-class PlanError(ValueError):
-    """Arguments or inputs a plan cannot be made from (said to the user, exit status 2)."""
 
 
 def parse_position(text: str) -> tuple[float, float]:
@@ -34,9 +31,12 @@ def parse_time(text: str | None) -> float | None:
     if text is None:
         return None
     try:
-        return float(np.datetime64(text.rstrip("Z"), "ns").astype("int64")) / 1e9
+        t = np.datetime64(text.rstrip("Z"), "ns")
     except ValueError:
-        raise PlanError(f"{text!r}: a start time is ISO 8601 UTC, e.g. 2025-05-02T06:00") from None
+        t = np.datetime64("NaT")
+    if np.isnat(t) or not np.datetime64("1990-01-01") <= t < np.datetime64("2100-01-01"):
+        raise PlanError(f"{text!r}: a start time is ISO 8601 UTC between 1990 and 2100, e.g. 2025-05-02T06:00")
+    return float(t.astype("int64")) / 1e9
 
 
 def open_field(source: Path, start: tuple[float, float], start_epoch_s: float | None):
@@ -61,6 +61,32 @@ def open_field(source: Path, start: tuple[float, float], start_epoch_s: float | 
                                                  "sigma_mps": fld.sigma_mps}
 
 
+# the plan's one tangent plane errs as the square of the distance: 0.1 % is ~500 km, 5 m in 5 km
+PLANE_MAX_ERROR = 1e-3
+
+
+def _within_the_plane(frame, start, end, a, b) -> None:
+    """A route is planned in the tangent plane at its start: refused where that plane misplaces the
+    destination or shortens the distance beyond PLANE_MAX_ERROR (long transits: plan them in legs)."""
+    import logging
+
+    from pymap3d.vincenty import vdist
+
+    root = logging.getLogger()
+    level, root.level = root.level, logging.ERROR  # its note on antipodal points: the check refuses them anyway
+    try:
+        geodesic_m = float(vdist(*start, *end)[0]) if start != end else 0.0
+    finally:
+        root.level = level
+    plane_m = float(np.hypot(*(b - a)))
+    back = frame.to_geodetic(b[0], b[1])
+    missed_m = float(vdist(*end, float(back[0]), float(back[1]))[0]) if geodesic_m else 0.0
+    if geodesic_m and (abs(plane_m - geodesic_m) > PLANE_MAX_ERROR * geodesic_m or missed_m > 1.0):
+        raise PlanError(f"{geodesic_m / 1000:.0f} km is too far for one plan: its flat map of the route errs "
+                        f"{abs(plane_m - geodesic_m) / geodesic_m:.2%} in distance there (the most it may is "
+                        f"{PLANE_MAX_ERROR:.2%}, ~500 km); plan the transit in legs")
+
+
 def _leg_table(frame, ev):
     lat, lon = frame.to_geodetic(ev.points_m[:, 0], ev.points_m[:, 1])
     return [{"from": [float(lat[i]), float(lon[i])], "to": [float(lat[i + 1]), float(lon[i + 1])],
@@ -80,6 +106,7 @@ def run_plan(currents: Path, start: tuple[float, float], end: tuple[float, float
     fld, frame, t0, described = open_field(currents, start, parse_time(start_time))
     a = np.array(frame.to_enu(*start), "float64")
     b = np.array(frame.to_enu(*end), "float64")
+    _within_the_plane(frame, start, end, a, b)
     route = plan_route(a, b, fld, speed_mps, waypoints, method=method)
     best, straight = route.best, route.straight
     cum = np.r_[0.0, np.cumsum(best.leg_time_s)]
@@ -93,9 +120,9 @@ def run_plan(currents: Path, start: tuple[float, float], end: tuple[float, float
     }
     layers = [Layer("straight_line", "line", straight.points_m, {"time_s": straight.time_s}),
               Layer("start", "points", a[None], {"name": "start"})]
-    if checkpoints:
-        if not best.feasible:
-            raise PlanError("the route cannot be made against the current: no checkpoints to plan around")
+    if checkpoints and not best.feasible:  # the outputs still say which legs cannot be made
+        summary["uncertainty"] = {"skipped": "the route cannot be made against the current: no checkpoints"}
+    elif checkpoints:
         mc = monte_carlo(best, b, fld, speed_mps, waypoints, checkpoints, uncertainty_m, runs, seed=seed, method=method)
         cps = mc.pop("checkpoints_m")
         lat, lon = frame.to_geodetic(cps[:, 0], cps[:, 1])

@@ -11,11 +11,15 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from gliderlog.plan.errors import PlanError
 from gliderlog.plan.field import Frame
 from gliderlog.plan.waypoints import write_goto_list, write_text
 
@@ -85,13 +89,30 @@ def geojson(plan: Plan) -> dict:
 
 
 def write_plan(out: Path, plan: Plan, *, comment: str = "") -> dict[str, Path]:
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise PlanError(f"--out {out} is a file, not a folder for the plan's outputs")
+    out.mkdir(parents=True, exist_ok=True)
+    # every output made in a staging folder, then moved in: a failure leaves an earlier plan whole,
+    # never half of each
+    staging = Path(tempfile.mkdtemp(prefix=".plan.", suffix=".tmp", dir=out))
+    try:
+        paths = _write_all(staging, plan, comment)
+        final = {k: out / p.name for k, p in paths.items()}
+        for k, p in paths.items():
+            os.replace(p, final[k])
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return final
+
+
+def _write_all(out: Path, plan: Plan, comment: str) -> dict[str, Path]:
     from gliderlog.plan.mcap import write_plan_mcap
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     paths = {"geojson": out / "plan.geojson", "json": out / "plan.json", "goto_list": out / "goto_l10.ma",
              "mcap": out / "plan.mcap"}
-    write_text(paths["geojson"], json.dumps(geojson(plan)) + "\n")
+    # JSON has no inf or NaN (a leg that cannot be made, a time never reached): null, as in plan.json
+    write_text(paths["geojson"], json.dumps(clean_json(geojson(plan)), allow_nan=False) + "\n")
     lat, lon = plan.frame.to_geodetic(plan.waypoints_m[:, 0], plan.waypoints_m[:, 1])
     names = [f"waypoint {i + 1}, " + (f"eta +{t / 3600:.2f} h" if np.isfinite(t) else "not reached: a leg before it cannot be made")
              for i, t in enumerate(plan.waypoint_t_s)]
