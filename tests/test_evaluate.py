@@ -159,6 +159,36 @@ def test_an_ingested_deployment_folder_evaluates_as_its_logs(sim, tmp_path, monk
     assert again["deployments"][0]["methods"] == dep["methods"]
 
 
+def test_a_deployment_ingested_from_relative_paths_finds_its_truth_from_any_folder(tmp_path, monkeypatch):
+    """report.json named its logs as typed (`sim/dbd/...`, relative to where `process` ran), so
+    evaluate found the simulator's truth only when run from that same folder."""
+    monkeypatch.chdir(tmp_path)
+    simulate_to_folder(tmp_path / "sim", days=1.0, seed=SEED)
+    assert main(["process", "sim", "--out", "out", "--quiet"]) == 0
+    [dep] = [d for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["evaluate", str(dep), "--every", "2", "--methods", "linear", "--min-surfacings", "4", "--quiet"]) == 0
+    [entry] = json.loads((elsewhere / "evaluation.json").read_text())["deployments"]
+    assert entry["truth"] == str((tmp_path / "sim").resolve()) and "truth" in entry["methods"]["linear"]
+
+
+def test_a_deployment_named_twice_is_scored_once_and_every_beyond_its_surfacings_is_capped(sim, tmp_path, capsys):
+    """The same deployment given as itself and in its --out was pooled twice (twice its fixes in
+    the total); --every above its surfacings ran rotations that withheld nothing."""
+    _, out, _, report = sim
+    [dep] = report["deployments"]
+    n = dep["eligible_surfacings"]
+    assert main(["evaluate", dep["folder"], str(Path(dep["folder"]).parent), "--every", str(n + 5), "--methods", "linear",
+                 "--min-surfacings", "4", "--out", str(tmp_path)]) == 0
+    again = json.loads((tmp_path / "evaluation.json").read_text())
+    [entry] = again["deployments"]
+    assert entry["every"] == n and len(entry["rotations"]) == n
+    assert all(r["withheld_fixes"] > 0 for r in entry["rotations"])
+    assert f"{n} rotations, each withholding one" in capsys.readouterr().out
+
+
 def test_too_few_surfacings_is_skipped_not_scored(sim, tmp_path):
     _, out, _, report = sim
     [dep] = report["deployments"]

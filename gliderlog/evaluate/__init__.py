@@ -110,7 +110,13 @@ def _resolve(inputs: list[Path]) -> tuple[list[Path], list[Path]]:
             folders.extend(children)
         else:
             logs.append(path)
-    return folders, logs
+    return _once(folders), _once(logs)
+
+
+def _once(paths: list[Path]) -> list[Path]:
+    """Each path once, in order: a deployment named twice (itself and its --out) would be pooled twice."""
+    seen: set[Path] = set()
+    return [p for p in paths if not (p.resolve() in seen or seen.add(p.resolve()))]
 
 
 def _sources(folder: Path) -> list[Path]:
@@ -145,6 +151,11 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
     # every method is denied and scored at the same fixes
     ref = full[methods[0]]
     p = plan(records, ref.fixes, ref.phases, every)
+    if min_surfacings <= len(p.eligible) < every:  # each rotation beyond them would withhold nothing
+        progress.update(len(methods) * (every - len(p.eligible)))
+        every = len(p.eligible)
+        p = plan(records, ref.fixes, ref.phases, every)
+    entry["every"] = every
     surfacings = len(ref.phases.surfacings) if ref.phases is not None else len(set(p.surfacing[p.surfacing >= 0]))
     entry.update(surfacings=surfacings, eligible_surfacings=len(p.eligible),
                  fixes=len(p.record), valid_fixes=int(p.valid.sum()), scored_fixes=int(p.scored.sum()))

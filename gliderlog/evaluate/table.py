@@ -55,6 +55,9 @@ def render(report: dict) -> str:
            line(cols), "|" + "|".join(("-" * (w + 1) + ":") if r else ("-" * (w + 2)) for w, r in zip(widths, right)) + "|"]
     out += [line(r) for r in rows]
     for d in report["deployments"]:
+        if d.get("every", report["every"]) < report["every"]:
+            out.append(f"note {d['deployment']}: {d['every']} surfacings with a valid fix, fewer than --every "
+                       f"{report['every']}: {d['every']} rotations, each withholding one")
         if d.get("warnings"):
             out.append(f"note {d['deployment']}: {len(d['warnings'])} denied run(s) found fewer surfacings than the "
                        "full run (evaluation.json: warnings)")

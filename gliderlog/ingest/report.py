@@ -129,7 +129,7 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
         "segments": segments,
         "files": [
             {
-                "source": str(f.ident.path),
+                "source": str(f.ident.path.absolute()),  # the provenance, wherever the run was started
                 "output": f"raw/{f.ident.output_name}",
                 "format": f.ident.adapter,
                 "kind": f.ident.kind,
