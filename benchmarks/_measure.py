@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import threading
 import time
@@ -61,6 +62,7 @@ def simulated_mission(work: Path, days: float, extra_sensors: int = 0) -> Path:
 
     sim = work / f"sim{days:g}d-{extra_sensors}x"
     if not (sim / "truth.parquet").exists():
+        shutil.rmtree(sim, ignore_errors=True)  # a run killed mid-way: the simulator writes only into a new folder
         print(f"simulating {days:g} days, {extra_sensors} extra sensors, into {sim} ...", flush=True)
         simulate_to_folder(sim, days=days, seed=30, dive_hours=(1.5, 2.5), extra_sensors=extra_sensors)
     return sim

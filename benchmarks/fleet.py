@@ -29,6 +29,7 @@ def fleet(work: Path, n: int, days: float) -> Path:
     for k in range(n):
         folder = root / f"glider{k}"
         if not (folder / "truth.parquet").exists():
+            shutil.rmtree(folder, ignore_errors=True)  # a run killed mid-way: the simulator writes only into a new folder
             print(f"simulating {folder} ...", flush=True)
             simulate_to_folder(folder, days=days, seed=100 + k, glider=f"sim_unit_{k:02d}")
     return root

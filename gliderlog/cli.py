@@ -118,14 +118,28 @@ def _export(args) -> int:
 
 
 def _simulate(args) -> int:
-    from gliderlog.simulate.files import simulate_to_folder
+    from gliderlog.simulate.files import SimulateError
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     unknown = set(formats) - {"dbd", "dba", "csv"}
-    if unknown:
-        print(f"gliderlog simulate: unknown format(s) {', '.join(sorted(unknown))}; choose from dbd, dba, csv", file=sys.stderr)
+    if unknown or not formats:
+        print(f"gliderlog simulate: unknown format(s) {', '.join(sorted(unknown)) or 'none given'}; choose from dbd, "
+              "dba, csv", file=sys.stderr)
         return USAGE
-    written = simulate_to_folder(
+    try:
+        written = _simulated(args, formats)
+    except SimulateError as exc:
+        print(f"gliderlog simulate: {exc}", file=sys.stderr)
+        return USAGE
+    if not args.quiet:
+        print(f"{args.out}: {written} files")
+    return 0
+
+
+def _simulated(args, formats) -> int:
+    from gliderlog.simulate.files import simulate_to_folder
+
+    return simulate_to_folder(
         args.out,
         days=args.days,
         seed=args.seed,
@@ -137,9 +151,6 @@ def _simulate(args) -> int:
         extra_sensors=args.extra_sensors,
         **_simulate_knobs(args),
     )
-    if not args.quiet:
-        print(f"{args.out}: {written} files")
-    return 0
 
 
 def _simulate_knobs(args) -> dict:

@@ -96,3 +96,19 @@ def test_cli_flags(tmp_path):
     assert p["surface_minutes"] == [1.0, 5.0] and p["p_descent_fix"] == 0.5 and p["gps_interval_s"] == 15.0
     [flight_list] = [t for t in (c.read_text() for c in (out / "cache").glob("*.cac")) if " m_depth " in t]
     assert " x_dr_state " not in flight_list
+
+
+def test_simulating_into_a_folder_holding_a_mission_is_refused(tmp_path, capsys):
+    """A second mission into the same folder kept the first's logs beside the second's truth (26
+    .dbd files for 14 written, the .dba of the first whole): evaluate then scored the mix against
+    one truth, 1.6 km RMS for 0.46 km."""
+    out = tmp_path / "sim"
+    assert main(["simulate", "--out", str(out), "--days", "0.2", "--seed", "1", "--quiet"]) == 0
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    assert main(["simulate", "--out", str(out), "--days", "0.2", "--seed", "7", "--quiet"]) == 2
+    assert "already holds a simulated mission" in capsys.readouterr().err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
+    (tmp_path / "afile").write_text("x")
+    assert main(["simulate", "--out", str(tmp_path / "afile"), "--days", "0.2", "--quiet"]) == 2
+    assert main(["simulate", "--out", str(tmp_path / "new"), "--days", "0.2", "--format", ",", "--quiet"]) == 2
+    assert not (tmp_path / "new").exists()

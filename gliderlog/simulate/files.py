@@ -94,6 +94,10 @@ def _write_truth(mission: Mission, out: Path) -> None:
         os.replace(tmp, out / f"{name}.parquet")
 
 
+class SimulateError(ValueError):
+    """Where the simulator cannot write (the message says why; exit status 2)."""
+
+
 def simulate_to_folder(
     out: Path,
     *,
@@ -107,7 +111,15 @@ def simulate_to_folder(
     extra_sensors: int = 0,
     **knobs,
 ) -> int:
-    """Simulate a deployment and write it in the chosen formats; returns the number of log files."""
+    """Simulate a deployment and write it in the chosen formats; returns the number of log files.
+    Raises SimulateError for an `out` that is a file or already holds a simulated mission (two
+    missions' logs beside one truth would be scored against the wrong one)."""
+    if out.exists() and not out.is_dir():
+        raise SimulateError(f"--out {out} is a file, not a folder")
+    held = [n for n in ("cache", "dbd", "dba", "csv", "truth.parquet", "truth_currents.parquet") if (out / n).exists()]
+    if held:
+        raise SimulateError(f"--out {out} already holds a simulated mission ({', '.join(held)}): simulate into a new "
+                            "or empty folder")
     mission = simulate_mission(days, seed, ideal=ideal, **knobs)
     rng = np.random.default_rng(seed + 1)
     for sub in ["cache", *formats]:
