@@ -190,11 +190,14 @@ _WEEK_S = 7 * 86400.0
 
 
 def _minutes_range(text: str) -> tuple[float, float]:
-    parts = [float(p) for p in text.split(",")]
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        parts = []
     if len(parts) == 1:
         parts *= 2
-    if len(parts) != 2 or not 0 < parts[0] <= parts[1]:
-        raise argparse.ArgumentTypeError(f"expected MIN[,MAX] minutes with 0 < MIN <= MAX, not {text!r}")
+    if len(parts) != 2 or not 0 < parts[0] <= parts[1] <= 24 * 60:  # NaN and inf too
+        raise argparse.ArgumentTypeError(f"expected MIN[,MAX] minutes with 0 < MIN <= MAX <= 1440, not {text!r}")
     return (parts[0], parts[1])
 
 
@@ -271,6 +274,12 @@ def _scan_plan(args) -> int:
         print(f"{args.out}: {summary['method']} route {summary['length_m'] / 1000:.1f} km, "
               f"{summary['waypoints']} waypoints, every point within {summary['max_distance_m']:.0f} m "
               f"(threshold {summary['threshold_m']:.0f} m)")
+    if summary["skipped_lines"]:  # a station missed must not go unnoticed
+        lines = summary["skipped_lines"]
+        print(f"gliderlog scan-plan: {args.points}: {len(lines)} row(s) without a position in decimal degrees left "
+              f"out of the route (line{'s' if len(lines) > 1 else ''} {', '.join(map(str, lines[:20]))}"
+              f"{', ...' if len(lines) > 20 else ''})", file=sys.stderr)
+        return REJECTED
     return OK
 
 
@@ -338,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--days", type=_number(0.0, 400.0), default=1.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_number(0, 2**32 - 1, low_open=False, kind=int), default=0)
     p.add_argument("--format", default="dbd", help="comma-separated: dbd (binary .dbd/.ebd + cache), dba, csv")
     p.add_argument("--byte-order", choices=["little", "big"], default="little")
     p.add_argument("--inline-sensor-list", action="store_true", help="write the sensor list in each file instead of a .cac cache")
@@ -353,7 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="length of each surface interval after a dive, minutes (default 10,20)")
     p.add_argument("--descent-fixes", type=_number(0.0, 1.0, low_open=False), default=None, metavar="P",
                    help="probability per dive of a good fix logged a few seconds into the descent (default 0)")
-    p.add_argument("--gps-interval", type=_number(0.0, 86400.0), default=None, metavar="S", help="seconds between surface fixes (default 60)")
+    p.add_argument("--gps-interval", type=_number(1.0, 86400.0, low_open=False), default=None, metavar="S",
+                   help="seconds between surface fixes (default 60)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
 
@@ -392,23 +402,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="from_", required=True, metavar="LAT,LON", help="start, decimal degrees")
     p.add_argument("--to", required=True, metavar="LAT,LON", help="destination, decimal degrees")
     p.add_argument("--speed", required=True, type=float, metavar="MPS", help="the glider's horizontal speed through water, m/s")
-    p.add_argument("--waypoints", type=int, default=5, metavar="N", help="free waypoints between start and destination (default 5)")
-    p.add_argument("--checkpoints", type=int, default=0, metavar="K", help="checkpoints for the arrival-time uncertainty (default none)")
-    p.add_argument("--uncertainty-m", type=float, default=500.0, metavar="R", help="radius of the arrival error at a checkpoint (default 500 m)")
-    p.add_argument("--runs", type=int, default=20, metavar="M", help="Monte Carlo runs of the checkpoint experiment (default 20)")
+    p.add_argument("--waypoints", type=_number(0, 200, low_open=False, kind=int), default=5, metavar="N",
+                   help="free waypoints between start and destination (default 5)")
+    p.add_argument("--checkpoints", type=_number(0, 200, low_open=False, kind=int), default=0, metavar="K",
+                   help="checkpoints for the arrival-time uncertainty (default none)")
+    p.add_argument("--uncertainty-m", type=_number(0.0, 1e6, low_open=False), default=500.0, metavar="R",
+                   help="radius of the arrival error at a checkpoint (default 500 m)")
+    p.add_argument("--runs", type=_COUNT, default=20, metavar="M", help="Monte Carlo runs of the checkpoint experiment (default 20)")
     p.add_argument("--start", default=None, metavar="UTC", help="departure time, ISO 8601 (default: the last dive's, or now for a field file)")
     p.add_argument("--method", choices=["SLSQP", "trust-constr"], default="SLSQP")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the Monte Carlo runs")
-    p.add_argument("--wpt-dist", type=float, default=100.0, metavar="M", help="list_when_wpt_dist of the goto_list (default 100 m)")
+    p.add_argument("--seed", type=_number(0, 2**32 - 1, low_open=False, kind=int), default=0,
+                   help="random seed of the Monte Carlo runs")
+    p.add_argument("--wpt-dist", type=_number(0.0, 1e5), default=100.0, metavar="M",
+                   help="list_when_wpt_dist of the goto_list (default 100 m)")
     p.add_argument("--out", required=True, type=Path, help="output folder: plan.geojson, plan.json, goto_l10.ma, plan.mcap")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_plan)
 
     p = sub.add_parser("scan-plan", help="a short route passing within a threshold of every point of a survey")
     p.add_argument("points", type=Path, metavar="POINTS.csv", help="points of interest: columns lat, lon (decimal degrees)")
-    p.add_argument("--threshold", type=float, default=0.1, metavar="D",
-                   help="pass within D x the larger side of the points' bounding box (default 0.1)")
-    p.add_argument("--threshold-m", type=float, default=None, metavar="M", help="the threshold in metres instead")
+    given = p.add_mutually_exclusive_group()
+    given.add_argument("--threshold", type=_number(0.0, 10.0), default=None, metavar="D",
+                       help="pass within D x the larger side of the points' bounding box (default 0.1)")
+    given.add_argument("--threshold-m", type=_number(0.0, 1e7), default=None, metavar="M",
+                       help="the threshold in metres instead")
     p.add_argument("--method", default="furthest-line",
                    choices=["furthest-point", "between-furthest", "furthest-line", "step", "lawnmower", "tsp"])
     p.add_argument("--speed", type=float, default=0.3, metavar="MPS", help="for the planned times (default 0.3 m/s)")

@@ -80,6 +80,12 @@ def test_wheel_in_a_fresh_venv_processes_views_and_watches_from_another_folder(w
     ["simulate", "--out", "o", "--days", "nan"],  # had filled the memory
     ["simulate", "--out", "o", "--days", "0"],  # had been a traceback
     ["simulate", "--out", "o", "--extra-sensors", "-5"],
+    ["simulate", "--out", "o", "--seed", "-1"],  # had been numpy's traceback
+    ["simulate", "--out", "o", "--gps-interval", "1e-9"],  # had tried to allocate 4.3 TiB
+    ["simulate", "--out", "o", "--surface-minutes", "5,inf"],  # had been a MemoryError
+    ["plan", "--currents", "f.toml", "--from", "0,0", "--to", "0,1", "--speed", "0.3", "--out", "o", "--uncertainty-m", "inf"],
+    ["plan", "--currents", "f.toml", "--from", "0,0", "--to", "0,1", "--speed", "0.3", "--out", "o", "--wpt-dist", "-5"],
+    ["scan-plan", "p.csv", "--out", "o", "--threshold", "0.1", "--threshold-m", "500"],  # one or the other
     ["process", ".", "--out", "o", "--workers", "0"],
     ["ingest", ".", "--out", "o", "--workers", "-2"],
 ])
@@ -92,5 +98,6 @@ def test_numbers_a_command_cannot_use_are_usage_errors(tmp_path, monkeypatch, ca
     with pytest.raises(SystemExit) as exc:
         main(args)
     assert exc.value.code == 2
-    assert f"argument {next(a for a in args if a.startswith('--') and a not in ('--out', '--once'))}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"argument {[a for a in args if a.startswith('--') and a not in ('--out', '--once')][-1]}" in err, err
     assert not (tmp_path / "o").exists()

@@ -190,6 +190,23 @@ def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+@pytest.mark.parametrize("text, named", [
+    ("[1, 2]", "expected a table"),  # AttributeError, exit 5
+    ('{"kind": "gyre", "radius_m": 0, "speed_mps": 0.1}', "radius_m = 0: must be above 0"),  # ZeroDivisionError
+    ('{"kind": "tidal", "period_s": 0, "u_amp_mps": 0.1}', "period_s = 0: must be above 0"),
+    ('{"kind": "uniform", "origin": {"lat": 95, "lon": 0}}', "latitude beyond"),  # planned 7.1 km for 11.1
+    ('{"kind": "uniform", "sigma_mps": -1}', "sigma_mps = -1"),  # a negative time sigma
+    ('{"kind": "uniform", "u_mps": NaN}', "u_mps = nan: not a finite number"),  # "cannot make it", exit 1
+])
+def test_a_field_file_that_cannot_be_a_current_is_a_usage_error_naming_why(tmp_path, capsys, text, named):
+    field = tmp_path / "f.json"
+    field.write_text(text)
+    assert main(["plan", "--currents", str(field), "--from", "41,-70", "--to", "41.1,-70", "--speed", "0.3",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("args", [["--from", "91,0"], ["--from", "north"], ["--speed", "0"]])
 def test_plan_bad_arguments_are_usage_errors(tmp_path, args, capsys):
     field = tmp_path / "f.json"

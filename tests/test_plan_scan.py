@@ -80,6 +80,27 @@ def test_scan_plan_rejects_a_csv_without_positions(tmp_path, capsys):
     assert "lat and a lon column" in capsys.readouterr().err
 
 
+def test_stations_left_out_are_named_and_the_exit_is_1(tmp_path, capsys):
+    """An NMEA-style position, text and an empty row were dropped with exit 0 and nothing said (only
+    plan.json's count): a survey station missed without notice."""
+    csv = tmp_path / "stations.csv"
+    csv.write_text("lat,lon\n41.0,-70.0\n41.05,-70.1\n4100.5,-7010.2\nabc,def\n,\n41.1,-70.05\n")
+    out = tmp_path / "o"
+    assert main(["scan-plan", str(csv), "--threshold-m", "500", "--out", str(out), "--quiet"]) == 1
+    assert "3 row(s) without a position in decimal degrees left out of the route (lines 4, 5, 6)" in capsys.readouterr().err
+    s = json.loads((out / "plan.json").read_text())
+    assert s["points"] == 3 and s["skipped_lines"] == [4, 5, 6]
+
+
+def test_a_threshold_far_below_the_survey_s_size_is_refused(tmp_path, capsys):
+    """0.001 m over a survey of kilometres: the lawnmower comparison tried to allocate 71 GiB."""
+    csv = tmp_path / "stations.csv"
+    csv.write_text("lat,lon\n41.0,-70.0\n41.1,-70.2\n41.05,-70.1\n")
+    assert main(["scan-plan", str(csv), "--threshold-m", "0.001", "--out", str(tmp_path / "o")]) == 2
+    assert "would make thousands of scan lines" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_survey_across_the_antimeridian_is_planned_in_its_own_plane(tmp_path):
     """Stations either side of 180 deg: the plane is centred among them (their longitudes'
     plain mean, 0 deg, put it on the other side of the Earth); the route is the one the same

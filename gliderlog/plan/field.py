@@ -208,12 +208,38 @@ def load_field_file(path: Path) -> tuple[AnalyticField, tuple[float, float] | No
     path = Path(path)
     text = path.read_text()
     doc = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    if not isinstance(doc, dict):
+        raise ValueError("expected a table: [[component]] entries, sigma_mps, origin")
     comps = doc.get("component") or doc.get("components") or ([doc] if "kind" in doc else [])
     if not comps:
         raise ValueError(f"{path}: no [[component]] (uniform, linear, gyre, band, tidal)")
+    if not isinstance(comps, list) or not all(isinstance(c, dict) for c in comps):
+        raise ValueError("each component is a table of its kind and values")
+    for k, c in enumerate(comps, 1):
+        _check_component(k, c)
     origin = doc.get("origin")
-    origin = (float(origin["lat"]), float(origin["lon"])) if origin else None
-    return AnalyticField([dict(c) for c in comps], float(doc.get("sigma_mps", 0.0))), origin
+    if origin:
+        if not isinstance(origin, dict):
+            raise ValueError("origin is {lat = .., lon = ..}")
+        origin = (float(origin["lat"]), float(origin["lon"]))
+        if not (abs(origin[0]) <= 90 and abs(origin[1]) <= 180):  # NaN too
+            raise ValueError(f"origin {origin[0]:g}, {origin[1]:g}: latitude beyond ±90 or longitude beyond ±180")
+    sigma = float(doc.get("sigma_mps", 0.0))
+    if not 0 <= sigma < math.inf:
+        raise ValueError(f"sigma_mps = {sigma:g}: the field's uncertainty is a finite speed, at least 0")
+    return AnalyticField([dict(c) for c in comps], sigma), origin or None
+
+
+_POSITIVE = ("radius_m", "width_m", "period_s")  # each a divisor
+
+
+def _check_component(k: int, c: dict) -> None:
+    for key, v in c.items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isfinite(v):
+            raise ValueError(f"component {k}: {key} = {v}: not a finite number")
+    for key in _POSITIVE:
+        if key in c and not (isinstance(c[key], (int, float)) and c[key] > 0):
+            raise ValueError(f"component {k}: {key} = {c[key]!r}: must be above 0")
 
 
 def load_currents(deployment: Path, frame: Frame, start_epoch_s: float | None = None, *,

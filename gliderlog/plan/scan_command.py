@@ -39,16 +39,22 @@ def read_points(path: Path):
     if not ok.any():
         raise PlanError(f"{path}: no row with a valid position")
     names = df[cols["name"]].astype(str).to_numpy()[ok] if "name" in cols else np.array([f"point {i + 1}" for i in np.flatnonzero(ok)])
-    return lat[ok], lon[ok], list(names), int((~ok).sum())
+    return lat[ok], lon[ok], list(names), [int(i) + 2 for i in np.flatnonzero(~ok)]  # lines of the file, header 1
 
 
-def run_scan(points: Path, out: Path, *, threshold: float = 0.1, threshold_m: float | None = None,
+# a survey's scan lines are ~ its side / (2 D); beyond this many a threshold is a typo (0.001 m over
+# 20 km tried to allocate 71 GiB)
+MAX_SIDE_OVER_THRESHOLD = 10_000
+
+
+def run_scan(points: Path, out: Path, *, threshold: float | None = None, threshold_m: float | None = None,
              method: str = "furthest-line", speed_mps: float = 0.3, start_time: str | None = None) -> dict:
+    threshold = 0.1 if threshold is None and threshold_m is None else threshold
     if method not in METHODS + BASELINES:
         raise PlanError(f"unknown method {method!r}")
     if not all(x > 0 and math.isfinite(x) for x in (speed_mps, threshold if threshold_m is None else threshold_m)):  # NaN too
         raise PlanError("--speed and the threshold must be positive")
-    lat, lon, names, skipped = read_points(points)
+    lat, lon, names, skipped_rows = read_points(points)
     # the points' mean direction, not their longitudes' mean: across 180 deg that is 0 deg
     frame = Frame(float(np.mean(lat)), float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(lon)))))))
     p = np.column_stack(frame.to_enu(lat, lon))
@@ -56,6 +62,9 @@ def run_scan(points: Path, out: Path, *, threshold: float = 0.1, threshold_m: fl
     d = float(threshold_m) if threshold_m is not None else threshold * scale
     if d <= 0:
         raise PlanError("all points are at one place: give --threshold-m")
+    if scale > MAX_SIDE_OVER_THRESHOLD * d:
+        raise PlanError(f"a threshold of {d:g} m over a survey {scale / 1000:.3g} km across would make thousands of "
+                        f"scan lines; give one of at least {scale / MAX_SIDE_OVER_THRESHOLD:.3g} m")
     if method == "tsp":
         try:
             import python_tsp  # noqa: F401
@@ -75,7 +84,7 @@ def run_scan(points: Path, out: Path, *, threshold: float = 0.1, threshold_m: fl
     t0 = parse_time(start_time)
     t0 = float(int(time.time() // 60 * 60)) if t0 is None else t0
     summary = {
-        "command": "scan-plan", "method": method, "points": int(len(p)), "points_skipped": skipped,
+        "command": "scan-plan", "method": method, "points": int(len(p)), "points_skipped": len(skipped_rows), "skipped_lines": skipped_rows,
         "threshold": None if threshold_m is not None else threshold, "threshold_m": d, "scale_m": scale,
         "length_m": res.length_m, "max_distance_m": res.max_distance_m, "lines": int(len(res.lines_y_m)),
         "lines_lat_deg": [float(x) for x in frame.to_geodetic(np.zeros(len(res.lines_y_m)), res.lines_y_m)[0]],
