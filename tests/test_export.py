@@ -129,6 +129,8 @@ def test_og1_file_passes_the_og_check_and_holds_the_tables(processed):
         for name in ("TIME", "LATITUDE", "LONGITUDE", "DEPTH", "PRES", "TEMP", "CNDC", "PSAL", "DENSITY", "PROFILE_NUMBER"):
             assert ds[name].attrs["vocabulary"].startswith("http://vocab.nerc.ac.uk/collection/OG1/current/")
         assert ds["TEMP"].attrs["sensor"] in ds.variables
+        # CF 2.6.2: a comment is a non-empty string (DEPTH, PSAL and DENSITY, derived, had empty ones)
+        assert not [v for v in ds.variables if "comment" in ds[v].attrs and not str(ds[v].attrs["comment"]).strip()]
         n_profiles = len(_ngdac_files(processed))
         assert np.nanmax(ds["PROFILE_NUMBER"].values) == n_profiles
 

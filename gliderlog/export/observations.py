@@ -170,5 +170,8 @@ def build_observations(folder: Path, report: dict | None = None) -> Observations
         qc[name] = np.maximum(range_flags(values[name], name), worst).astype("i1")
     for name in ("lat", "lon"):
         qc[name] = np.where(np.isfinite(values[name]), INTERPOLATED, MISSING).astype("i1")
-    sensors.update(lat="navigation/trajectory.parquet lat", lon="navigation/trajectory.parquet lon")
+    sensors.update(lat="navigation/trajectory.parquet lat", lon="navigation/trajectory.parquet lon",
+                   depth="From pressure and latitude (TEOS-10, gsw.z_from_p)",
+                   salinity="Practical salinity from conductivity, temperature and pressure (TEOS-10, gsw.SP_from_C)",
+                   density="In-situ density (TEOS-10, gsw.rho of absolute salinity, conservative temperature, pressure)")
     return Observations(folder.name, glider or folder.name.rsplit("-", 1)[0], t, values, qc, sensors, traj)
