@@ -156,6 +156,26 @@ def test_reexport_rewrites_only_what_changed(processed, tmp_path):
     assert all(p.stat().st_mtime_ns != before.get(p.name) for p in _ngdac_files(processed))
 
 
+def test_a_reexport_without_its_manifest_leaves_no_earlier_profile_beside_the_new_ones(processed, tmp_path):
+    """With the manifest gone (or a run killed before it was written) a re-export with other profile
+    parameters left the earlier files: 24 files for 14 profiles, pairs of the same cast, all to submit."""
+    import shutil
+
+    dep = tmp_path / "dep"
+    shutil.copytree(processed, dep)
+    (dep / "export" / "ngdac.manifest.json").unlink()
+    pipeline = tmp_path / "pipeline.toml"
+    pipeline.write_text("[export]\nprofile_prominence_m = 2.0\nprofile_smooth_s = 120.0\n")
+    assert main(["export", str(dep), "--format", "ngdac", "--metadata", str(EXAMPLE), "--pipeline", str(pipeline),
+                 "--quiet"]) == 0
+    files = _ngdac_files(dep)
+    recorded = json.loads((dep / "export" / "ngdac.manifest.json").read_text())["files"]
+    assert sorted(p.name for p in files) == sorted(recorded)
+    assert set(p.name for p in files) != set(p.name for p in _ngdac_files(processed))  # other parameters, other casts
+    ids = [xr.open_dataset(f).profile_id.item() for f in files]
+    assert len(ids) == len(set(ids))
+
+
 def test_a_missing_required_attribute_is_named_and_nothing_is_written(processed, tmp_path, capsys):
     text = EXAMPLE.read_text()
     bad = tmp_path / "meta.toml"

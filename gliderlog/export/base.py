@@ -70,8 +70,12 @@ class Manifest:
         return self.previous.get(name) == digest and (self.folder / name).exists()
 
     def finish(self, result: ExportResult) -> None:
-        """Remove the files of the last export that this one did not write again, then record this one."""
-        for name in sorted(set(self.previous) - set(self.current)):
+        """Remove the files of the last export that this one did not write again, then record this
+        one. The folder is the export's: a file in it that this export did not write (one of a run
+        killed before it recorded them, or of a manifest lost) is stale too, or it would be
+        submitted beside the profile it overlaps."""
+        held = {p.name for p in self.folder.glob("*.nc")} if self.folder.is_dir() else set()
+        for name in sorted((set(self.previous) | held) - set(self.current)):
             stale = self.folder / name
             if stale.exists():
                 stale.unlink()
