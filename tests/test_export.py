@@ -362,3 +362,32 @@ def test_profiles_the_track_does_not_reach_are_left_out_and_counted(real_logs, t
     for f in files:
         ds = xr.open_dataset(f)
         assert np.isfinite(ds.profile_lat.item()) and np.isfinite(ds.profile_lon.item()), f.name
+
+
+def test_ctd_of_a_dbd2csv_export_is_exported_in_slocum_s_units(real_logs, tmp_path, capsys):
+    """dbd2csv's header names the sensors and no units, so the export refused its CTD for ever
+    ('sci_water_pressure is logged in ""'); the science computer logs them in bar, degC and S/m,
+    which the binary pair's sensor list says: the same pressures as from the binaries."""
+    import shutil
+
+    src = real_logs / "mousebrains__dbd2netcdf"
+    for kind, pattern in (("csv", "test.?bd.csv"), ("bin", "test.?bd")):
+        (tmp_path / kind).mkdir()
+        for f in src.glob(pattern):
+            shutil.copy(f, tmp_path / kind)
+        assert main(["process", str(tmp_path / kind), "--out", str(tmp_path / f"o_{kind}"), "--cache-dir",
+                     str(src / "cache"), "--quiet"]) == 0
+        [dep] = [d for d in (tmp_path / f"o_{kind}").iterdir() if d.is_dir() and not d.name.startswith(".")]
+        assert main(["export", str(dep), "--format", "og1", "--metadata", str(EXAMPLE), "--quiet"]) == 0, \
+            capsys.readouterr().err
+    pres = {}
+    for kind in ("csv", "bin"):
+        [f] = (tmp_path / f"o_{kind}").glob("*/export/og1/*.nc")
+        with xr.open_dataset(f) as ds:
+            at = np.isfinite(ds.PRES.values)
+            pres[kind] = pd.Series(ds.PRES.values[at], index=np.round(ds.TIME.values[at].astype("int64") / 1e6))
+            if kind == "csv":
+                assert "Slocum's unit" in ds.PRES.attrs["comment"]
+    both = pres["csv"].index.intersection(pres["bin"].index)
+    assert len(both) > 10
+    np.testing.assert_allclose(pres["csv"][both].to_numpy(), pres["bin"][both].to_numpy(), rtol=1e-5)

@@ -33,6 +33,9 @@ UNITS = {
     "temperature": {"degc": 1.0, "celsius": 1.0, "degrees_c": 1.0, "c": 1.0, "degree_celsius": 1.0},
     "conductivity": {"s/m": 1.0, "s m-1": 1.0, "ms/cm": 0.1, "ms cm-1": 0.1},
 }
+# what the Slocum science computer logs them in (its sensor lists say so): the units of a dbd2csv
+# export, whose header has names only
+SLOCUM_UNITS = {"pressure": "bar", "temperature": "degC", "conductivity": "S/m"}
 # valid ranges (those of the IOOS NGDAC v2 template), used for the attributes and the range flags
 VALID = {"pressure": (0.0, 2000.0), "depth": (0.0, 2000.0), "temperature": (-5.0, 40.0),
          "conductivity": (0.0, 10.0), "salinity": (0.0, 40.0), "density": (1015.0, 1040.0),
@@ -127,8 +130,12 @@ def build_observations(folder: Path, report: dict | None = None) -> Observations
         for name, sensor in CTD.items():
             if sensor in frame:
                 u = units.get(sensor, "")
+                said = f"{sensor} [{u}]"
+                if not u.strip() and meta.get("gliderlog.csv_style") == "dbd2csv":
+                    u = SLOCUM_UNITS[name]
+                    said = f"{sensor} [{u}: Slocum's unit; the dbd2csv file names none]"
                 part[name] = frame[sensor].to_numpy(float) * _factor(name, u, meta.get("gliderlog.source_file", ""))
-                sensors.setdefault(name, f"{sensor} [{u}]")
+                sensors.setdefault(name, said)
             else:
                 part[name] = np.full(len(frame), np.nan)
         pieces.append(part)
