@@ -286,3 +286,27 @@ def test_every_topic_has_the_count_its_table_gives(sample_replay, decoded):
         want[f"/sensors/{name}"] = sum(int(t[name].notna().sum()) for t in tables)
     assert {t: len(m) for t, m in decoded.items()} == want
     assert sum(want.values()) == 151_702
+
+
+def test_a_mapped_csv_export_replays_its_sensors_under_slocum_names(tmp_path):
+    """A glider_export CSV names its columns its own way (depth, pitch, ...): the replay, asking for
+    [replay] sensors by Slocum name, found none of them and the view had no depth or attitude
+    plots. Each mapped column is replayed as the sensor it stands for, in its own units."""
+    import pyarrow.parquet as pq
+
+    from gliderlog.simulate.files import simulate_to_folder
+
+    sim = tmp_path / "sim"
+    simulate_to_folder(sim, days=0.5, seed=2, formats=["csv"])
+    out = tmp_path / "out"
+    assert main(["process", str(sim / "csv"), "--out", str(out), "--quiet"]) == 0
+    [dep] = [p for p in out.iterdir() if (p / "report.json").is_file()]
+    raws = sorted((dep / "raw").glob("*.parquet"))
+    mapping = json.loads(pq.read_schema(raws[0]).metadata[b"gliderlog.sensor_of_column"])
+    column = {sensor: c for c, sensor in mapping.items()}
+    _, rows, times = load(dep / "replay" / f"{dep.name}.mcap")
+    for sensor in ("m_depth", "m_pitch", "m_roll"):
+        assert sensor in column
+        frame = pd.concat([pd.read_parquet(p, columns=["time", column[sensor]]) for p in raws]).dropna()
+        assert rows[f"/sensors/{sensor}"] == len(frame) > 100, sensor
+        np.testing.assert_array_equal(times[f"/sensors/{sensor}"], np.sort(frame["time"].astype("int64").to_numpy()))

@@ -109,13 +109,19 @@ class RawFile:
     t_min_ns: int
     t_max_ns: int
     units: dict  # replay sensor stored in this file -> its units
+    columns: dict = field(default_factory=dict)  # replay sensor -> the column holding it, where not its name
 
     def as_json(self) -> list:
-        return [self.sha256, self.segment, self.rank, self.t_min_ns, self.t_max_ns, self.units]
+        return [self.sha256, self.segment, self.rank, self.t_min_ns, self.t_max_ns, self.units,
+                *([self.columns] if self.columns else [])]
 
     @classmethod
     def from_json(cls, name: str, row: list) -> "RawFile":
-        return cls(name, row[0], row[1], int(row[2]), int(row[3]), int(row[4]), dict(row[5]))
+        return cls(name, row[0], row[1], int(row[2]), int(row[3]), int(row[4]), dict(row[5]),
+                   dict(row[6]) if len(row) > 6 else {})
+
+    def column(self, sensor: str) -> str:
+        return self.columns.get(sensor, sensor)
 
 
 def read_raw_file(path: Path, sensors: list[str], narrow: dict[str, Path] | None = None) -> RawFile:
@@ -136,8 +142,13 @@ def read_raw_file(path: Path, sensors: list[str], narrow: dict[str, Path] | None
         lows.append(st.min_raw), highs.append(st.max_raw)  # int64 ns since the epoch, exact
     if lows:
         t_lo, t_hi = int(min(lows)), int(max(highs))
+    column_of = {n: n for n in sensors if n in names}
+    mapping = json.loads(foot.get("gliderlog.sensor_of_column", "{}"))
+    if mapping:  # a mapped CSV export: its own column names stand for the sensors (lat/lon: decimal, not NMEA)
+        column_of = {sensor: c for c, sensor in mapping.items() if c in names and sensor in sensors}
     return RawFile(path.name, foot.get("gliderlog.source_sha256", ""), foot.get("gliderlog.segment", ""),
-                   source_rank(path, foot), t_lo, t_hi, {n: listed.get(n, "") for n in sensors if n in names})
+                   source_rank(path, foot), t_lo, t_hi, {n: listed.get(c, "") for n, c in column_of.items()},
+                   {n: c for n, c in column_of.items() if c != n})
 
 
 class SensorFiles:
@@ -175,10 +186,10 @@ class SensorFiles:
             if not have:
                 continue
             table = open_raw(self.raw / f.name, self.narrow, ["time", *self.sensors]).read(
-                columns=["time", *have], use_threads=False)
+                columns=["time", *{f.column(n) for n in have}], use_threads=False)
             t = table.column("time").cast("int64").to_numpy(zero_copy_only=False)
             for name in have:
-                v = table.column(name).to_numpy(zero_copy_only=False).astype("float64")
+                v = table.column(f.column(name)).to_numpy(zero_copy_only=False).astype("float64")
                 ok = np.isfinite(v) & (t >= 0)
                 values, units = _in_degrees(v[ok], f.units[name])
                 out[name] = (t[ok], values, units)
