@@ -172,6 +172,24 @@ def test_plan_southern_and_western_positions_are_typed_as_written(tmp_path):
     assert s["from"] == [-33.9, 151.3] and s["to"] == [-34.0, 151.4]
 
 
+def test_plan_geojson_lines_are_cut_at_the_antimeridian(tmp_path):
+    """RFC 7946 3.1.9: a line from 179.99 to -179.99 deg is drawn round the globe by most maps."""
+    field = tmp_path / "f.json"
+    field.write_text('{"kind": "uniform"}')
+    out = tmp_path / "o"
+    assert main(["plan", "--currents", str(field), "--from", "-16.5,179.9", "--to", "-16.5,-179.9", "--speed", "0.3",
+                 "--out", str(out), "--quiet"]) == 0
+    lines = [f["geometry"] for f in json.loads((out / "plan.geojson").read_text())["features"]
+             if f["geometry"]["type"] != "Point"]
+    assert lines and all(g["type"] == "MultiLineString" for g in lines)
+    for g in lines:
+        west, east = g["coordinates"]
+        assert west[0][0] == 179.9 and west[-1][0] == 180.0 and east[0][0] == -180.0 and east[-1][0] == -179.9
+        assert west[-1][1] == east[0][1] == pytest.approx(-16.5, abs=1e-3)
+        for part in g["coordinates"]:
+            assert max(abs(b[0] - a[0]) for a, b in zip(part, part[1:])) < 1.0
+
+
 def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_path, capsys):
     """The route is planned in the tangent plane at its start: 1,113 km along the equator came out
     0.5 % short, a destination 40 deg away 5.9 km off, an antipodal one at 0 km; and a start the

@@ -57,6 +57,26 @@ def _lonlat(frame: Frame, pts) -> list[list[float]]:
     return [[round(float(x), 7), round(float(y), 7)] for x, y in zip(np.atleast_1d(lon), np.atleast_1d(lat))]
 
 
+def _line(coords: list[list[float]]) -> dict:
+    """A LineString, or where it crosses the antimeridian a MultiLineString cut there (RFC 7946
+    3.1.9: maps draw a line from 179.99 to -179.99 deg round the globe), the crossing's latitude
+    interpolated."""
+    parts, part = [], [coords[0]] if coords else []
+    for (x0, y0), (x1, y1) in zip(coords, coords[1:]):
+        if abs(x1 - x0) > 180.0:  # the short way round is across 180
+            edge = 180.0 if x0 > 0 else -180.0
+            x1u = x1 + (360.0 if x0 > 0 else -360.0)
+            y = y0 + (y1 - y0) * (edge - x0) / (x1u - x0)
+            part.append([edge, round(y, 7)])
+            parts.append(part)
+            part = [[-edge, round(y, 7)]]
+        part.append([x1, y1])
+    parts.append(part)
+    if len(parts) == 1:
+        return {"type": "LineString", "coordinates": parts[0]}
+    return {"type": "MultiLineString", "coordinates": parts}
+
+
 def _iso(epoch_s: float) -> str | None:
     if not np.isfinite(epoch_s):
         return None  # never reached: a leg before it cannot be made
@@ -65,7 +85,7 @@ def _iso(epoch_s: float) -> str | None:
 
 def geojson(plan: Plan) -> dict:
     fr = plan.frame
-    feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": _lonlat(fr, plan.route_m)},
+    feats = [{"type": "Feature", "geometry": _line(_lonlat(fr, plan.route_m)),
               "properties": {"role": "route", "time_s": float(plan.route_t_s[-1] - plan.route_t_s[0]),
                              "start_utc": _iso(plan.start_epoch_s)}}]
     for i, (p, t) in enumerate(zip(plan.waypoints_m, plan.waypoint_t_s)):
@@ -74,11 +94,13 @@ def geojson(plan: Plan) -> dict:
                                      "eta_utc": _iso(plan.start_epoch_s + float(t))}})
     for layer in plan.layers:
         if layer.kind == "line":
-            feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": _lonlat(fr, layer.points_m)},
+            feats.append({"type": "Feature", "geometry": _line(_lonlat(fr, layer.points_m)),
                           "properties": {"role": layer.role, **layer.properties}})
         elif layer.kind == "lines":
-            feats.append({"type": "Feature", "geometry": {"type": "MultiLineString",
-                                                          "coordinates": [_lonlat(fr, ln) for ln in layer.points_m]},
+            cut = [_line(_lonlat(fr, ln)) for ln in layer.points_m]
+            feats.append({"type": "Feature", "geometry": {"type": "MultiLineString", "coordinates": [
+                          c for g in cut for c in (g["coordinates"] if g["type"] == "MultiLineString"
+                                                   else [g["coordinates"]])]},
                           "properties": {"role": layer.role, **layer.properties}})
         else:
             props = layer.properties if isinstance(layer.properties, list) else [layer.properties] * len(layer.points_m)
