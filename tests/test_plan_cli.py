@@ -149,6 +149,7 @@ def test_plan_infeasible_is_exit_1_with_the_legs_said(tmp_path, capsys):
     s = json.loads((out / "plan.json").read_text())  # valid JSON: no Infinity
     assert s["feasible"] is False and s["straight_line"]["time_s"] is None
     assert any(not leg["feasible"] for leg in s["legs"])
+    assert all(leg["heading_deg"] is None for leg in s["legs"] if not leg["feasible"])  # it read 180
     # the GeoJSON too (it held Infinity and NaN, which strict parsers such as a browser's refuse)
     json.loads((out / "plan.geojson").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in plan.geojson"))
     # checkpoints asked for: none to plan around, said, the outputs still written (it was exit 2, nothing)

@@ -91,7 +91,9 @@ def _leg_table(frame, ev):
     lat, lon = frame.to_geodetic(ev.points_m[:, 0], ev.points_m[:, 1])
     return [{"from": [float(lat[i]), float(lon[i])], "to": [float(lat[i + 1]), float(lon[i + 1])],
              "distance_m": float(ev.leg_distance_m[i]), "time_s": float(ev.leg_time_s[i]),
-             "heading_deg": float(ev.heading_deg[i]), "feasible": bool(ev.leg_feasible[i])}
+             # no heading to hold on a leg that cannot be made or goes nowhere (it read 180)
+             "heading_deg": float(ev.heading_deg[i]) if ev.leg_feasible[i] and ev.leg_distance_m[i] > 0 else None,
+             "feasible": bool(ev.leg_feasible[i])}
             for i in range(len(ev.leg_distance_m))]
 
 
