@@ -149,6 +149,8 @@ def _simulated(args, formats) -> int:
         compress=args.compress,
         ideal=args.ideal,
         extra_sensors=args.extra_sensors,
+        glider=args.glider,
+        start=args.start,
         **_simulate_knobs(args),
     )
 
@@ -187,6 +189,24 @@ def _number(low: float, high: float, low_open: bool = True, kind=float):
 
 _COUNT = _number(1, 100_000, low_open=False, kind=int)  # processes, runs...
 _WEEK_S = 7 * 86400.0
+
+
+def _glider_name(text: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9_]{1,32}", text):  # segment names are <glider>-<year>-<day>-<mission>-<segment>
+        raise argparse.ArgumentTypeError(f"{text!r}: letters, digits and _ only (Slocum names such as unit_123)")
+    return text
+
+
+def _utc(text: str) -> str:
+    import numpy as np
+
+    try:
+        t = np.datetime64(text.rstrip("Z"), "s")
+    except ValueError:
+        t = np.datetime64("NaT")
+    if np.isnat(t) or not np.datetime64("1990-01-01") <= t < np.datetime64("2100-01-01"):
+        raise argparse.ArgumentTypeError(f"{text!r}: an ISO 8601 UTC time between 1990 and 2100, e.g. 2025-05-01T00:00")
+    return str(t) + "Z"
 
 
 def _minutes_range(text: str) -> tuple[float, float]:
@@ -364,6 +384,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="probability per dive of a good fix logged a few seconds into the descent (default 0)")
     p.add_argument("--gps-interval", type=_number(1.0, 86400.0, low_open=False), default=None, metavar="S",
                    help="seconds between surface fixes (default 60)")
+    p.add_argument("--glider", type=_glider_name, default="sim_unit_01", metavar="NAME",
+                   help="the glider's name in the files (default sim_unit_01): two missions meant for one inbox need two")
+    p.add_argument("--start", type=_utc, default="2025-05-01T00:00:00Z", metavar="UTC",
+                   help="when the mission starts, ISO 8601 UTC (default 2025-05-01T00:00)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_simulate)
 

@@ -112,3 +112,18 @@ def test_simulating_into_a_folder_holding_a_mission_is_refused(tmp_path, capsys)
     assert main(["simulate", "--out", str(tmp_path / "afile"), "--days", "0.2", "--quiet"]) == 2
     assert main(["simulate", "--out", str(tmp_path / "new"), "--days", "0.2", "--format", ",", "--quiet"]) == 2
     assert not (tmp_path / "new").exists()
+
+
+def test_two_missions_for_one_inbox_are_told_apart_by_their_glider(tmp_path):
+    """Every simulated mission was sim_unit_01 starting 2025-05-01: two in one inbox shared their
+    segment names, and process read 18 files of one and 14 of the other (26 rejected as clashes)."""
+    for name, start in (("unit_101", "2025-05-01T00:00"), ("unit_102", "2025-05-01T00:00")):
+        assert main(["simulate", "--out", str(tmp_path / "inbox" / name), "--days", "0.3", "--glider", name,
+                     "--start", start, "--quiet"]) == 0
+    out = tmp_path / "out"
+    assert main(["process", str(tmp_path / "inbox"), "--out", str(out), "--quiet"]) == 0
+    deployments = sorted(d.name.split("-")[0] for d in out.iterdir() if d.is_dir() and not d.name.startswith("."))
+    assert deployments == ["unit_101", "unit_102"]
+    with pytest.raises(SystemExit) as exc:  # a name that would not parse back out of a segment name
+        main(["simulate", "--out", str(tmp_path / "x"), "--glider", "a-b", "--quiet"])
+    assert exc.value.code == 2
