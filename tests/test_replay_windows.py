@@ -142,3 +142,23 @@ def test_a_raw_file_that_fails_to_read_mid_replay_fails_the_replay_and_keeps_the
         write_replay(dep, sensors=SENSORS, pipeline=load_pipeline(), reuse=False)
     assert mcap.read_bytes() == want
     assert sorted(p.name for p in mcap.parent.iterdir()) == [mcap.name]  # no temporary left beside it
+
+
+def test_a_sensor_added_to_the_replay_reaches_an_existing_deployment(full, tmp_path):
+    """Each raw file's row (which replay sensors it stores) was taken from the previous replay's
+    index whenever the log was the same, whatever sensors that replay had been asked for: a sensor
+    added to [replay] sensors never appeared in an existing deployment (nor, after an upgrade, a
+    mapped CSV's columns). The result equals a replay written anew."""
+    from tests.mcap_check import load
+
+    dep = tmp_path / full.name
+    shutil.copytree(full, dep)
+    more = [*SENSORS, "m_altitude"]
+    write_replay(dep, sensors=more, pipeline=load_pipeline())
+    _, rows, _ = load(dep / "replay" / f"{dep.name}.mcap")
+    assert rows["/sensors/m_altitude"] > 0
+    fresh = tmp_path / "fresh" / full.name
+    shutil.copytree(full, fresh)
+    (fresh / "replay" / f"{fresh.name}.mcap").unlink()
+    write_replay(fresh, sensors=more, pipeline=load_pipeline())
+    assert mcap_bytes(dep) == mcap_bytes(fresh)

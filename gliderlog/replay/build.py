@@ -185,6 +185,14 @@ class Previous:
     key: str
     windows: dict[str, WindowWritten]
     files: dict[str, RawFile]
+    files_key: str | None = None  # what its raw files' rows were read for (`files_key`)
+
+
+def files_key(sensors: list[str]) -> str:
+    """What a raw file's row (`RawFile`) depends on besides the file: the version that read it and
+    the sensors asked for. Rows of another are read again (a sensor added to [replay] sensors, a
+    mapped CSV's columns, which an older version did not look for)."""
+    return new_hash_hex(json.dumps([FORMAT, __version__, list(sensors)]).encode())
 
 
 def previous_replay(path: Path) -> Previous | None:
@@ -205,7 +213,7 @@ def previous_replay(path: Path) -> Previous | None:
             a, b = np.searchsorted(starts, start, "left"), np.searchsorted(starts, end, "left")
             windows[digest] = WindowWritten(int(start), int(end), int(crc), chunks[a:b], list(counts))
         files = {name: RawFile.from_json(name, row) for name, row in json.loads(index["files"]).items()}
-        return Previous(path, index["key"], windows, files)
+        return Previous(path, index["key"], windows, files, index.get("files_key"))
     except Exception:  # noqa: BLE001 - a damaged or foreign file is only not reused
         return None
 
@@ -215,7 +223,7 @@ def raw_files(raw: Path, sensors: list[str], report: dict, previous: Previous | 
     """Every raw file of the deployment: from the previous replay's index when the report gives the
     same sha256 for it, else from its footer (its companion's, in `narrow`)."""
     sha = {Path(f.get("output", "")).name: f.get("sha256") for f in report.get("files", [])}
-    known = previous.files if previous else {}
+    known = previous.files if previous and previous.files_key == files_key(sensors) else {}
     out = []
     for path in sorted(raw.glob("*.parquet")):
         old = known.get(path.name)
@@ -342,7 +350,8 @@ def write_replay(deployment: Path, *, sensors: list[str], report: dict | None = 
             if src is not None:
                 src.close()
         writer.close({INDEX: {"format": FORMAT, "key": key, "windows": json.dumps(written),
-                              "files": json.dumps({f.name: f.as_json() for f in files})}})
+                              "files": json.dumps({f.name: f.as_json() for f in files}),
+                              "files_key": files_key(list(sensors))}})
     except BaseException:
         writer.abort()
         raise
