@@ -46,6 +46,7 @@ def _process(args) -> int:
         print(f"gliderlog process: {exc}", file=sys.stderr)
         return USAGE
     if not args.quiet:
+        from gliderlog.export.base import export_notes
         from gliderlog.nav.latest import latest_line, navigation_notes
 
         for d in ingest.deployments:
@@ -55,7 +56,7 @@ def _process(args) -> int:
             line = latest_line(d.folder) if d.name not in failed else None
             if line:
                 print(f"  {line}")
-            for note in navigation_notes(d.folder) if d.name not in failed else ():
+            for note in [*navigation_notes(d.folder), *export_notes(d.folder)] if d.name not in failed else ():
                 print(f"  note: {note}")
     return _status(ingest, failed)
 
@@ -224,14 +225,26 @@ def _minutes_range(text: str) -> tuple[float, float]:
 def _view(args) -> int:
     from gliderlog.replay.view import NoViewer, ViewError, mcap_to_recording
 
+    import signal
+
+    def stop(signum, frame):  # a service manager's stop: as Ctrl-C, so that a half .rrd is removed
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
         result = mcap_to_recording(args.path, save=args.save, spawn=args.save is None)
+    except KeyboardInterrupt:
+        print("gliderlog view: stopped; nothing saved" if args.save is not None else "gliderlog view: stopped",
+              file=sys.stderr)
+        return 130
     except NoViewer as exc:
         print(f"gliderlog view: {exc}", file=sys.stderr)
         return NO_VIEWER
     except ViewError as exc:  # the path names nothing viewable, or no readable MCAP
         print(f"gliderlog view: {exc}", file=sys.stderr)
         return REJECTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if args.save is not None:
         print(f"{result.rrd}: recording and layout of {result.mcap} (open with: rerun {result.rrd})")
     return 0

@@ -189,6 +189,33 @@ def test_a_deployment_named_twice_is_scored_once_and_every_beyond_its_surfacings
     assert f"{n} rotations, each withholding one" in capsys.readouterr().out
 
 
+def test_a_deployment_of_one_surfacing_with_fixes_still_evaluates(tmp_path):
+    """The cap on --every must not go below 2 rotations (one withholds every fix): a deployment of
+    one surfacing with a valid fix, given --min-surfacings 1, failed as an internal error (exit 5)."""
+    main(["simulate", "--out", str(tmp_path / "sim"), "--days", "0.05", "--format", "dba", "--quiet"])
+    [dba] = (tmp_path / "sim" / "dba").glob("*.dba")
+    lines = dba.read_text().split("\n")
+    head = int(next(line for line in lines if line.startswith("num_ascii_tags:")).split()[1])  # the names' line
+    names = lines[head].split()
+    lat, lon, depth = (names.index(n) for n in ("m_gps_lat", "m_gps_lon", "m_depth"))
+    out, dove = lines[:head + 3], False
+    for line in lines[head + 3:]:
+        v = line.split()
+        if v:
+            dove |= v[depth] != "NaN" and float(v[depth]) > 5
+            if dove:  # the GPS kept only before the first dive
+                v[lat] = v[lon] = "NaN"
+            line = " ".join(v)
+        out.append(line)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / dba.name).write_text("\n".join(out))
+    assert main(["evaluate", str(logs), "--every", "4", "--methods", "linear", "--min-surfacings", "1",
+                 "--out", str(tmp_path / "ev"), "--quiet"]) == 0
+    [entry] = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["deployments"]
+    assert entry["eligible_surfacings"] == 1 and "error" not in entry and len(entry["rotations"]) == 4
+
+
 def test_too_few_surfacings_is_skipped_not_scored(sim, tmp_path):
     _, out, _, report = sim
     [dep] = report["deployments"]

@@ -129,7 +129,7 @@ def test_a_scheduler_lost_mid_run_is_its_own_exit_status_and_a_rerun_completes(m
         c.close()
     _, err = run.communicate(timeout=300)
     assert run.returncode == 6, err
-    assert "lost the Dask scheduler at " in err and "run the command again" in err
+    assert "lost the Dask scheduler at " in err and "run the command again to finish" in err
     assert "Traceback" not in err and "internal error" not in err
     assert main(["process", str(mission), "--out", str(out), "--quiet"]) == 0
     assert_same_outputs(out, local)

@@ -362,6 +362,11 @@ def test_profiles_the_track_does_not_reach_are_left_out_and_counted(real_logs, t
     for f in files:
         ds = xr.open_dataset(f)
         assert np.isfinite(ds.profile_lat.item()) and np.isfinite(ds.profile_lon.item()), f.name
+    # process with [export] says so under the deployment, as it says navigation's notes
+    pipeline = tmp_path / "pipeline.toml"
+    pipeline.write_text(f'[export]\nformats = ["ngdac"]\nmetadata = "{EXAMPLE}"\n')
+    assert main(["process", str(logs), "--out", str(tmp_path / "out2"), "--pipeline", str(pipeline)]) == 0
+    assert f"  note: ngdac export: {left} profile(s) left out: the track does not reach them" in capsys.readouterr().out
 
 
 def test_ctd_of_a_dbd2csv_export_is_exported_in_slocum_s_units(real_logs, tmp_path, capsys):

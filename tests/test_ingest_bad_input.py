@@ -457,3 +457,34 @@ def test_a_broken_csv_mapping_rejects_the_csv_that_needs_it_naming_the_mapping(t
     line = next(l for l in capsys.readouterr().err.splitlines() if "ok-2024-001-0-0.csv" in l)
     assert "broken.toml" in line and why in line, line
     assert len(list((tmp_path / "out").glob("sim_unit_01-*/raw/*.parquet"))) == len(list((SAMPLE / "dbd").iterdir()))
+
+
+def test_reports_name_every_source_by_its_absolute_path(tmp_path, monkeypatch):
+    """Sources were written as typed (relative to where the run started): a later run started in
+    another folder took a reject's file for gone and dropped it from OUT/report.json, and process
+    and watch wrote the same reject two ways."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    (logs / "junk-2024-001-0-0.dbd").write_bytes(b"not a log")
+    (logs / "copy").mkdir()
+    (logs / "copy" / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    monkeypatch.chdir(tmp_path)
+    assert run("logs", "--out", "out") == 1
+    [dep] = [d for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
+    report = json.loads((dep / "report.json").read_text())
+    sources = [f["source"] for f in report["files"]] + [r["source"] for r in report["rejects"]] + \
+        [c[k] for c in report["copies_skipped"] for k in ("source", "same_as")]
+    unassigned = json.loads((tmp_path / "out" / "report.json").read_text())["rejects"] \
+        if (tmp_path / "out" / "report.json").exists() else []
+    sources += [r["source"] for r in unassigned]
+    assert len(sources) >= 4 and all(Path(s).is_absolute() and Path(s).exists() for s in sources), sources
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "b-2024-002-0-0.csv").write_text("m_present_time,m_depth\n1700090000.0,1.5\n")
+    run(other, "--out", tmp_path / "out")
+    after = json.loads((tmp_path / "out" / "report.json").read_text())["rejects"] if unassigned else []
+    assert [r["source"] for r in after] == [r["source"] for r in unassigned]

@@ -357,6 +357,27 @@ def test_save_onto_its_input_or_a_folder_is_refused_and_the_input_kept(deploymen
     assert "cannot write it" in capsys.readouterr().err
 
 
+def test_a_stop_while_saving_leaves_no_partial_recording(deployment, tmp_path):
+    """SIGTERM (a service manager's stop, `timeout`) left the hidden .rrd being written; Ctrl-C did not."""
+    import signal
+    import time
+
+    rrd = tmp_path / "stopped.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "view", str(deployment), "--save", str(rrd)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline and not list(tmp_path.glob(".stopped.rrd.*.tmp")):
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:  # it had finished: the recording is whole
+        assert rrd.is_file()
+    else:
+        assert proc.returncode == 130 and "stopped; nothing saved" in err, (proc.returncode, err)
+        assert not rrd.exists()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
 def test_without_a_display_view_exits_with_its_own_status_and_points_to_save(deployment, monkeypatch, capsys):
     from gliderlog.cli import NO_VIEWER
 

@@ -151,7 +151,7 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
     # every method is denied and scored at the same fixes
     ref = full[methods[0]]
     p = plan(records, ref.fixes, ref.phases, every)
-    if min_surfacings <= len(p.eligible) < every:  # each rotation beyond them would withhold nothing
+    if max(min_surfacings, 2) <= len(p.eligible) < every:  # each rotation beyond them would withhold nothing
         progress.update(len(methods) * (every - len(p.eligible)))
         every = len(p.eligible)
         p = plan(records, ref.fixes, ref.phases, every)

@@ -78,9 +78,9 @@ class DaskExecutor:
                 # has lost its scheduler, is the cluster gone, not the unit's fault
                 if not isinstance(exc, CancelledError) and self._client.status == "running":
                     raise
-                raise ExecutorLost(f"lost {self._where} after {done} of {len(tasks)} units of work "
-                                   f"({type(exc).__name__}); the units that finished have their outputs "
-                                   f"in place: run the command again for the rest") from None
+                raise ExecutorLost(f"lost {self._where} after {done} of {len(tasks)} units of this step "
+                                   f"({type(exc).__name__}); nothing is half-written, and what is in place is "
+                                   "whole (a decoding step is redone): run the command again to finish") from None
             done += 1
             yield result
             future.release()

@@ -41,6 +41,25 @@ class ExportResult:
         return out
 
 
+def export_notes(folder: Path) -> list[str]:
+    """What a deployment's export left undone, from its report.json (for the lines `process` and
+    `watch` print under the deployment): profiles left out, formats not written."""
+    try:
+        section = json.loads((folder / "report.json").read_text()).get("export") or {}
+    except (OSError, ValueError, AttributeError):
+        return []
+    notes = []
+    for fmt, summary in section.items() if isinstance(section, dict) else ():
+        if not isinstance(summary, dict):
+            continue
+        if summary.get("left_out_without_position"):
+            notes.append(f"{fmt} export: {summary['left_out_without_position']} profile(s) left out: the track does "
+                         "not reach them (no flight log of their time)")
+        if summary.get("skipped"):
+            notes.append(f"{fmt} export not written: {summary['skipped']}")
+    return notes
+
+
 class Exporter(Protocol):
     name: str
     required: dict[str, tuple[str, ...]]  # metadata section -> keys that must be given

@@ -76,7 +76,7 @@ def write_unassigned(out: Path, rejects: list[dict], looked_at: list[Path]) -> N
 
 
 def reject_json(r: Reject) -> dict:
-    return {"source": str(r.path), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
+    return {"source": str(Path(r.path).absolute()), "reason": r.reason} | ({"traceback": r.traceback} if r.traceback else {})
 
 
 def _iso(t: float | None) -> str | None:
@@ -144,6 +144,7 @@ def ingest_report(name: str, dep: Deployment, files: list[FileResult], rejects: 
         ],
         "rejects": [reject_json(r) for r in rejects],
         # byte-identical copies of a log read once (a backup beside the original, the same file in two folders)
-        "copies_skipped": [{"source": str(c.ident.path), "same_as": str(c.same_as)} for c in copies],
+        "copies_skipped": [{"source": str(c.ident.path.absolute()), "same_as": str(Path(c.same_as).absolute())}
+                           for c in copies],
     }
 

@@ -25,7 +25,7 @@ def read_points(path: Path):
     import pandas as pd
 
     try:
-        df = pd.read_csv(path)
+        df = pd.read_csv(path, skip_blank_lines=False)  # a row's index is then its line, less the header's
     except (OSError, ValueError) as exc:
         raise PlanError(f"{path}: not a readable CSV ({exc})") from exc
     cols = {c.strip().lower(): c for c in df.columns}
@@ -39,7 +39,8 @@ def read_points(path: Path):
     if not ok.any():
         raise PlanError(f"{path}: no row with a valid position")
     names = df[cols["name"]].astype(str).to_numpy()[ok] if "name" in cols else np.array([f"point {i + 1}" for i in np.flatnonzero(ok)])
-    return lat[ok], lon[ok], list(names), [int(i) + 2 for i in np.flatnonzero(~ok)]  # lines of the file, header 1
+    blank = df.isna().all(axis=1).to_numpy()  # an empty line is no station
+    return lat[ok], lon[ok], list(names), [int(i) + 2 for i in np.flatnonzero(~ok & ~blank)]  # lines, header 1
 
 
 # a survey's scan lines are ~ its side / (2 D); beyond this many a threshold is a typo (0.001 m over

@@ -11,6 +11,7 @@ from pathlib import Path
 from gliderlog.ingest.report import say_copies
 from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
+from gliderlog.export.base import export_notes
 from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import INTERNAL_ERROR, OK, REJECTED, UsageError
@@ -43,7 +44,8 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
                 line = latest_line(out / name) if name not in result.failed else None
                 if line:
                     print(f"  {name}: {line}")
-                for note in navigation_notes(out / name) if name not in result.failed else ():
+                notes = [*navigation_notes(out / name), *export_notes(out / name)] if name not in result.failed else []
+                for note in notes:
                     print(f"  {name}: note: {note}")
     return result
 
