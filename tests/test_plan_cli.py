@@ -207,6 +207,11 @@ def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_
                      "--out", str(out)]) == 2, to
         assert "too far for one plan" in capsys.readouterr().err or start.startswith("1969")
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    # a short route far from a field file's own origin errs a share of its length, but metres: planned
+    far = tmp_path / "far.json"
+    far.write_text('{"kind": "uniform", "u_mps": 0.05, "origin": {"lat": 36.0, "lon": -122.0}}')
+    assert main(["plan", "--currents", str(far), "--from", "40.0,-122.0", "--to", "40.05,-122.0", "--speed", "0.3",
+                 "--out", str(tmp_path / "far"), "--quiet"]) == 0
 
 
 @pytest.mark.parametrize("text, named", [

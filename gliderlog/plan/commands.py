@@ -61,8 +61,10 @@ def open_field(source: Path, start: tuple[float, float], start_epoch_s: float | 
                                                  "sigma_mps": fld.sigma_mps}
 
 
-# the plan's one tangent plane errs as the square of the distance: 0.1 % is ~500 km, 5 m in 5 km
+# the plan's one tangent plane errs as the square of the distance from its origin: 0.1 % at ~500 km;
+# an error under PLANE_MAX_ERROR_M is taken whatever its share (a short route far from a field's origin)
 PLANE_MAX_ERROR = 1e-3
+PLANE_MAX_ERROR_M = 100.0
 
 
 def _within_the_plane(frame, start, end, a, b) -> None:
@@ -81,10 +83,14 @@ def _within_the_plane(frame, start, end, a, b) -> None:
     plane_m = float(np.hypot(*(b - a)))
     back = frame.to_geodetic(b[0], b[1])
     missed_m = float(vdist(*end, float(back[0]), float(back[1]))[0]) if geodesic_m else 0.0
-    if geodesic_m and (abs(plane_m - geodesic_m) > PLANE_MAX_ERROR * geodesic_m or missed_m > 1.0):
-        raise PlanError(f"{geodesic_m / 1000:.0f} km is too far for one plan: its flat map of the route errs "
-                        f"{abs(plane_m - geodesic_m) / geodesic_m:.2%} in distance there (the most it may is "
-                        f"{PLANE_MAX_ERROR:.2%}, ~500 km); plan the transit in legs")
+    off_m = abs(plane_m - geodesic_m)
+    if geodesic_m and ((off_m > PLANE_MAX_ERROR * geodesic_m and off_m > PLANE_MAX_ERROR_M) or missed_m > 1.0):
+        origin = (float(frame.lat0_deg), float(frame.lon0_deg))
+        far = "" if np.allclose(origin, start) else \
+            f" (its origin is the field file's, {float(vdist(*origin, *start)[0]) / 1000:.0f} km from the start)"
+        raise PlanError(f"a route of {geodesic_m / 1000:.0f} km is too far for one plan: its flat map{far} errs "
+                        f"{off_m / geodesic_m:.2%} in distance there (the most it may is {PLANE_MAX_ERROR:.2%}, "
+                        f"~500 km from the origin); plan the transit in legs")
 
 
 def _leg_table(frame, ev):
