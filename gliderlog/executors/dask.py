@@ -8,6 +8,7 @@ and the output folder at the same paths (a shared file system).
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator
@@ -19,6 +20,15 @@ CONNECT_S = 20.0  # to reach the scheduler
 WORKERS_S = 60.0  # for its first worker
 
 
+class _OneLine(logging.Filter):
+    """Dask's client logs a lost scheduler with its traceback before the command's own line says
+    so: the line stays, the traceback (and a record of nothing else) goes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        record.exc_info, record.exc_text, record.stack_info = None, None, None
+        return bool(record.getMessage().strip())
+
+
 class DaskExecutor:
     name = "dask"
 
@@ -28,6 +38,9 @@ class DaskExecutor:
         except ImportError:
             raise UsageError("--executor dask needs Dask's distributed: pip install 'gliderlog[dask]'") from None
 
+        client_log = logging.getLogger("distributed.client")
+        if not any(isinstance(f, _OneLine) for f in client_log.filters):
+            client_log.addFilter(_OneLine())
         address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
         self._cluster = None
         self._where = f"the Dask scheduler at {address}" if address else "the LocalCluster"
