@@ -737,3 +737,23 @@ def test_a_second_pass_without_wait_exits_3_naming_the_lock_and_its_holder(tmp_p
     assert first.returncode == 0, err1
     check_whole(out)
     check_ledger_consistent(out)
+
+
+def test_a_watched_folder_of_no_logs_is_named_as_process_names_it(tmp_path, capsys):
+    """The wrong folder in a scheduled command (notes and pictures) passed as 'nothing new', exit 0,
+    for ever; on a first pass its files were 'deferred: still arriving'. Once settled it is named
+    and the pass exits 1; an empty inbox (a mission not begun) is not; nor is one once a log came."""
+    wrong = tmp_path / "wrong"
+    wrong.mkdir()
+    (wrong / "notes.txt").write_text("pilot notes\n")
+    (wrong / "map.png").write_bytes(b"\x89PNG\r\n")
+    assert cli("watch", wrong, "--out", tmp_path / "o", "--once") == 0
+    assert "or modified less than --settle 30 s ago" in capsys.readouterr().out
+    assert cli("watch", wrong, "--out", tmp_path / "o", "--once", "--settle", "0", "--quiet") == 1
+    assert f"rejected {wrong}: no glider logs in this folder (2 other files;" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert cli("watch", tmp_path / "empty", "--out", tmp_path / "e", "--once", "--settle", "0", "--quiet") == 0
+    for f in (REPO / "sample_logs" / "dbd").glob("*-0-0.*"):
+        drop(f, wrong)
+    assert cli("watch", wrong, "--out", tmp_path / "o", "--once", "--settle", "0", "--cache-dir",
+               REPO / "sample_logs" / "cache", "--quiet") == 0

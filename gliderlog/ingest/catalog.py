@@ -132,11 +132,15 @@ def _folders_without_logs(inputs: list[Path], claimed: list[Path], skipped: list
             return p.is_relative_to(item) or p.resolve().is_relative_to(root)
         if any(under(p) for p in claimed):
             continue
-        others = sum(1 for p in skipped if under(p))
-        what = f"{others} other file{'s' if others != 1 else ''}" if others else "no files"
-        out.append(Reject(item, f"no glider logs in this folder ({what}; gliderlog reads Slocum binary logs "
-                                ".dbd/.ebd/.sbd/.tbd/.mbd/.nbd and their compressed .?cd, DBA and CSV)"))
+        out.append(Reject(item, no_logs_reason(sum(1 for p in skipped if under(p)))))
     return out
+
+
+def no_logs_reason(others: int) -> str:
+    """Why a folder given as input (or a watched inbox) is one: it holds `others` files, none a log."""
+    what = f"{others} other file{'s' if others != 1 else ''}" if others else "no files"
+    return (f"no glider logs in this folder ({what}; gliderlog reads Slocum binary logs .dbd/.ebd/.sbd/.tbd/.mbd/.nbd "
+            "and their compressed .?cd, DBA and CSV)")
 
 
 def group_deployments(idents: list[LogIdentity], gap_s: float = DEPLOYMENT_GAP_S) -> list[Deployment]:

@@ -34,7 +34,7 @@ import pyarrow.parquet as pq
 from gliderlog import __version__
 from gliderlog.atomic import inside, temp_path_beside
 from gliderlog.ingest.base import LogIdentity, RejectedFile
-from gliderlog.ingest.catalog import Deployment, Reject, group_deployments
+from gliderlog.ingest.catalog import Deployment, Reject, group_deployments, no_logs_reason
 from gliderlog.ingest.narrow import companion_path, narrow_dir, prune
 from gliderlog.ingest.parquet import codec_of, write_raw
 from gliderlog.ingest.registry import identify
@@ -188,6 +188,10 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     settled = {b.path for b in settled_rows}
     ledger.put(settled_rows, forget=[r.path for r in gone if r.path not in settled])  # a skipped file: no row
     rows = ledger.files()
+    if unplaced and not new and not result.deferred and not any(r.status in ("done", "rejected") for r in rows.values()):
+        # files, settled, and never a log among them: the wrong folder in a scheduled command, named as
+        # `process` names it (an inbox with no file yet is the usual start of a mission, and is not)
+        result.rejected[str(inbox)] = no_logs_reason(len(unplaced))
 
     broken = incomplete_deployments(out, rows)
     if broken:

@@ -33,7 +33,8 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
               "other content (its output is now the new log's)", file=sys.stderr)
     if not quiet:
         if result.nothing_new:
-            extra = f" ({len(result.deferred)} file(s) deferred: still arriving)" if result.deferred else ""
+            extra = (f" ({len(result.deferred)} file(s) deferred: still arriving, or modified less than --settle "
+                     f"{settle_s:g} s ago)") if result.deferred else ""
             print(f"nothing new{extra}")
         else:
             copies = f" ({len(result.copies)} of them copies of logs already read)" if result.copies else ""
