@@ -239,6 +239,8 @@ def test_without_a_compass_there_is_no_current(short_mission, method):
     assert "m_heading never logged" in " ".join(res.report["warnings"])
     under = res.trajectory[res.trajectory.phase == "underwater"]
     assert "corrected" not in set(under.source) and "interpolated" in set(under.source)
+    # nor a dead-reckoned track: dr_* held each dive's start, which the replay drew as one
+    assert under.dr_north_m.isna().all() and under.dr_east_m.isna().all()
 
 
 def test_sparse_sensors_are_carried_forward():

@@ -184,15 +184,19 @@ def trajectory_table(records: FlightRecords, phases: Phases, dr: DeadReckoning, 
     """trajectory.parquet: one row per flight record (`TRAJECTORY_COLUMNS`)."""
     sp = correction.spread
     source = sp.source
+    dr_north, dr_east = track.dr_north_m, track.dr_east_m
     if len(phases.dives) and dr.blind.any():  # a blind dive's track is interpolated, whatever the method made of it
+        in_blind = np.isin(phases.dive, np.flatnonzero(dr.blind))
         source = source.copy()
-        source[np.isin(phases.dive, np.flatnonzero(dr.blind)) & (source == CORRECTED)] = INTERPOLATED
+        source[in_blind & (source == CORRECTED)] = INTERPOLATED
+        # and it has no dead reckoning: the DR held its start (a "DR track" drawn where there was none)
+        dr_north, dr_east = np.where(in_blind, np.nan, dr_north), np.where(in_blind, np.nan, dr_east)
     return pd.DataFrame({
         "time": to_datetime(dr.time_s),
         "segment": _labels(records.segment_names, records.segment) if records.segment_names
         else np.full(len(dr.time_s), None, object),
         "dive": phases.dive, "phase": _labels(["surface", "underwater"], phases.underwater),
         "lat": sp.lat, "lon": sp.lon, "north_m": track.north_m, "east_m": track.east_m,
-        "depth_m": ffill(records.get("m_depth")), "dr_north_m": track.dr_north_m, "dr_east_m": track.dr_east_m,
+        "depth_m": ffill(records.get("m_depth")), "dr_north_m": dr_north, "dr_east_m": dr_east,
         "source": _labels(SOURCE_NAMES, source), "pos_err_m": correction.pos_err_m,
     }, copy=False)  # the method's arrays as they are: a copy is 13 columns x records (200 MiB per 90 days)
