@@ -218,7 +218,7 @@ def test_a_deployment_whose_every_file_is_rejected_still_gets_its_outputs(real_l
 
 
 _LATEST = re.compile(r"last fix (\S+ \S+) UTC at ([\d.]+)°([NS]) ([\d.]+)°([EW])(?:; dive (\d+): current ([\d.]+)"
-                     r"(?: ± ([\d.]+))? m/s toward (\d+)°)?")
+                     r"(?: ± ([\d.]+)(?: \(fixes' share\))?)? m/s toward (\d+)°)?")
 
 
 def _latest_says(line: str) -> dict:
@@ -228,6 +228,17 @@ def _latest_says(line: str) -> dict:
     return {"time": pd.Timestamp(t, tz="UTC"), "lat": float(lat) * (1 if ns == "N" else -1),
             "lon": float(lon) * (1 if ew == "E" else -1), "dive": None if dive is None else int(dive),
             "speed": None if speed is None else float(speed), "toward": None if toward is None else float(toward)}
+
+
+def test_the_current_s_plus_minus_says_when_it_is_the_fixes_share_alone(tmp_path, capsys):
+    """`surface` and `linear` have no posterior: their err_mps is the fix uncertainty's share, and
+    `current 0.158 ± 0.000 m/s` beside the smoother's ± 0.040 read as an exact current."""
+    pipeline = tmp_path / "surface.toml"
+    pipeline.write_text('[navigation]\nmethod = "surface"\n')
+    for name, extra, said in (("s", ["--pipeline", str(pipeline)], True), ("m", [], False)):
+        assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / name), *extra]) == 0
+        line = next(ln for ln in capsys.readouterr().out.splitlines() if "m/s toward" in ln)
+        assert ("(fixes' share) m/s" in line) is said, line
 
 
 def test_process_says_where_the_glider_was_last_seen_and_its_last_current(real_logs, tmp_path, capsys):

@@ -21,6 +21,14 @@ def _deg(value: float, pos: str, neg: str) -> str:
     return f"{abs(value):.4f}°{pos if value >= 0 else neg}"
 
 
+def _method(folder: Path) -> str | None:
+    try:
+        nav = json.loads((folder / "report.json").read_text()).get("navigation") or {}
+        return nav.get("method") if isinstance(nav, dict) else None
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def latest_line(folder: Path) -> str | None:
     """'last fix <UTC> at <lat> <lon>; dive <n>: current <speed> ± <err> m/s toward <deg>°' (the
     latest valid fix; the latest dive with a current) for the deployment in `folder`, each part only
@@ -45,6 +53,8 @@ def latest_line(folder: Path) -> str | None:
         k = known[-1]
         toward = math.degrees(math.atan2(u[k], v[k])) % 360.0
         sigma = f" ± {err[k]:.3f}" if np.isfinite(err[k]) else ""
+        if sigma and _method(folder) != "smoother":  # their err_mps is the fixes' share alone: read as a bound
+            sigma += " (fixes' share)"
         parts.append(f"dive {dive[k]}: current {math.hypot(u[k], v[k]):.3f}{sigma} m/s toward {toward:03.0f}°")
     return "; ".join(parts) or None
 
