@@ -97,8 +97,11 @@ def _export(args) -> int:
         return USAGE
     unprocessed = [d for d in args.deployments if not (d / "navigation" / "trajectory.parquet").exists()]
     if unprocessed:
-        print(f"gliderlog export: not processed deployment(s) (no navigation/; run process first): "
-              f"{', '.join(map(str, unprocessed))}", file=sys.stderr)
+        inside = sorted(c for d in unprocessed if d.is_dir() for c in d.iterdir()
+                        if (c / "navigation" / "trajectory.parquet").exists())
+        hint = f"; it holds deployments: name them, e.g. {inside[0]}" if inside else "; run process first"
+        print(f"gliderlog export: not processed deployment(s) (no navigation/): "
+              f"{', '.join(map(str, unprocessed))}{hint}", file=sys.stderr)
         return USAGE
     inner = args.workers if args.executor == "local" and len(args.deployments) == 1 else 1  # one pool level
     units = [(d, formats, meta, profile_params(section), inner) for d in args.deployments]

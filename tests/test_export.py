@@ -232,6 +232,11 @@ def test_a_numeric_wmo_id_is_written_as_text(processed, tmp_path):
     assert ds.attrs["wmo_id"] == "4800000" and ds.platform.attrs["wmo_id"] == "4800000"
 
 
+def test_export_of_an_output_folder_names_a_deployment_in_it(processed, capsys):
+    assert main(["export", str(processed.parent), "--format", "og1", "--metadata", str(EXAMPLE)]) == 2
+    assert f"it holds deployments: name them, e.g. {processed}" in capsys.readouterr().err
+
+
 def test_default_pipeline_exports_nothing_and_needs_no_metadata(tmp_path):
     assert main(["process", str(SAMPLE), "--out", str(tmp_path), "--quiet"]) == 0
     assert not (tmp_path / DEPLOYMENT / "export").exists()

@@ -288,6 +288,9 @@ def test_missing_or_unreadable_input_is_exit_1_naming_the_path(tmp_path, capsys)
     (empty_deployment / "replay").mkdir(parents=True)
     assert main(["view", str(empty_deployment), "--save", str(tmp_path / "b.rrd")]) == 1
     assert str(empty_deployment) in capsys.readouterr().err
+    # the output folder rather than one of its deployments: named as such, with one to view
+    assert main(["view", str(deployment.parent), "--save", str(tmp_path / "d.rrd")]) == 1
+    assert f"an output folder of 1 deployment(s); view one, e.g. {deployment}" in capsys.readouterr().err
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not an mcap at all")
     assert main(["view", str(garbage), "--save", str(tmp_path / "c.rrd")]) == 1

@@ -73,6 +73,9 @@ def find_mcap(path: str | Path) -> Path:
                 return found[0]
             if len(found) > 1:
                 raise ViewError(f"{folder}: several MCAP files ({', '.join(f.name for f in found)}); name one")
+        inside = sorted(c for c in path.iterdir() if (c / "replay" / f"{c.name}.mcap").is_file())
+        if inside:  # an output folder: its deployments are what can be viewed
+            raise ViewError(f"{path}: an output folder of {len(inside)} deployment(s); view one, e.g. {inside[0]}")
         raise ViewError(f"{path}: no replay MCAP found (looked for {own})")
     raise ViewError(f"{path}: no such file or folder")
 
