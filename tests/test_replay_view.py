@@ -280,7 +280,7 @@ def test_deployment_without_currents_or_fixes_still_views(tmp_path):
     assert len(RrdReader(rrd).blueprints()) == 1
 
 
-def test_missing_or_unreadable_input_is_exit_1_naming_the_path(tmp_path, capsys):
+def test_missing_or_unreadable_input_is_exit_1_naming_the_path(deployment, tmp_path, capsys):
     missing = tmp_path / "nowhere" / "x.mcap"
     assert main(["view", str(missing), "--save", str(tmp_path / "a.rrd")]) == 1
     assert str(missing) in capsys.readouterr().err
