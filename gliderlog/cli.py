@@ -340,7 +340,10 @@ def _executor_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from gliderlog import __version__
+
     parser = argparse.ArgumentParser(prog="gliderlog", description="Slocum glider logs to Parquet, tracks, currents and replay.")
+    parser.add_argument("--version", action="version", version=f"gliderlog {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("ingest", help="decode every Slocum log (binary, DBA, CSV) into raw Parquet")

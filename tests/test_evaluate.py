@@ -303,3 +303,15 @@ def test_a_glider_carried_during_a_gap_in_its_records_is_not_explained_by_a_curr
     w = {m: dep["methods"][m]["withheld"] for m in ("linear", "smoother")}
     assert w["smoother"]["n"] == w["linear"]["n"] > 100
     assert w["smoother"]["rms_m"] <= w["linear"]["rms_m"] and w["smoother"]["p95_m"] <= w["linear"]["p95_m"]
+
+
+def test_the_note_on_denied_runs_counts_rotations_and_method_runs_apart():
+    """usf-bass: one rotation lost a surfacing for each of its 3 methods; the note said '3 denied
+    run(s)' where the README says one rotation."""
+    from gliderlog.evaluate.table import render
+
+    warnings = [f"rotation 2, {m}: 18 of 19 surfacings detected without the withheld fixes"
+                for m in ("linear", "surface", "smoother")]
+    report = {"methods": ["linear"], "every": 4, "total": {"deployments": [], "methods": {}},
+              "deployments": [{"deployment": "d", "warnings": warnings, "skipped": "for the test"}]}
+    assert "note d: in 1 rotation(s), 3 method run(s) found fewer surfacings" in render(report)

@@ -101,3 +101,12 @@ def test_numbers_a_command_cannot_use_are_usage_errors(tmp_path, monkeypatch, ca
     err = capsys.readouterr().err
     assert f"argument {[a for a in args if a.startswith('--') and a not in ('--out', '--once')][-1]}" in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_version_is_asked_as_usual(capsys):
+    from gliderlog import __version__
+    from gliderlog.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"gliderlog {__version__}"

@@ -59,8 +59,9 @@ def render(report: dict) -> str:
             out.append(f"note {d['deployment']}: {d['every']} surfacings with a valid fix, fewer than --every "
                        f"{report['every']}: {d['every']} rotations, each withholding one")
         if d.get("warnings"):
-            out.append(f"note {d['deployment']}: {len(d['warnings'])} denied run(s) found fewer surfacings than the "
-                       "full run (evaluation.json: warnings)")
+            rotations = len({w.split(",", 1)[0] for w in d["warnings"]})  # "rotation r, method: ..."
+            out.append(f"note {d['deployment']}: in {rotations} rotation(s), {len(d['warnings'])} method run(s) "
+                       "found fewer surfacings than the full run (evaluation.json: warnings)")
         if "skipped" in d:
             out.append(f"skipped {d['deployment']}: {d['skipped']}")
         elif "error" in d:
