@@ -161,6 +161,15 @@ def test_plan_infeasible_is_exit_1_with_the_legs_said(tmp_path, capsys):
     assert sorted(p.name for p in out2.iterdir()) == ["goto_l10.ma", "plan.geojson", "plan.json", "plan.mcap"]
 
 
+def test_the_readme_s_field_file_plans_as_written(tmp_path):
+    """Copied from the README as it stood, the block was refused ('radius_m'): every kind with a value."""
+    block = re.search(r"```toml\n(sigma_mps = 0.03.*?)```", (REPO / "README.md").read_text(), re.S).group(1)
+    field = tmp_path / "field.toml"
+    field.write_text(block)
+    assert main(["plan", "--currents", str(field), "--from", "41,-70", "--to", "41.1,-70", "--speed", "0.3",
+                 "--out", str(tmp_path / "o"), "--quiet"]) == 0
+
+
 def test_plan_southern_and_western_positions_are_typed_as_written(tmp_path):
     """`--from -33.9,151.3` was argparse's 'expected one argument': a value starting with '-' and
     holding a comma reads as an option. Only `--from=-33.9,151.3` worked, and nothing said so."""
@@ -221,6 +230,7 @@ def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_
     ('{"kind": "uniform", "origin": {"lat": 95, "lon": 0}}', "latitude beyond"),  # planned 7.1 km for 11.1
     ('{"kind": "uniform", "sigma_mps": -1}', "sigma_mps = -1"),  # a negative time sigma
     ('{"kind": "uniform", "u_mps": NaN}', "u_mps = nan: not a finite number"),  # "cannot make it", exit 1
+    ('{"kind": "gyre"}', "component 1 (gyre) lacks radius_m, speed_mps"),  # a bare KeyError: 'radius_m'
 ])
 def test_a_field_file_that_cannot_be_a_current_is_a_usage_error_naming_why(tmp_path, capsys, text, named):
     field = tmp_path / "f.json"

@@ -231,9 +231,13 @@ def load_field_file(path: Path) -> tuple[AnalyticField, tuple[float, float] | No
 
 
 _POSITIVE = ("radius_m", "width_m", "period_s")  # each a divisor
+_REQUIRED = {"gyre": ("radius_m", "speed_mps"), "band": ("width_m", "speed_mps")}
 
 
 def _check_component(k: int, c: dict) -> None:
+    missing = [key for key in _REQUIRED.get(str(c.get("kind")), ()) if key not in c]
+    if missing:
+        raise ValueError(f"component {k} ({c.get('kind')}) lacks {', '.join(missing)}")
     for key, v in c.items():
         if isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isfinite(v):
             raise ValueError(f"component {k}: {key} = {v}: not a finite number")
