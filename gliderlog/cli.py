@@ -386,9 +386,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="write a synthetic deployment as real Slocum files, with its ground truth")
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--days", type=_number(0.0, 400.0), default=1.0)
-    p.add_argument("--seed", type=_number(0, 2**32 - 1, low_open=False, kind=int), default=0)
-    p.add_argument("--format", default="dbd", help="comma-separated: dbd (binary .dbd/.ebd + cache), dba, csv")
+    p.add_argument("--days", type=_number(0.0, 400.0), default=1.0, help="length of the mission (default 1)")
+    p.add_argument("--seed", type=_number(0, 2**32 - 1, low_open=False, kind=int), default=0,
+                   help="the same seed writes the same files (default 0)")
+    p.add_argument("--format", default="dbd", help="comma-separated: dbd (binary .dbd/.ebd + cache), dba, csv (default dbd)")
     p.add_argument("--byte-order", choices=["little", "big"], default="little")
     p.add_argument("--inline-sensor-list", action="store_true", help="write the sensor list in each file instead of a .cac cache")
     p.add_argument("--compress", action="store_true", help="write LZ4-compressed .dcd/.ecd instead of .dbd/.ebd")
