@@ -50,8 +50,7 @@ def _process(args) -> int:
         from gliderlog.nav.latest import latest_line, navigation_notes
 
         for d in ingest.deployments:
-            state = "FAILED (see report.json)" if d.name in failed else \
-                "navigation/ and replay/ written" if d.files else "no log decoded: nothing to navigate"
+            state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
             n = len(d.files)
             print(f"{d.folder}: {n} file{'' if n == 1 else 's'}, {len(d.rejects)} rejected; {state}")
             line = latest_line(d.folder) if d.name not in failed else None

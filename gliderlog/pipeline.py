@@ -268,11 +268,6 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
 
     params = params or nav_params(config)
     report = dict(report)
-    if not report.get("files"):  # every log of it rejected: nothing to navigate, nor notes on sensors it lacks
-        n = len(report.get("rejects") or [])
-        report["navigation"] = {"skipped": f"no log decoded ({n} rejected)"}
-        write_json(folder / "report.json", report)
-        return None
     stage, reason = "navigation", None
     try:
         report["navigation"] = navigation_of(folder, report, params, progress)

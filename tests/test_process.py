@@ -360,24 +360,3 @@ def test_process_removes_what_a_killed_run_left_but_not_what_a_running_one_is_wr
     assert all(p.exists() for p in made["new"])
     assert all(p.exists() for p in others)
     assert (dep / "navigation" / "trajectory.parquet").read_bytes() == before
-
-
-def test_a_deployment_whose_every_log_is_rejected_is_not_navigated(tmp_path, capsys):
-    """Logs copied without their cache: every one rejected, yet navigation and a replay were written
-    and four notes said which sensors were missing (none had been read). process and watch alike."""
-    import shutil
-
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for f in (REPO / "sample_logs" / "dbd").glob("*.dbd"):
-        shutil.copy(f, logs)
-    for args in (["process", str(logs), "--out", str(tmp_path / "p")],
-                 ["watch", str(logs), "--out", str(tmp_path / "w"), "--once", "--settle", "0"]):
-        capsys.readouterr()
-        assert main(args) == 1
-        out = capsys.readouterr().out
-        [dep] = [d for d in (tmp_path / args[3].split("/")[-1]).iterdir() if d.is_dir() and not d.name.startswith(".")]
-        assert not (dep / "navigation").exists() and not (dep / "replay").exists()
-        assert "note:" not in out
-        report = json.loads((dep / "report.json").read_text())
-        assert report["navigation"] == {"skipped": f"no log decoded ({len(report['rejects'])} rejected)"}
