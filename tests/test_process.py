@@ -360,3 +360,23 @@ def test_process_removes_what_a_killed_run_left_but_not_what_a_running_one_is_wr
     assert all(p.exists() for p in made["new"])
     assert all(p.exists() for p in others)
     assert (dep / "navigation" / "trajectory.parquet").read_bytes() == before
+
+
+def test_a_deployment_whose_every_log_is_rejected_says_so_in_one_note(tmp_path, capsys):
+    """Logs copied without their cache: every one rejected, and under the deployment's line four
+    notes on sensors never read (no valid GPS fix, no m_gps_mag_var, no m_speed, no m_heading). One
+    note says what happened; the (empty) outputs are still written, by process and watch alike."""
+    import shutil
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for f in (REPO / "sample_logs" / "dbd").glob("*.dbd"):
+        shutil.copy(f, logs)
+    for name, args in (("p", ["process", str(logs), "--out", str(tmp_path / "p")]),
+                       ("w", ["watch", str(logs), "--out", str(tmp_path / "w"), "--once", "--settle", "0"])):
+        capsys.readouterr()
+        assert main(args) == 1
+        notes = [ln for ln in capsys.readouterr().out.splitlines() if "note:" in ln]
+        assert len(notes) == 1 and "no flight record decoded (every log rejected" in notes[0], notes
+        [dep] = [d for d in (tmp_path / name).iterdir() if d.is_dir() and not d.name.startswith(".")]
+        assert (dep / "replay" / f"{dep.name}.mcap").is_file()

@@ -167,6 +167,8 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
         "per_dive": per_dive,
         "clock_dropped": {"records": sum(records.clock_dropped.values()), "largest_step_back_s": records.clock_back_s,
                           "per_segment": records.clock_dropped},
-        "warnings": _clock_warning(records) + fixes.warnings + dr.warnings,
+        # no record at all (every log rejected, or none with records): one note, not one per sensor never read
+        "warnings": (_clock_warning(records) + fixes.warnings + dr.warnings) if len(records) else
+        ["no flight record decoded (every log rejected, or none holding records): the tables are empty"],
         **correction.report,
     }
