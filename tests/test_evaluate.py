@@ -189,9 +189,10 @@ def test_a_deployment_named_twice_is_scored_once_and_every_beyond_its_surfacings
     assert f"{n} rotations, each withholding one" in capsys.readouterr().out
 
 
-def test_a_deployment_of_one_surfacing_with_fixes_still_evaluates(tmp_path):
-    """The cap on --every must not go below 2 rotations (one withholds every fix): a deployment of
-    one surfacing with a valid fix, given --min-surfacings 1, failed as an internal error (exit 5)."""
+def test_a_deployment_of_one_surfacing_with_fixes_is_skipped_not_scored(tmp_path):
+    """Leave-one-out needs two surfacings with a valid fix: with one (and --min-surfacings 1) the
+    cap on --every made one rotation and failed as an internal error (exit 5); before it, rotation 0
+    withheld every fix and the others none, and its empty rows counted in the total."""
     main(["simulate", "--out", str(tmp_path / "sim"), "--days", "0.05", "--format", "dba", "--quiet"])
     [dba] = (tmp_path / "sim" / "dba").glob("*.dba")
     lines = dba.read_text().split("\n")
@@ -212,8 +213,10 @@ def test_a_deployment_of_one_surfacing_with_fixes_still_evaluates(tmp_path):
     (logs / dba.name).write_text("\n".join(out))
     assert main(["evaluate", str(logs), "--every", "4", "--methods", "linear", "--min-surfacings", "1",
                  "--out", str(tmp_path / "ev"), "--quiet"]) == 0
-    [entry] = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["deployments"]
-    assert entry["eligible_surfacings"] == 1 and "error" not in entry and len(entry["rotations"]) == 4
+    report = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    [entry] = report["deployments"]
+    assert entry["eligible_surfacings"] == 1 and entry["skipped"] == "1 surfacing with a valid fix, fewer than 2"
+    assert report["total"]["deployments"] == []
 
 
 def test_too_few_surfacings_is_skipped_not_scored(sim, tmp_path):

@@ -151,18 +151,20 @@ def _evaluate_deployment(folder: Path, params: dict[str, NavParams], every: int,
     # every method is denied and scored at the same fixes
     ref = full[methods[0]]
     p = plan(records, ref.fixes, ref.phases, every)
-    if max(min_surfacings, 2) <= len(p.eligible) < every:  # each rotation beyond them would withhold nothing
-        progress.update(len(methods) * (every - len(p.eligible)))
-        every = len(p.eligible)
-        p = plan(records, ref.fixes, ref.phases, every)
-    entry["every"] = every
     surfacings = len(ref.phases.surfacings) if ref.phases is not None else len(set(p.surfacing[p.surfacing >= 0]))
     entry.update(surfacings=surfacings, eligible_surfacings=len(p.eligible),
                  fixes=len(p.record), valid_fixes=int(p.valid.sum()), scored_fixes=int(p.scored.sum()))
-    if len(p.eligible) < min_surfacings:
+    if len(p.eligible) < max(min_surfacings, 2):  # one withheld leaves none to navigate by
         progress.update(runs - len(methods))
         n = len(p.eligible)
-        return {**entry, "skipped": f"{n} surfacing{'' if n == 1 else 's'} with a valid fix, fewer than {min_surfacings}"}, None
+        return {**entry, "skipped": f"{n} surfacing{'' if n == 1 else 's'} with a valid fix, fewer than "
+                                    f"{max(min_surfacings, 2)}"}, None
+    if len(p.eligible) < every:  # each rotation beyond them would withhold nothing
+        progress.update(len(methods) * (every - len(p.eligible)))
+        every = len(p.eligible)
+        p = plan(records, ref.fixes, ref.phases, every)
+        entry.update(scored_fixes=int(p.scored.sum()))
+    entry["every"] = every
     truth_dir = find_truth(_sources(folder))
     entry["truth"] = str(truth_dir) if truth_dir else None
 
