@@ -84,12 +84,12 @@ def test_stations_left_out_are_named_and_the_exit_is_1(tmp_path, capsys):
     """An NMEA-style position, text and an empty row were dropped with exit 0 and nothing said (only
     plan.json's count): a survey station missed without notice."""
     csv = tmp_path / "stations.csv"
-    csv.write_text("lat,lon\n41.0,-70.0\n\n41.05,-70.1\n4100.5,-7010.2\nabc,def\n,7\n\n41.1,-70.05\n")
+    csv.write_text("\nlat,lon\n41.0,-70.0\n\n41.05,-70.1\n4100.5,-7010.2\nabc,def\n,\n  \n41.1,-70.05\n")
     out = tmp_path / "o"
     assert main(["scan-plan", str(csv), "--threshold-m", "500", "--out", str(out), "--quiet"]) == 1
-    assert "3 row(s) without a position in decimal degrees left out of the route (lines 5, 6, 7)" in capsys.readouterr().err
+    assert "3 row(s) without a position in decimal degrees left out of the route (lines 6, 7, 8)" in capsys.readouterr().err
     s = json.loads((out / "plan.json").read_text())
-    assert s["points"] == 3 and s["skipped_lines"] == [5, 6, 7]  # the blank lines are no stations, and counted
+    assert s["points"] == 3 and s["skipped_lines"] == [6, 7, 8]  # blank lines are no stations, and are counted
 
 
 def test_a_threshold_far_below_the_survey_s_size_is_refused(tmp_path, capsys):

@@ -25,7 +25,7 @@ def read_points(path: Path):
     import pandas as pd
 
     try:
-        df = pd.read_csv(path, skip_blank_lines=False)  # a row's index is then its line, less the header's
+        df = pd.read_csv(path)
     except (OSError, ValueError) as exc:
         raise PlanError(f"{path}: not a readable CSV ({exc})") from exc
     cols = {c.strip().lower(): c for c in df.columns}
@@ -36,11 +36,22 @@ def read_points(path: Path):
     lat = pd.to_numeric(df[lat_c], errors="coerce").to_numpy(float)
     lon = pd.to_numeric(df[lon_c], errors="coerce").to_numpy(float)
     ok = np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
+    lines = _data_lines(path)
+    lines += list(range(len(lines) + 2, len(df) + 2))  # rows beyond what the lines could say (quoted line ends)
     if not ok.any():
         raise PlanError(f"{path}: no row with a valid position")
     names = df[cols["name"]].astype(str).to_numpy()[ok] if "name" in cols else np.array([f"point {i + 1}" for i in np.flatnonzero(ok)])
-    blank = df.isna().all(axis=1).to_numpy()  # an empty line is no station
-    return lat[ok], lon[ok], list(names), [int(i) + 2 for i in np.flatnonzero(~ok & ~blank)]  # lines, header 1
+    return lat[ok], lon[ok], list(names), [lines[i] for i in np.flatnonzero(~ok)]
+
+
+def _data_lines(path: Path) -> list[int]:
+    """The file's line number (from 1) of each data row as pandas reads them: every line not
+    blank, after the header's."""
+    try:
+        text = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return []
+    return [i + 1 for i, line in enumerate(text) if line.strip()][1:]
 
 
 # a survey's scan lines are ~ its side / (2 D); beyond this many a threshold is a typo (0.001 m over
