@@ -221,6 +221,15 @@ def test_plan_too_long_for_its_flat_map_is_refused_and_an_earlier_plan_kept(tmp_
     far.write_text('{"kind": "uniform", "u_mps": 0.05, "origin": {"lat": 36.0, "lon": -122.0}}')
     assert main(["plan", "--currents", str(far), "--from", "40.0,-122.0", "--to", "40.05,-122.0", "--speed", "0.3",
                  "--out", str(tmp_path / "far"), "--quiet"]) == 0
+    # and the heading to steer is from the true north where the glider is, not the plane's (6.8 deg
+    # off 840 km from the origin)
+    far.write_text('{"kind": "uniform", "origin": {"lat": 41.0, "lon": -70.0}}')
+    assert main(["plan", "--currents", str(far), "--from", "41.0,-60.0", "--to", "41.03,-59.97", "--speed", "0.3",
+                 "--waypoints", "0", "--out", str(tmp_path / "far2"), "--quiet"]) == 0
+    from pymap3d.vincenty import vdist
+
+    s = json.loads((tmp_path / "far2" / "plan.json").read_text())
+    assert abs(s["legs"][0]["heading_deg"] - float(vdist(*s["from"], *s["to"])[1])) < 0.5
 
 
 @pytest.mark.parametrize("text, named", [

@@ -88,17 +88,29 @@ def _within_the_plane(frame, start, end, a, b) -> None:
         origin = (float(frame.lat0_deg), float(frame.lon0_deg))
         far = "" if np.allclose(origin, start) else \
             f" (its origin is the field file's, {float(vdist(*origin, *start)[0]) / 1000:.0f} km from the start)"
-        raise PlanError(f"a route of {geodesic_m / 1000:.0f} km is too far for one plan: its flat map{far} errs "
-                        f"{off_m / geodesic_m:.2%} in distance there (the most it may is {PLANE_MAX_ERROR:.2%}, "
-                        f"~500 km from the origin); plan the transit in legs")
+        why = f"misplaces the destination by {missed_m:.0f} m" if missed_m > 1.0 else \
+            f"errs {off_m / geodesic_m:.2%} in distance there (the most it may is {PLANE_MAX_ERROR:.2%}, ~500 km from " \
+            "its origin)"
+        raise PlanError(f"a route of {geodesic_m / 1000:.0f} km is too far for one plan: its flat map{far} {why}; "
+                        "plan the transit in legs")
+
+
+def _north_in_plane_deg(frame, lat, lon) -> np.ndarray:
+    """Where true north points in the plan's plane at each (lat, lon), degrees clockwise from the
+    plane's north: 0 at its origin, growing with the distance from it (6.8 deg 840 km away)."""
+    e0, n0 = frame.to_enu(lat, lon)
+    e1, n1 = frame.to_enu(np.minimum(lat + 1e-4, 90.0), lon)
+    return np.degrees(np.arctan2(e1 - e0, n1 - n0))
 
 
 def _leg_table(frame, ev):
     lat, lon = frame.to_geodetic(ev.points_m[:, 0], ev.points_m[:, 1])
+    # a heading in the plane is one from its north: the compass needs it from the local true north
+    heading = (np.asarray(ev.heading_deg, float) - _north_in_plane_deg(frame, lat[:-1], lon[:-1])) % 360.0
     return [{"from": [float(lat[i]), float(lon[i])], "to": [float(lat[i + 1]), float(lon[i + 1])],
              "distance_m": float(ev.leg_distance_m[i]), "time_s": float(ev.leg_time_s[i]),
              # no heading to hold on a leg that cannot be made or goes nowhere (it read 180)
-             "heading_deg": float(ev.heading_deg[i]) if ev.leg_feasible[i] and ev.leg_distance_m[i] > 0 else None,
+             "heading_deg": float(heading[i]) if ev.leg_feasible[i] and ev.leg_distance_m[i] > 0 else None,
              "feasible": bool(ev.leg_feasible[i])}
             for i in range(len(ev.leg_distance_m))]
 
