@@ -271,3 +271,28 @@ def test_an_error_no_command_names_is_exit_5_with_its_traceback(tmp_path, monkey
     assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "o"), "--quiet"]) == 5
     err = capsys.readouterr().err
     assert "RuntimeError: a bug" in err and "internal error" in err
+
+
+def test_the_dask_client_s_log_keeps_each_exception_on_one_line(caplog):
+    """Its log of a lost scheduler came with a traceback before the command's own line; with the
+    traceback gone, each record still says what was raised (a message of none is its type)."""
+    import logging
+
+    from gliderlog.executors.dask import _OneLine
+
+    log = logging.getLogger("distributed.client")
+    one = _OneLine()
+    log.addFilter(one)
+    try:
+        with caplog.at_level(logging.ERROR, logger="distributed.client"):
+            for exc, args in ((ValueError("boom"), ("Error in callback %s of %s:", "cb", "<Future>")),
+                              (RuntimeError(), (None,))):
+                try:
+                    raise exc
+                except Exception as e:  # noqa: BLE001
+                    log.exception(*((e,) if args == (None,) else args))
+    finally:
+        log.removeFilter(one)
+    assert [r.getMessage() for r in caplog.records] == ["Error in callback cb of <Future>: (ValueError: boom)",
+                                                       "RuntimeError"]
+    assert all(r.exc_info is None for r in caplog.records)

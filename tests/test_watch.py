@@ -751,9 +751,12 @@ def test_a_watched_folder_of_no_logs_is_named_as_process_names_it(tmp_path, caps
     assert "or modified less than --settle 30 s ago" in capsys.readouterr().out
     assert cli("watch", wrong, "--out", tmp_path / "o", "--once", "--settle", "0", "--quiet") == 1
     assert f"rejected {wrong}: no glider logs in this folder (2 other files;" in capsys.readouterr().err
+    # OUT/report.json lists it, as process's does
+    assert [r["source"] for r in json.loads((tmp_path / "o" / "report.json").read_text())["rejects"]] == [str(wrong)]
     (tmp_path / "empty").mkdir()
     assert cli("watch", tmp_path / "empty", "--out", tmp_path / "e", "--once", "--settle", "0", "--quiet") == 0
     for f in (REPO / "sample_logs" / "dbd").glob("*-0-0.*"):
         drop(f, wrong)
     assert cli("watch", wrong, "--out", tmp_path / "o", "--once", "--settle", "0", "--cache-dir",
                REPO / "sample_logs" / "cache", "--quiet") == 0
+    assert not (tmp_path / "o" / "report.json").exists()  # a log came: the folder is no reject any more

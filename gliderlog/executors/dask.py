@@ -22,11 +22,16 @@ WORKERS_S = 60.0  # for its first worker
 
 class _OneLine(logging.Filter):
     """Dask's client logs a lost scheduler with its traceback before the command's own line says
-    so: the line stays, the traceback (and a record of nothing else) goes."""
+    so: each record keeps its message and its exception's type and text, on one line."""
 
     def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and record.exc_info[0] is not None:
+            kind, value = record.exc_info[:2]
+            cause = f"{kind.__name__}: {value}" if str(value) else kind.__name__
+            message = record.getMessage().strip()
+            record.msg, record.args = (f"{message} ({cause})" if message else cause), ()
         record.exc_info, record.exc_text, record.stack_info = None, None, None
-        return bool(record.getMessage().strip())
+        return True
 
 
 class DaskExecutor:

@@ -192,6 +192,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         # files, settled, and never a log among them: the wrong folder in a scheduled command, named as
         # `process` names it (an inbox with no file yet is the usual start of a mission, and is not)
         result.rejected[str(inbox)] = no_logs_reason(len(unplaced))
+    folder_reject = (Reject(inbox, result.rejected[str(inbox)]),) if str(inbox) in result.rejected else ()
 
     broken = incomplete_deployments(out, rows)
     if broken:
@@ -202,7 +203,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         ledger.mark_dirty({r.deployment for r in rows.values() if r.deployment and r.status == "done"})
     dirty = set(ledger.dirty())
     if not new and not dirty and not touched:
-        _write_unassigned(out, inbox, rows, order)
+        _write_unassigned(out, inbox, rows, order, folder_reject)
         if not same_pipeline:  # a quiet pass writes nothing
             ledger.set_meta("derived_with", derived_with)
         return result
@@ -388,9 +389,12 @@ def _sha_or_none(path: Path) -> str | None:
         return None
 
 
-def _write_unassigned(out: Path, inbox: Path, rows: dict[str, FileRow], order: list[str]) -> None:
-    """`out/report.json`: this inbox's rejects that belong to no deployment (`write_unassigned`)."""
+def _write_unassigned(out: Path, inbox: Path, rows: dict[str, FileRow], order: list[str],
+                      extra: tuple[Reject, ...] = ()) -> None:
+    """`out/report.json`: this inbox's rejects that belong to no deployment (`write_unassigned`),
+    and `extra` (the inbox itself, when it holds no log)."""
     rank = {k: i for i, k in enumerate(order)}
     lost = sorted((r for r in rows.values() if r.status == "rejected" and r.identity is None),
                   key=lambda r: (rank.get(r.path, len(rank)), r.path))
-    write_unassigned(out, [reject_json(Reject(Path(r.path), r.reason)) for r in lost], [inbox])
+    write_unassigned(out, [reject_json(r) for r in extra] + [reject_json(Reject(Path(r.path), r.reason)) for r in lost],
+                     [inbox])
