@@ -202,15 +202,17 @@ def _glider_name(text: str) -> str:
 
 
 def _utc(text: str) -> str:
-    import numpy as np
+    from datetime import datetime, timezone
 
     try:
-        t = np.datetime64(text.rstrip("Z"), "s")
+        t = datetime.fromisoformat(text.replace("Z", "+00:00") if text.endswith("Z") else text)
     except ValueError:
-        t = np.datetime64("NaT")
-    if np.isnat(t) or not np.datetime64("1990-01-01") <= t < np.datetime64("2100-01-01"):
+        t = None
+    if t is not None:
+        t = (t if t.tzinfo else t.replace(tzinfo=timezone.utc)).astimezone(timezone.utc)  # an offset: its UTC
+    if t is None or not 1990 <= t.year < 2100:
         raise argparse.ArgumentTypeError(f"{text!r}: an ISO 8601 UTC time between 1990 and 2100, e.g. 2025-05-01T00:00")
-    return str(t) + "Z"
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def _minutes_range(text: str) -> tuple[float, float]:
