@@ -89,7 +89,6 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
     when the input is missing or unreadable, or when no display is available for a viewer.
     """
     import rerun as rr
-    from google.protobuf.message import DecodeError as ProtobufDecodeError
 
     mcap = find_mcap(mcap_path)
     try:
@@ -109,43 +108,13 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
                                                   else "is the MCAP being read; name another file"))
         # written beside, renamed into place once whole: a failure leaves an earlier .rrd as it was
         partial = save.parent / f".{save.name}.{recording_id.hex[:8]}.tmp"
-        try:
-            save.parent.mkdir(parents=True, exist_ok=True)
-            rec.save(partial)
-        except (OSError, RuntimeError) as exc:  # Rerun's "Failed to create file"
-            raise ViewError(f"--save {save}: cannot write it ({str(exc).splitlines()[0]})") from None
-    else:
-        try:
-            rec.spawn() if spawn else rec.connect_grpc()
-        except RuntimeError as exc:  # e.g. no `rerun` on PATH: say so instead of a traceback
-            raise NoViewer(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]}); --save FILE.rrd works without one") from exc
-    collect = RecordingBuilder(rec)
-    collect.deployment = dict(metadata.get("deployment", {}))
-    name = collect.deployment.get("name") or collect.deployment.get("deployment") or mcap.stem
-    try:
-        try:
-            collect.send_messages(mcap, summary)
-        except (McapError, DecodeError, ProtobufDecodeError) as exc:
-            raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
-        collect.send_mcap_records(summary, metadata)
-        collect.send_derived()
-        exaggeration = collect.depth_exaggeration()
-        if exaggeration > 1:
-            rec.log(TRACK_3D, rr.Transform3D(scale=[1.0, 1.0, float(exaggeration)]), static=True)
-        doc = collect.deployment_markdown()
-        if doc:
-            rec.log(DEPLOYMENT_DOC, rr.TextDocument(doc, media_type="text/markdown"), static=True)
-        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # x east, y north, z up
-        for entity, style in styles(set(collect.rows)):
-            rec.log(entity, style, static=True)
-        rec.send_recording_name(name)
-        entities = set(collect.rows) | ({DEPLOYMENT_DOC} if doc else set())
-        rec.send_blueprint(build_blueprint(entities, collect.extent()), make_active=True, make_default=True)
-        rec.flush()
+    try:  # from the first byte of the file on: a stop anywhere leaves no half recording behind
+        _open_sink(rec, save, partial, spawn)
+        collect = _send(rec, mcap, summary, metadata)
         if save is None:
             _cursor_to_start(f"Recording:{APPLICATION_ID}:{recording_id}", collect.time_ns[0])
     except BaseException:
-        if partial is not None:  # no half recording left behind
+        if partial is not None:
             rec.disconnect()
             partial.unlink(missing_ok=True)
         raise
@@ -153,6 +122,51 @@ def mcap_to_recording(mcap_path: str | Path, *, save: Path | None = None, spawn:
         rec.disconnect()  # closes the file: footer and manifest written
         os.replace(partial, save)
     return ViewResult(mcap=mcap, rrd=save, entities=dict(collect.rows))
+
+
+def _open_sink(rec, save: Path | None, partial: Path | None, spawn: bool) -> None:
+    """Where the recording goes: the partial file beside `save`, else a viewer (spawned, or the one listening)."""
+    if partial is not None:
+        try:
+            save.parent.mkdir(parents=True, exist_ok=True)
+            rec.save(partial)
+        except (OSError, RuntimeError) as exc:  # Rerun's "Failed to create file"
+            raise ViewError(f"--save {save}: cannot write it ({str(exc).splitlines()[0]})") from None
+        return
+    try:
+        rec.spawn() if spawn else rec.connect_grpc()
+    except RuntimeError as exc:  # e.g. no `rerun` on PATH: say so instead of a traceback
+        raise NoViewer(f"cannot open the Rerun viewer ({str(exc).splitlines()[0]}); --save FILE.rrd works without one") from exc
+
+
+def _send(rec, mcap: Path, summary, metadata: dict) -> RecordingBuilder:
+    """Every message of the MCAP, its records, what is derived from them, the styles and the layout."""
+    import rerun as rr
+    from google.protobuf.message import DecodeError as ProtobufDecodeError
+
+    collect = RecordingBuilder(rec)
+    collect.deployment = dict(metadata.get("deployment", {}))
+    name = collect.deployment.get("name") or collect.deployment.get("deployment") or mcap.stem
+    try:
+        collect.send_messages(mcap, summary)
+    except (McapError, DecodeError, ProtobufDecodeError) as exc:
+        raise ViewError(f"{mcap}: cannot read as MCAP ({exc})") from exc
+    collect.send_mcap_records(summary, metadata)
+    collect.send_derived()
+    exaggeration = collect.depth_exaggeration()
+    if exaggeration > 1:
+        rec.log(TRACK_3D, rr.Transform3D(scale=[1.0, 1.0, float(exaggeration)]), static=True)
+    doc = collect.deployment_markdown()
+    if doc:
+        rec.log(DEPLOYMENT_DOC, rr.TextDocument(doc, media_type="text/markdown"), static=True)
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # x east, y north, z up
+    for entity, style in styles(set(collect.rows)):
+        rec.log(entity, style, static=True)
+    rec.send_recording_name(name)
+    entities = set(collect.rows) | ({DEPLOYMENT_DOC} if doc else set())
+    rec.send_blueprint(build_blueprint(entities, collect.extent()), make_active=True, make_default=True)
+    rec.flush()
+    return collect
 
 
 def _cursor_to_start(store_id: str, start_ns: int | None) -> None:
