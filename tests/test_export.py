@@ -319,20 +319,26 @@ def test_a_re_sent_log_is_exported_with_its_new_content_by_process(real_logs, tm
     assert len(_ngdac_files(dep)) == len(set(xr.open_dataset(f).profile_id.item() for f in _ngdac_files(dep)))
 
 
-def test_a_deployment_whose_ctd_rows_are_all_placeholders_is_skipped_not_a_crash(real_logs, tmp_path, capsys):
-    """usf-bass's one-record surface .tbd files hold the science computer's all-zero row and nothing
-    else: the export failed with an IndexError (exit 5, also under process with [export])."""
+def _processed_gutils(real_logs: Path, tmp_path: Path, pattern: str) -> tuple[Path, Path]:
+    """(the logs folder, the deployment) of SECOORA__GUTILS's logs matching `pattern`, processed."""
     import shutil
 
     gutils = real_logs / "SECOORA__GUTILS"
     logs = tmp_path / "logs"
     logs.mkdir()
-    for f in gutils.glob("usf-bass-2016-252-1-1.*"):
+    for f in gutils.glob(pattern):
         shutil.copy(f, logs)
     shutil.copytree(gutils / "cache", logs / "cache")
     out = tmp_path / "out"
     assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
     [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    return logs, dep
+
+
+def test_a_deployment_whose_ctd_rows_are_all_placeholders_is_skipped_not_a_crash(real_logs, tmp_path, capsys):
+    """usf-bass's one-record surface .tbd files hold the science computer's all-zero row and nothing
+    else: the export failed with an IndexError (exit 5, also under process with [export])."""
+    logs, dep = _processed_gutils(real_logs, tmp_path, "usf-bass-2016-252-1-1.*")
     capsys.readouterr()
     assert main(["export", str(dep), "--format", "ngdac,og1", "--metadata", str(EXAMPLE)]) == 1
     assert "no CTD records" in capsys.readouterr().err
@@ -347,17 +353,7 @@ def test_profiles_the_track_does_not_reach_are_left_out_and_counted(real_logs, t
     """usf-bass's last science logs have no flight log, so its track ends before them: 28 NGDAC
     files had every position, profile_lat and profile_lon at -999 (the DAC requires them), with exit 0
     and nothing said. They are left out, counted in the report and said on stderr."""
-    import shutil
-
-    gutils = real_logs / "SECOORA__GUTILS"
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for f in gutils.glob("usf-bass-*"):
-        shutil.copy(f, logs)
-    shutil.copytree(gutils / "cache", logs / "cache")
-    out = tmp_path / "out"
-    assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
-    [dep] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    logs, dep = _processed_gutils(real_logs, tmp_path, "usf-bass-*")
     capsys.readouterr()
     assert main(["export", str(dep), "--format", "ngdac", "--metadata", str(EXAMPLE)]) == 0
     err = capsys.readouterr().err

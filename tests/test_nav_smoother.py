@@ -502,6 +502,27 @@ def test_a_heading_less_deployment_places_a_surfacing_without_fixes_at_the_glide
     assert rms["smoother"] <= rms["linear"]
 
 
+def _dead_reckoned_errors(m, keep: np.ndarray):
+    """(result, error and pos_err_m per record, which are dead-reckoned) of the smoother on the kept records."""
+    res = navigate(_records_kept(m, keep), SMOOTHER)
+    te, tn = truth_enu(m, res.origin)
+    tr = res.trajectory
+    err = np.hypot(tr.east_m - te[keep], tr.north_m - tn[keep]).to_numpy()
+    return res, err, tr.pos_err_m.to_numpy(), (tr.source == "dead_reckoned").to_numpy()
+
+
+def _records_kept(m, keep: np.ndarray):
+    """The mission's flight records where `keep` (over all its records, in order)."""
+    parts, o = [], 0
+    for s in m.segments:
+        c = s.flight.columns
+        k = keep[o:o + len(c["m_present_time"])]
+        o += len(k)
+        if k.any():
+            parts.append((s.name, c["m_present_time"][k], {name: v[k] for name, v in c.items()}))
+    return concat_segments(parts)
+
+
 @pytest.mark.parametrize("end", ["log ends underwater", "log starts underwater"])
 def test_an_open_dive_carries_the_error_of_its_current_and_calibration(end):
     """A dive with a surfacing at one end only (the glider still down in a watch pass, a log that
@@ -517,20 +538,7 @@ def test_an_open_dive_carries_the_error_of_its_current_and_calibration(end):
 
     keep = np.zeros(len(under), bool)
     keep[slice(0, mid(-2)) if end == "log ends underwater" else slice(mid(1), None)] = True
-    parts, o = [], 0
-    for s in m.segments:
-        c = s.flight.columns
-        k = keep[o:o + len(c["m_present_time"])]
-        o += len(k)
-        if k.any():
-            parts.append((s.name, c["m_present_time"][k], {name: v[k] for name, v in c.items()}))
-    cut = concat_segments(parts)
-    res = navigate(cut, SMOOTHER)
-    te, tn = truth_enu(m, res.origin)
-    tr = res.trajectory
-    err = np.hypot(tr.east_m - te[keep], tr.north_m - tn[keep]).to_numpy()
-    sig = tr.pos_err_m.to_numpy()
-    dr = (tr.source == "dead_reckoned").to_numpy()
+    res, err, sig, dr = _dead_reckoned_errors(m, keep)
     assert dr.sum() > 500
     assert np.mean(err[dr] <= sig[dr]) >= 0.6, (np.median(err[dr]), np.median(sig[dr]))
     assert np.median(sig[dr]) < 5 * np.median(err[dr])  # measured 2.8x and 2.1x
@@ -546,20 +554,9 @@ def test_a_log_of_its_first_dive_only_bounds_pos_err_by_the_ocean_s_currents():
     start = np.flatnonzero(np.diff(under) == 1)[0] + 1
     end = start + np.flatnonzero(under[start:] == 0)[0]
     keep = np.arange(len(under)) < (start + end) // 2
-    parts, o = [], 0
-    for s in m.segments:
-        c = s.flight.columns
-        k = keep[o:o + len(c["m_present_time"])]
-        o += len(k)
-        if k.any():
-            parts.append((s.name, c["m_present_time"][k], {name: v[k] for name, v in c.items()}))
-    cut = concat_segments(parts)
-    res = navigate(cut, SMOOTHER)
-    te, tn = truth_enu(m, res.origin)
+    cut = _records_kept(m, keep)
+    res, err, sig, dr = _dead_reckoned_errors(m, keep)
     tr = res.trajectory
-    err = np.hypot(tr.east_m - te[keep], tr.north_m - tn[keep]).to_numpy()
-    sig = tr.pos_err_m.to_numpy()
-    dr = (tr.source == "dead_reckoned").to_numpy()
     assert dr.sum() > 500 and res.currents.u_mps.isna().all()
     assert np.mean(err[dr] <= sig[dr]) >= 0.6, (np.median(err[dr]), np.median(sig[dr]))
     assert np.median(sig[dr]) < 5 * np.median(err[dr]), (np.median(err[dr]), np.median(sig[dr]))  # 2.3x; was 75x

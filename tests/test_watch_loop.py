@@ -63,10 +63,12 @@ def _wait_until_done(proc, out: Path, names: set[str]) -> None:
 
 
 @contextmanager
-def _watch_loop(inbox: Path, out: Path, cache: Path):
-    """`gliderlog watch` as a service (a pass a second), killed on the way out if still running."""
-    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
-                             "--settle", "0", "--cache-dir", str(cache), "--quiet"],
+def _watch_loop(inbox: Path, out: Path, cache: Path | None, *,
+                options=("--interval", "1", "--settle", "0", "--quiet")):
+    """`gliderlog watch` as a service (by default a pass a second), killed on the way out if still running."""
+    given = ["--cache-dir", str(cache)] if cache else []
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), *given,
+                             *map(str, options)],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield proc
@@ -175,10 +177,8 @@ def test_the_loop_exports_with_the_metadata_it_started_with(mission, tmp_path):
     shutil.copy(REPO / "pipelines" / "metadata.example.toml", meta)
     pipeline = tmp_path / "pipeline.toml"
     pipeline.write_text('[export]\nformats = ["ngdac", "og1"]\nmetadata = "meta.toml"\n')
-    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out), "--interval", "1",
-                             "--settle", "0", "--cache-dir", str(cache), "--pipeline", str(pipeline), "--quiet"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with _watch_loop(inbox, out, cache, options=("--interval", "1", "--settle", "0", "--pipeline", pipeline,
+                                                 "--quiet")) as proc:
         half = len(files) // 2
         for f in files[:half]:
             _drop(f, inbox)
@@ -190,10 +190,6 @@ def test_the_loop_exports_with_the_metadata_it_started_with(mission, tmp_path):
         _wait_until_done(proc, out, {f.name for f in files})
         proc.send_signal(signal.SIGTERM)
         _, stderr = proc.communicate(timeout=DEADLINE_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     assert proc.returncode == 0 and "internal error" not in stderr, stderr[-2000:]
     meta.write_text(original)
     assert main(["process", str(inbox), "--out", str(ref), "--cache-dir", str(cache), "--pipeline", str(pipeline),
@@ -239,10 +235,7 @@ def test_a_file_written_slowly_is_looked_at_once_per_quiet_spell_not_per_event(t
     each saying the file was still arriving."""
     inbox, out = tmp_path / "inbox", tmp_path / "out"
     inbox.mkdir()
-    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(inbox), "--out", str(out),
-                             "--interval", "60", "--settle", "2"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with _watch_loop(inbox, out, None, options=("--interval", "60", "--settle", "2")) as proc:
         time.sleep(3)  # the first pass, of an empty inbox
         with open(inbox / "slow-2024-001-0-0.dbd", "ab") as f:
             for _ in range(60):
@@ -252,10 +245,6 @@ def test_a_file_written_slowly_is_looked_at_once_per_quiet_spell_not_per_event(t
         time.sleep(1)
         proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=DEADLINE_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     passes = stdout.count("nothing new") + stdout.count("decoded")
     assert 1 <= passes <= 6, (passes, stdout[-2000:], stderr[-2000:])
 

@@ -48,46 +48,39 @@ def _open(path: Path) -> int:
         raise UsageError(f"{path.parent.parent} cannot hold the outputs: {exc.strerror or exc} ({exc.filename or path})") from None
 
 
-@contextmanager
-def pass_lock(path: Path, *, wait: bool = False) -> Iterator[None]:
+def pass_lock(path: Path, *, wait: bool = False):
     """Hold an exclusive flock on `path` (created if need be) for the block; the kernel drops it if
     we die. `process` and `ingest` runs hold it shared (`run_lock`: several may write into one
     folder side by side, each leaving the others' young files), so that a watch pass, which removes
     every leftover it finds, never runs beside one."""
+    return _exclusive(path, wait=wait, busy=lambda fd: _busy(fd, path))
+
+
+def loop_lock(path: Path):
+    """Held by a long-running watch for its life (`path` beside the pass lock): a second loop
+    serving the same folder (two services set up for one) is refused at its start, while a pass
+    run by hand beside the loop only delays the loop's next pass."""
+    return _exclusive(path, wait=False, busy=lambda fd: LockBusy(
+        f"another long-running watch serves {path.parent.parent} (pid {_holder(fd)}, lock {path})"))
+
+
+@contextmanager
+def _exclusive(path: Path, *, wait: bool, busy) -> Iterator[None]:
+    """An exclusive flock on `path` (made if need be) for the block, holding this process's pid;
+    the kernel drops it if we die. Taken, `busy(fd)` is raised (unless `wait`)."""
     fd = _open(path)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise _busy(fd, path) from None
+            raise busy(fd) from None
         _HELD.add(fd)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
         _HELD.discard(fd)
-        os.close(fd)  # releases the flock; the file (with the last pid) stays for the next pass
-
-
-@contextmanager
-def loop_lock(path: Path) -> Iterator[None]:
-    """Held by a long-running watch for its life (`path` beside the pass lock): a second loop
-    serving the same folder (two services set up for one) is refused at its start, while a pass
-    run by hand beside the loop only delays the loop's next pass."""
-    fd = _open(path)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise LockBusy(f"another long-running watch serves {path.parent.parent} (pid {_holder(fd)}, "
-                           f"lock {path})") from None
-        _HELD.add(fd)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        yield
-    finally:
-        _HELD.discard(fd)
-        os.close(fd)
+        os.close(fd)  # releases the flock; the file (with the last pid) stays for the next one
 
 
 def _holder(fd: int) -> str:
