@@ -219,6 +219,25 @@ def test_metadata_keys_the_files_cannot_hold_are_named_before_anything_is_writte
     assert not (out / "export").exists()
 
 
+def test_og1_keeps_its_own_conventions_whatever_the_deployment_section_gives_ngdac(processed, tmp_path, capsys):
+    """A [deployment] Conventions (meant for NGDAC, whose default it overrides) became OG1's too,
+    and [og1] could replace the format's own Conventions or platform without a word."""
+    meta = tmp_path / "meta.toml"
+    meta.write_text(EXAMPLE.read_text().replace("[deployment]\n", '[deployment]\nConventions = "CF-1.6, ACDD-1.3"\n', 1))
+    out = tmp_path / "copy"
+    for sub in ("raw", "navigation"):
+        (out / sub).mkdir(parents=True)
+        for f in (processed / sub).iterdir():
+            (out / sub / f.name).write_bytes(f.read_bytes())
+    assert main(["export", str(out), "--format", "ngdac,og1", "--metadata", str(meta), "--quiet"]) == 0
+    with xr.open_dataset(next((out / "export" / "og1").glob("*.nc"))) as ds:
+        assert ds.attrs["Conventions"] == "CF-1.10, OG-1.0" and ds.attrs["platform"] == "sub-surface gliders"
+    assert xr.open_dataset(_ngdac_files(out)[0]).attrs["Conventions"] == "CF-1.6, ACDD-1.3"
+    meta.write_text(EXAMPLE.read_text().replace("[og1]\n", '[og1]\nplatform = "a boat"\n', 1))
+    assert main(["export", str(out), "--format", "og1", "--metadata", str(meta)]) == 2
+    assert "[og1] platform: fixed by the og1 format" in capsys.readouterr().err
+
+
 def test_a_numeric_wmo_id_is_written_as_text(processed, tmp_path):
     meta = tmp_path / "meta.toml"
     meta.write_text(re.sub(r"(?m)^wmo_id = .*$", "wmo_id = 4800000", EXAMPLE.read_text()))

@@ -26,6 +26,9 @@ GLOBAL_SECTIONS = ("deployment", "ngdac", "og1")  # their keys become global att
 COMPUTED = frozenset({"id", "featureType", "date_created", "date_issued", "date_modified", "start_date",
                       "time_coverage_start", "time_coverage_end",
                       *(f"geospatial_{a}_{m}" for a in ("lat", "lon", "vertical") for m in ("min", "max"))})
+# per format, attributes that say what the file is (OG1 1.0, a CF trajectory), not the deployment:
+# the format's own whatever [deployment] says (there they are NGDAC's), and refused in its section
+FIXED = {"og1": ("Conventions", "platform", "platform_vocabulary")}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.+@-]*\Z")  # NetCDF's names, without the odd characters it also allows
 _INT32 = (-(2**31), 2**31 - 1)
 
@@ -88,6 +91,10 @@ def load_metadata(path: Path | str) -> Metadata:
         if computed:
             raise MetadataError(f"{path}: [{name}] {', '.join(computed)}: computed from the data by each export; "
                                 f"leave them out")
+    for fmt, names in FIXED.items():
+        fixed = sorted(set(raw.get(fmt, {})) & set(names))
+        if fixed:
+            raise MetadataError(f"{path}: [{fmt}] {', '.join(fixed)}: fixed by the {fmt} format; leave them out")
     for fmt in ("og1",):  # OG1 writes its attribute names lower case
         seen: dict[str, str] = {}
         given = {**raw.get("deployment", {}), **raw.get(fmt, {})}

@@ -23,7 +23,7 @@ import pandas as pd
 from gliderlog import __version__
 from gliderlog.export import cdf
 from gliderlog.export.base import ExportResult, Manifest
-from gliderlog.export.metadata import Metadata
+from gliderlog.export.metadata import FIXED, Metadata
 from gliderlog.export.ngdac import QC_ATTRS
 from gliderlog.export.observations import GOOD, MISSING, VALID, Observations
 from gliderlog.export.profiles import ProfileParams, split_profiles
@@ -209,7 +209,8 @@ class Og1Exporter:
         for key, arr in (("lat", lat), ("lon", lon)):
             if np.isfinite(arr).any():
                 attrs[f"geospatial_{key}_min"], attrs[f"geospatial_{key}_max"] = float(np.nanmin(arr)), float(np.nanmax(arr))
-        attrs.update({k: v for k, v in given.items() if k not in ("wmo_id",)})
+        # the format's own facts stay: a [deployment] Conventions meant for NGDAC must not become OG1's
+        attrs.update({k: v for k, v in given.items() if k not in ("wmo_id", *FIXED["og1"])})
         attrs["history"] = (str(given["history"]) + "\n" if "history" in given else "") + \
             f"{_time.strftime('%Y-%m-%dT%H:%M:%SZ', _time.gmtime(now))} gliderlog {__version__} export --format og1"
         # OG1 wants lower-case attribute names; a metadata key that is not is written lower case
