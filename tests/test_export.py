@@ -176,15 +176,20 @@ def test_a_reexport_without_its_manifest_leaves_no_earlier_profile_beside_the_ne
     assert len(ids) == len(set(ids))
 
 
-def test_a_missing_required_attribute_is_named_and_nothing_is_written(processed, tmp_path, capsys):
-    text = EXAMPLE.read_text()
-    bad = tmp_path / "meta.toml"
-    bad.write_text(re.sub(r"(?m)^(wmo_id|serial_number) = .*\n", "", text))
-    out = tmp_path / "copy"
+def _copy_processed(processed: Path, out: Path) -> Path:
+    """A copy of the processed deployment's raw/ and navigation/ (no export yet) at `out`."""
     for sub in ("raw", "navigation"):
         (out / sub).mkdir(parents=True)
         for f in (processed / sub).iterdir():
             (out / sub / f.name).write_bytes(f.read_bytes())
+    return out
+
+
+def test_a_missing_required_attribute_is_named_and_nothing_is_written(processed, tmp_path, capsys):
+    text = EXAMPLE.read_text()
+    bad = tmp_path / "meta.toml"
+    bad.write_text(re.sub(r"(?m)^(wmo_id|serial_number) = .*\n", "", text))
+    out = _copy_processed(processed, tmp_path / "copy")
     assert main(["export", str(out), "--format", "ngdac", "--metadata", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "deployment.wmo_id" in err and "ctd.serial_number" in err
@@ -208,11 +213,7 @@ def test_metadata_keys_the_files_cannot_hold_are_named_before_anything_is_writte
     refuse were written; an integer beyond 32 bits failed mid-export (exit 5)."""
     meta = tmp_path / "meta.toml"
     meta.write_text(EXAMPLE.read_text().replace("[deployment]\n", "[deployment]\n" + extra, 1))
-    out = tmp_path / "copy"
-    for sub in ("raw", "navigation"):
-        (out / sub).mkdir(parents=True)
-        for f in (processed / sub).iterdir():
-            (out / sub / f.name).write_bytes(f.read_bytes())
+    out = _copy_processed(processed, tmp_path / "copy")
     capsys.readouterr()
     assert main(["export", str(out), "--format", "ngdac,og1", "--metadata", str(meta)]) == 2
     assert named in capsys.readouterr().err
@@ -224,11 +225,7 @@ def test_og1_keeps_its_own_conventions_whatever_the_deployment_section_gives_ngd
     and [og1] could replace the format's own Conventions or platform without a word."""
     meta = tmp_path / "meta.toml"
     meta.write_text(EXAMPLE.read_text().replace("[deployment]\n", '[deployment]\nConventions = "CF-1.6, ACDD-1.3"\n', 1))
-    out = tmp_path / "copy"
-    for sub in ("raw", "navigation"):
-        (out / sub).mkdir(parents=True)
-        for f in (processed / sub).iterdir():
-            (out / sub / f.name).write_bytes(f.read_bytes())
+    out = _copy_processed(processed, tmp_path / "copy")
     assert main(["export", str(out), "--format", "ngdac,og1", "--metadata", str(meta), "--quiet"]) == 0
     with xr.open_dataset(next((out / "export" / "og1").glob("*.nc"))) as ds:
         assert ds.attrs["Conventions"] == "CF-1.10, OG-1.0" and ds.attrs["platform"] == "sub-surface gliders"
@@ -241,11 +238,7 @@ def test_og1_keeps_its_own_conventions_whatever_the_deployment_section_gives_ngd
 def test_a_numeric_wmo_id_is_written_as_text(processed, tmp_path):
     meta = tmp_path / "meta.toml"
     meta.write_text(re.sub(r"(?m)^wmo_id = .*$", "wmo_id = 4800000", EXAMPLE.read_text()))
-    out = tmp_path / "copy"
-    for sub in ("raw", "navigation"):
-        (out / sub).mkdir(parents=True)
-        for f in (processed / sub).iterdir():
-            (out / sub / f.name).write_bytes(f.read_bytes())
+    out = _copy_processed(processed, tmp_path / "copy")
     assert main(["export", str(out), "--format", "ngdac", "--metadata", str(meta), "--quiet"]) == 0
     ds = xr.open_dataset(_ngdac_files(out)[0])
     assert ds.attrs["wmo_id"] == "4800000" and ds.platform.attrs["wmo_id"] == "4800000"
