@@ -6,6 +6,7 @@ import signal
 import sys
 import threading
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from gliderlog.ingest.report import say_copies
@@ -103,12 +104,12 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
         raise UsageError(f"--out {out} is inside the inbox {inbox}: every output written would be watched as "
                          "an arriving file; put the output folder beside the inbox")
     config = load_pipeline(pipeline)
-    if once:
-        with make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
-            return pass_status(one_pass(inbox, out, wait=wait, config=config, cache_dirs=tuple(cache_dirs),
-                                        settle_s=settle_s, quiet=quiet, executor=run))
-    with loop_lock(out / STATE_DIR / "watch-loop"), make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
+    # the loop's lock before its executor: a second loop is refused before it starts a cluster
+    with nullcontext() if once else loop_lock(out / STATE_DIR / "watch-loop"), \
+            make_executor(executor, scheduler=scheduler, quiet=quiet) as run:
         kw = dict(config=config, cache_dirs=tuple(cache_dirs), settle_s=settle_s, quiet=quiet, executor=run)
+        if once:
+            return pass_status(one_pass(inbox, out, wait=wait, **kw))
         return _loop(inbox, out, interval_s, settle_s, wait, kw)
 
 
