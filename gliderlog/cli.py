@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 from gliderlog.executors.registry import EXECUTORS
-from gliderlog.status import (EXECUTOR_LOST, INTERNAL_ERROR, LOCK_BUSY, NO_VIEWER, OK, REJECTED, USAGE, ExecutorLost,
-                              UsageError)
+from gliderlog.status import (EXECUTOR_LOST, INTERNAL_ERROR, LOCK_BUSY, MACHINE, NO_VIEWER, OK, REJECTED, USAGE,
+                              ExecutorLost, UsageError, failure_status, machine_refusal)
 
 
 def _ingest(args) -> int:
@@ -23,15 +23,21 @@ def _ingest(args) -> int:
         for d in result.deployments:
             n = sum(f.records for f in d.files)
             print(f"{d.folder}: {len(d.files)} files, {n} records, {len(d.rejects)} rejected")
-    return _status(result, [])
+    return _status(result, {})
 
 
-def _status(ingest, failed: list[str]) -> int:
-    if ingest.internal_errors or failed:
-        print("gliderlog: internal error (a bug of ours, not of the input; traceback in the report): "
-              f"{len(ingest.internal_errors)} file(s), {len(failed)} deployment stage(s)", file=sys.stderr)
-        return INTERNAL_ERROR
-    return OK if ingest.ok else REJECTED
+def _status(ingest, failed: dict[str, str]) -> int:
+    errors = ingest.internal_errors
+    status = failure_status([*(r.reason for r in errors), *failed.values()])
+    counts = f"{len(errors)} file(s), {len(failed)} deployment stage(s)"
+    if status == MACHINE:
+        print(f"gliderlog: the machine refused a write or read ({counts}; each named above and in its report): "
+              "what finished is in place; free space or mend the folder, then run the same command again",
+              file=sys.stderr)
+    elif status is not None:
+        print(f"gliderlog: internal error (a bug of ours, not of the input; traceback in the report): {counts}",
+              file=sys.stderr)
+    return status if status is not None else (OK if ingest.ok else REJECTED)
 
 
 def _process(args) -> int:
@@ -271,11 +277,12 @@ def _evaluate(args) -> int:
     print(render(result.report))
     if not args.quiet:
         print(f"{result.path}: every figure, the rotations and the methods' parameters")
-    if result.ingest is not None and (result.ingest.internal_errors or result.failed):
+    if result.ingest is not None:
         return _status(result.ingest, result.failed)
-    if result.failed:
-        return INTERNAL_ERROR
-    return OK if result.ingest is None or result.ingest.ok else REJECTED
+    status = failure_status(result.failed.values())
+    return OK if status is None else status
+
+
 def _plan(args) -> int:
     from gliderlog.plan.commands import PlanError, parse_position, run_plan
 
@@ -509,8 +516,14 @@ def main(argv: list[str] | None = None) -> int:
     except ExecutorLost as exc:
         print(f"gliderlog {args.command}: {exc}", file=sys.stderr)
         return EXECUTOR_LOST
-    except Exception:  # a bug of ours: its own status, which monitoring tells from a rejected input (1)
+    except Exception as exc:  # a bug of ours: its own status, which monitoring tells from a rejected input (1)
         import traceback
+
+        refused = machine_refusal(exc)
+        if refused:  # a full disk is not a bug to report
+            print(f"gliderlog {args.command}: {refused}: what finished is in place; free space or mend the folder, "
+                  "then run the same command again", file=sys.stderr)
+            return MACHINE
 
         traceback.print_exc()
         print("gliderlog: internal error (a bug of ours, please report it with the traceback above)", file=sys.stderr)

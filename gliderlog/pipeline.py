@@ -197,12 +197,12 @@ def process(
     executor: str = "local",
     scheduler: str | None = None,
     quiet: bool = False,
-) -> tuple[IngestResult, list[str]]:
+) -> tuple[IngestResult, dict[str, str]]:
     """Ingest every log under `inputs`, then derive each deployment's navigation and replay; units
     (a file, a deployment) run on `executor` ("local" processes or "dask", at `scheduler`).
 
-    Returns the ingest result and the deployments whose navigation or replay failed (named on stderr
-    and in their report); the other deployments are still processed.
+    Returns the ingest result and the deployments whose navigation or replay failed, each with why
+    (named on stderr and in their report); the other deployments are still processed.
     """
     config = load_pipeline(pipeline)
     params = nav_params(config)
@@ -213,9 +213,9 @@ def process(
         ingest = raw_parquet_of(inputs, out, cache_dirs=cache_dirs, executor=run, quiet=quiet, catalog=catalog,
                                 raw_compression=raw_compression(config), narrow=narrow_columns(config))
         release_workers(run)
-        failed = sorted(folder.name for folder, reason in
-                        derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run, quiet)
-                        if reason)
+        failed = dict(sorted((folder.name, reason) for folder, reason in
+                             derive_deployments([(d.folder, d.report) for d in ingest.deployments], config, params, run,
+                                                quiet) if reason))
     return ingest, failed
 
 
@@ -280,9 +280,7 @@ def derive_deployment(folder: Path, report: dict, config: dict, params: NavParam
             stage = "export"
             report["export"] = export_stage(folder, config["export"], report)
     except Exception as exc:  # a bug of ours (input problems are rejects or flags by now): report it, go on
-        why, trace = internal_error(exc)
-        if isinstance(exc, OSError) and exc.filename:  # the machine's, not ours: a full disk, a folder made read-only
-            why = f"cannot write or read {exc.filename}: {exc.strerror or exc}"
+        why, trace = internal_error(exc)  # or the machine's: a full disk, a folder made read-only
         reason = f"{stage} failed: {why}"
         report[stage] = {"error": reason, "traceback": trace}
     write_json(folder / "report.json", report)

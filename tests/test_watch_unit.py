@@ -288,9 +288,10 @@ def test_a_derivation_that_could_not_write_is_done_again_by_the_next_pass(sim, t
     shutil.rmtree(out / name / "replay")
     (out / name / "replay").write_text("in the way")
     failed = _pass(inbox, out, cache)
-    assert failed.failed == [name]
+    assert list(failed.failed) == [name]
     report = json.loads((out / name / "report.json").read_text())
-    assert "cannot write or read" in report["replay"]["error"] and "bug" not in report["replay"]["error"]
+    error = report["replay"]["error"]
+    assert error.startswith("replay failed: the machine refused: ") and "/replay" in error and "bug" not in error
     (out / name / "replay").unlink()
     mended = _pass(inbox, out, cache)
     assert mended.derived == [name] and not mended.failed

@@ -43,6 +43,7 @@ from gliderlog.nav.inputs import flight_records
 from gliderlog.nav.methods import METHODS
 from gliderlog.nav.navigate import NavParams, navigate
 from gliderlog.pipeline import load_pipeline, narrow_columns
+from gliderlog.status import machine_refusal
 
 __all__ = ["EvaluateError", "Evaluation", "evaluate", "known_methods", "method_params", "DEFAULT_EVERY",
            "DEFAULT_MIN_SURFACINGS"]
@@ -61,7 +62,7 @@ class Evaluation:
     report: dict  # the contents of evaluation.json
     path: Path  # where it was written
     ingest: IngestResult | None = None  # when logs were ingested first
-    failed: list[str] = field(default_factory=list)  # deployments whose evaluation raised (a bug of ours)
+    failed: dict[str, str] = field(default_factory=dict)  # deployments whose evaluation raised: why
 
 
 def known_methods() -> list[str]:
@@ -271,7 +272,7 @@ def evaluate(
             folders.extend(d.folder for d in ingest.deployments)
         if not folders:
             raise EvaluateError(f"no deployment found in {', '.join(str(p) for p in inputs)}")
-        entries, pooled, failed = [], [], []
+        entries, pooled, failed = [], [], {}
         runs = len(folders) * len(methods) * (every + 1)
         with tqdm(total=runs, unit="run", desc="evaluate", disable=quiet, file=sys.stderr) as progress:
             for folder in folders:
@@ -279,9 +280,10 @@ def evaluate(
                     entry, arrays = _evaluate_deployment(folder, params, every, min_surfacings, progress)
                 except Exception as exc:  # a bug of ours: named with its traceback, the others still evaluated
                     why, trace = internal_error(exc)
-                    print(f"gliderlog evaluate: {folder}: {why}\n{trace}", file=sys.stderr)
+                    print(f"gliderlog evaluate: {folder}: {why}" + ("" if machine_refusal(exc) else f"\n{trace}"),
+                          file=sys.stderr)
                     entry, arrays = {"deployment": folder.name, "folder": str(folder), "error": why, "traceback": trace}, None
-                    failed.append(folder.name)
+                    failed[folder.name] = why
                 entries.append(entry)
                 if arrays is not None:
                     pooled.append(arrays)

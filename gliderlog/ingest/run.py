@@ -37,6 +37,7 @@ from gliderlog.ingest.place import DeploymentResult, place_deployment, stale_raw
 from gliderlog.ingest.registry import ADAPTERS
 from gliderlog.ingest.report import reject_json, write_unassigned
 from gliderlog.ingest.timecheck import implausible_times
+from gliderlog.status import machine_refusal
 
 STATE_DIR = ".gliderlog"
 STALE_S = 3600.0  # what a run without the watch lock takes for a killed run's leftovers: nothing newer
@@ -74,9 +75,13 @@ class IngestResult:
 
 
 def internal_error(exc: BaseException) -> tuple[str, str]:
-    """(reason, traceback) for an exception no input check named: a bug of ours, reported as one."""
-    return (f"internal error (a gliderlog bug, please report it with this file): {type(exc).__name__}: {exc}",
-            "".join(traceback.format_exception(exc)))
+    """(reason, traceback) for an exception no input check named: a bug of ours, reported as one,
+    unless the machine refused (`status.machine_refusal`: a full disk is not a bug to report)."""
+    trace = "".join(traceback.format_exception(exc))
+    refused = machine_refusal(exc)
+    if refused:
+        return refused, trace
+    return f"internal error (a gliderlog bug, please report it with this file): {type(exc).__name__}: {exc}", trace
 
 
 def file_sha256(path: Path) -> str:

@@ -11,6 +11,7 @@ from gliderlog.ingest.base import LogIdentity
 from gliderlog.ingest.cache import cache_found, missing_cache
 from gliderlog.ingest.catalog import walk
 from gliderlog.ingest.run import file_sha256
+from gliderlog.status import MACHINE_REFUSED
 from gliderlog.watch.ledger import FileRow
 
 __all__ = ["moved_files", "replaced_rows", "scan_inbox"]
@@ -21,7 +22,8 @@ def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: floa
     """(candidates to identify, rows to write without decoding, deferred reasons, listing order).
     A log rejected for want of its sensor-list cache is a candidate again once the cache can be
     found (caches often arrive after the logs that need them); so is a log whose raw table under
-    `out` is gone (a deployment folder removed by hand)."""
+    `out` is gone (a deployment folder removed by hand), and one the machine refused to write
+    (a full disk: each pass tries again until there is room)."""
     files, _ = walk([inbox])
     candidates, quiet_rows, deferred, order = [], [], {}, []
     for path in files:
@@ -34,7 +36,7 @@ def scan_inbox(inbox: Path, rows: dict[str, FileRow], settle_s: float, now: floa
         row = rows.get(key)
         seen = row is not None and (row.size, row.mtime_ns) == (st.st_size, st.st_mtime_ns)
         if row is not None and row.status != "deferred" and not _cache_now_found(row, path, cache_dirs) \
-                and not _output_gone(row, out):
+                and not _output_gone(row, out) and not _machine_refused(row):
             if seen and row.ctime_ns in (None, st.st_ctime_ns):
                 continue
             if row.sha256 and row.size == st.st_size and file_sha256(path) == row.sha256:
@@ -103,6 +105,10 @@ def replaced_rows(new: dict[str, LogIdentity], ok: set[str], rows: dict[str, Fil
 def _cache_now_found(row: FileRow, path: Path, cache_dirs: tuple[Path, ...]) -> bool:
     crc = missing_cache(row.reason) if row.status == "rejected" else None
     return crc is not None and cache_found(crc, path, cache_dirs)
+
+
+def _machine_refused(row: FileRow) -> bool:
+    return row.status == "rejected" and (row.reason or "").startswith(MACHINE_REFUSED)
 
 
 def _output_gone(row: FileRow, out: Path | None) -> bool:

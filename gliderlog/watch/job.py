@@ -59,7 +59,7 @@ class PassResult:
     copies: dict[str, str] = field(default_factory=dict)  # byte-identical copies skipped: path -> the log placed
     errors: dict[str, str] = field(default_factory=dict)  # of those, failures of ours (bugs): path -> reason
     derived: list[str] = field(default_factory=list)  # deployments re-derived
-    failed: list[str] = field(default_factory=list)  # deployments whose navigation or replay failed
+    failed: dict[str, str] = field(default_factory=dict)  # deployments whose navigation or replay failed: why
     removed: list[str] = field(default_factory=list)  # deployment folders removed (all their files moved)
     moved: dict[str, str] = field(default_factory=dict)  # logs found at a new path: new path -> old
     replaced: dict[str, str] = field(default_factory=dict)  # logs gone, their output now another's: new -> old
@@ -322,7 +322,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
     for folder, reason in derive_deployments(todo, config, params, executor, quiet):
         name = folder.name
         if reason:  # left dirty: the next pass derives it again (a full disk or a folder made read-only, since mended)
-            result.failed.append(name)
+            result.failed[name] = reason
         for mcap in (folder / "replay").glob("*.mcap"):
             if mcap.name != f"{name}.mcap":
                 mcap.unlink()
@@ -330,7 +330,7 @@ def _pass(inbox, out, ledger, config, cache_dirs, settle_s, quiet, executor, now
         if not reason:
             ledger.clear_dirty(name)
     result.derived.sort()
-    result.failed.sort()
+    result.failed = dict(sorted(result.failed.items()))
     _write_unassigned(out, inbox, ledger.files(), order)
     if not same_pipeline:  # the failed stay dirty: derived again, with it
         ledger.set_meta("derived_with", derived_with)

@@ -15,7 +15,7 @@ from gliderlog.executors import make_executor
 from gliderlog.export.base import export_notes
 from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
-from gliderlog.status import INTERNAL_ERROR, OK, REJECTED, UsageError
+from gliderlog.status import OK, REJECTED, UsageError, failure_status
 from gliderlog.watch.job import PassResult, inbox_to_outputs
 from gliderlog.watch.lock import LockBusy, loop_lock, pass_lock
 
@@ -84,7 +84,8 @@ def _quiet_for(wake: threading.Event, stop: threading.Event, quiet_s: float, mos
 
 
 def pass_status(result) -> int:
-    return INTERNAL_ERROR if result.errors or result.failed else (REJECTED if result.rejected else OK)
+    failure = failure_status([*result.errors.values(), *result.failed.values()])
+    return failure if failure is not None else (REJECTED if result.rejected else OK)
 
 
 def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.0, settle_s: float = 30.0,
@@ -92,7 +93,7 @@ def watch(inbox: Path, out: Path, *, once: bool = False, interval_s: float = 60.
           executor: str = "local", scheduler: str | None = None) -> int:
     """Exit status of the (last) pass: 0 nothing rejected, 1 a file rejected, 5 an internal error
     (a bug of ours: a file or a deployment's navigation or replay failed for no reason we can name;
-    the traceback is in the report).
+    the traceback is in the report), 7 the machine refused each failed write (a full disk...).
 
     Units run on `executor` ("local" or "dask" at `scheduler`), kept from pass to pass in loop mode;
     only this process writes the ledger. Raises `PipelineError` for a bad pipeline file,
