@@ -20,9 +20,12 @@ def test_first_cycle_dropped_markers_become_nulls_and_counts_include_the_first_c
         np.array([5.0, NAN, NAN, NAN]),
         np.array([1, -127, -127, -127], np.int8),
     ]
-    table, counts = decoded_to_arrow(names, columns)
+    decoded = decoded_to_arrow(names, columns)
+    table, counts = decoded.table, decoded.counts
     assert table.column_names == ["m_present_time", "x_f4", "x_i1", "x_i2"]
     assert counts.tolist() == [4, 2, 2, 4, 1, 1]
+    np.testing.assert_array_equal(decoded.last, [13.0, NAN, 4, 10, NAN, -127])  # what the file's end is checked by
+    assert decoded.last_unset.tolist() == [False, True, False, False, True, True]
     assert table.column("m_present_time").to_pylist() == [11.0, 12.0, 13.0]
     f4 = table.column("x_f4").to_numpy()
     assert f4.dtype == np.float32
@@ -36,5 +39,6 @@ def test_first_cycle_dropped_markers_become_nulls_and_counts_include_the_first_c
 
 def test_files_with_no_record_after_the_first_cycle_give_no_column():
     for n in (0, 1):
-        table, counts = decoded_to_arrow(["t", "x"], [np.full(n, 1.0), np.full(n, -127, np.int8)])
+        decoded = decoded_to_arrow(["t", "x"], [np.full(n, 1.0), np.full(n, -127, np.int8)])
+        table, counts = decoded.table, decoded.counts
         assert table.num_columns == 0 and counts.tolist() == [n, 0]

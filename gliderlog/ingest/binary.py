@@ -10,6 +10,7 @@ import pyarrow as pa
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
+from gliderlog.ingest.cycles import undecoded_bytes
 from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, name_flags, time_from_seconds
 from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, lz4_blocks, parse_ascii_header, plain_bytes
 
@@ -142,13 +143,16 @@ class BinaryAdapter:
         known = plain[data_start - KNOWN_BYTES_LEN : data_start]
         byte_order = {b"\x12\x34": "big", b"\x34\x12": "little"}.get(known[2:4], "unknown")
         columns = result["columns"]
-        sensors, counts = decoded_to_arrow(names, columns)
-        # Every decoded cycle uses at most tag + state bytes + the bytes of each value it updated;
-        # bytes beyond that (less a closing 'X') are records the decoder could not read.
-        upper = n * (1 + state_bytes) + int(np.dot(counts, sizes))
-        if data_len > upper + 1:
+        decoded = decoded_to_arrow(names, columns)
+        data = np.frombuffer(plain, dtype=np.uint8, offset=min(data_start, len(plain)))
+        left = undecoded_bytes(data, n, state_bytes, np.asarray(sizes), columns, decoded.last, decoded.last_unset,
+                               byte_order)
+        if left is None:  # not walkable: at most tag + state bytes + each value set per cycle were read
+            upper = n * (1 + state_bytes) + int(np.dot(decoded.counts, sizes))
+            left = data_len - upper if data_len > upper + 1 else 0
+        if left:
             flags.append(
-                f"corrupt tail: {data_len - upper} bytes after record {max(n - 1, 0)} could not be decoded; "
+                f"corrupt tail: {left} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
         elif byte_order == "big" and not plain[-3:].rstrip(b"\r\n").endswith(b"X"):
@@ -162,7 +166,7 @@ class BinaryAdapter:
             raise RejectedFile("no m_present_time or sci_m_present_time sensor in the file")
         seconds = merged_time(as_dict)
         time = time_from_seconds(seconds)
-        table = sensors.add_column(0, pa.field("time", time.type, nullable=time.null_count > 0), time)
+        table = decoded.table.add_column(0, pa.field("time", time.type, nullable=time.null_count > 0), time)
         flags.extend(clock_flags(seconds))
         flags.extend(name_flags(names))
         return DecodedLog(

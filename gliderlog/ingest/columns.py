@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from collections import defaultdict
+from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
@@ -15,8 +16,17 @@ TIME_SENSORS = ("m_present_time", "sci_m_present_time")
 SLOCUM_NAME = re.compile(r"[A-Za-z0-9_]+")
 
 
-def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Table, np.ndarray]:
-    """The decoded columns without their first cycle as a table, and each column's update count.
+@dataclass
+class Decoded:
+    table: pa.Table
+    counts: np.ndarray  # per column, the cycles that set it (the first included)
+    last: np.ndarray  # the last cycle's values, float64 (what `cycles` checks the file's end against)
+    last_unset: np.ndarray  # per column, True where the last cycle left it unset
+
+
+def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> Decoded:
+    """The decoded columns without their first cycle as a table, each column's update count, and
+    the last cycle's values.
 
     The first cycle of a binary file repeats the previous file (SLOCUM.md 2.5) and is dropped;
     a column not updated after it is left out. Counts include the first cycle (the decoder read
@@ -26,6 +36,7 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
     row's first cycle): a buffer or a numpy slice per column cost more than decoding the file.
     """
     counts = np.zeros(len(columns), dtype=np.int64)
+    last, last_unset = np.full(len(columns), np.nan), np.ones(len(columns), dtype=bool)
     arrays: list[pa.Array | None] = [None] * len(columns)
     fields: list[pa.Field | None] = [None] * len(columns)
     groups: dict[np.dtype, list[int]] = defaultdict(list)
@@ -41,6 +52,7 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
         else:
             missing = stacked == INT_FILL[dtype] if dtype in INT_FILL else np.zeros(stacked.shape, bool)
         unset = np.count_nonzero(missing, axis=1)
+        last[idx], last_unset[idx] = stacked[:, -1], missing[:, -1]
         counts[idx] = width - unset
         nulls = (unset - missing[:, 0]).tolist()  # after the first cycle
         length = width - 1
@@ -57,7 +69,7 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> tuple[pa.Ta
             fields[i] = pa.field(names[i], arrow_type, nullable=bitmap is not None)
     kept = [i for i, a in enumerate(arrays) if a is not None]
     schema = pa.schema([fields[i] for i in kept])
-    return pa.Table.from_arrays([arrays[i] for i in kept], schema=schema), counts
+    return Decoded(pa.Table.from_arrays([arrays[i] for i in kept], schema=schema), counts, last, last_unset)
 
 
 def time_from_seconds(seconds: np.ndarray) -> pa.Array:
