@@ -488,3 +488,21 @@ def test_reports_name_every_source_by_its_absolute_path(tmp_path, monkeypatch):
     run(other, "--out", tmp_path / "out")
     after = json.loads((tmp_path / "out" / "report.json").read_text())["rejects"] if unassigned else []
     assert [r["source"] for r in after] == [r["source"] for r in unassigned]
+
+
+@pytest.mark.parametrize("layout", ["card", "pyglider", "beside"])
+def test_caches_are_found_where_gliders_and_other_tools_keep_them(tmp_path, layout):
+    """A flight card copied whole (Main_board/LOGS beside Main_board/STATE/CACHE), pyglider's
+    example layout (a `cac/` folder beside the logs' folder), and the caches among the logs: each
+    was 'cache ... not found' with the cache in the input folder, every log rejected."""
+    sample = SAMPLE
+    logs_dir, cache_dir = {"card": ("Main_board/LOGS", "Main_board/STATE/CACHE"),
+                           "pyglider": ("realtime_raw", "cac"), "beside": ("logs", "logs")}[layout]
+    (tmp_path / "in" / logs_dir).mkdir(parents=True)
+    (tmp_path / "in" / cache_dir).mkdir(parents=True, exist_ok=True)
+    for log in (sample / "dbd").iterdir():
+        shutil.copy(log, tmp_path / "in" / logs_dir)
+    for cac in (sample / "cache").glob("*.cac"):
+        shutil.copy(cac, tmp_path / "in" / cache_dir / cac.name.upper())
+    assert run(tmp_path / "in", "--out", tmp_path / "out") == 0
+    assert len(list((tmp_path / "out").glob("*/raw/*.parquet"))) == len(list((sample / "dbd").iterdir()))

@@ -1,7 +1,8 @@
 """Finding sensor-list caches (`<crc>.cac`, LZ4 `.ccc`) and handing the decoder clean copies.
 
-Users keep caches in many shapes: upper-case names, CRLF line endings, compressed `.ccc`, in a
-`cache/` folder beside the logs or further up. The decoder wants one folder of `<crc>.cac`
+Users keep caches in many shapes: upper-case names, CRLF line endings, compressed `.ccc`, beside
+the logs or in a folder beside them or further up: `cache/`, pyglider's `cac/`, dbdreader's
+`.dinkumcache/`, or a flight card's `STATE/CACHE/` (beside its `LOGS/`). The decoder wants one folder of `<crc>.cac`
 files, so each cache found is normalised once into a private scratch folder. That folder also
 receives the caches xarray-dbd writes for files with an inline sensor list, so nothing is ever
 written into the user's folders.
@@ -20,6 +21,7 @@ from gliderlog.ingest.base import RejectedFile
 from gliderlog.ingest.slocum_header import lz4_blocks
 
 CACHE_SUFFIXES = (".cac", ".ccc")
+CACHE_FOLDERS = {"cache", "cac", ".dinkumcache"}  # lower case; and state/cache, as on the glider's card
 
 
 def _version(folder: Path) -> int | None:
@@ -50,15 +52,24 @@ def _cache_subfolders(folder: Path) -> tuple[Path, ...]:
 
 @lru_cache(maxsize=4096)
 def _cache_subfolders_at(folder: Path, version: int | None) -> tuple[Path, ...]:
+    found = []
     try:
-        return tuple(Path(e.path) for e in os.scandir(folder) if e.is_dir() and e.name.lower() == "cache")
+        for e in sorted(os.scandir(folder), key=lambda e: e.name):
+            if not e.is_dir():
+                continue
+            if e.name.lower() in CACHE_FOLDERS:
+                found.append(Path(e.path))
+            elif e.name.lower() == "state":
+                found.extend(f for f in _cache_subfolders(Path(e.path)) if f.name.lower() == "cache")
     except OSError:
-        return ()
+        pass
+    return tuple(found)
 
 
 def search_folders(log: Path, cache_dirs: tuple[Path, ...]) -> list[Path]:
-    """Where a log's cache may be: every --cache-dir, then `cache/` beside the log and above it."""
-    folders = list(cache_dirs)
+    """Where a log's cache may be: every --cache-dir, the log's own folder, then the cache
+    folders (`CACHE_FOLDERS`, `state/cache`) beside the log and above it."""
+    folders = [*cache_dirs, log.parent]
     for parent in [log.parent, *log.parent.parents]:
         folders.extend(_cache_subfolders(parent))
     return folders
@@ -73,7 +84,7 @@ def find_cache(crc: str, log: Path, cache_dirs: tuple[Path, ...]) -> Path:
             hit = listing.get(crc.lower() + suffix)
             if hit is not None:
                 return hit
-    where = ", ".join(str(f) for f in folders) or "(no cache folder found beside or above the file)"
+    where = ", ".join(str(f) for f in folders)
     raise RejectedFile(
         f"sensor-list cache {crc.lower()}.cac (or .ccc) not found; searched: {where}. "
         "Copy the glider's cache files there or pass --cache-dir"
