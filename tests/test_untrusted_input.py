@@ -17,6 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from gliderlog.cli import main
+from gliderlog.ingest.parquet import read_footer
 
 UNSAFE_NAMES = {
     "traversal": "../../../../srv/elsewhere/x-2016-252-1-0",
@@ -222,17 +223,82 @@ def test_a_cache_byte_that_is_not_text_rejects_its_logs_naming_the_cache_and_lin
                          "a damaged cache", reason
 
 
-def test_a_dba_written_on_windows_reads_as_its_unix_twin(sim, tmp_path):
-    """CRLF line ends (dbd2asc on Windows, a transfer in text mode) had left each data line's trailing
-    space before the '\\r', unseen: every file was rejected with one column too many."""
+def _rows_changed(data: bytes, change) -> bytes:
+    """The DBA with each data row (after the header and the three label lines) passed through `change`."""
+    head_end = _header_end(data)
+    labels_end = head_end
+    for _ in range(3):
+        labels_end = data.index(b"\n", labels_end) + 1
+    return data[:labels_end] + b"\n".join(change(r) if r else r for r in data[labels_end:].split(b"\n"))
+
+
+DBA_VARIANTS = {
+    # CRLF line ends (dbd2asc on Windows, a transfer in text mode) had left each data line's trailing
+    # space before the '\r', unseen: every file was rejected with one column too many
+    "windows": lambda d: d.replace(b"\n", b"\r\n"),
+    # tabs, runs of blanks, a blank leading each row (an editor, `column -t`): rejected, "Expected
+    # 34 columns, got 67"; a UTF-8 mark before the header: not taken for a log at all
+    "tabs": lambda d: _rows_changed(d, lambda r: r.replace(b" ", b"\t")),
+    "double spaces": lambda d: _rows_changed(d, lambda r: r.replace(b" ", b"  ")),
+    "leading blank": lambda d: _rows_changed(d, lambda r: b" " + r),
+    "utf-8 mark": lambda d: b"\xef\xbb\xbf" + d,
+}
+
+
+@pytest.mark.parametrize("variant", DBA_VARIANTS)
+def test_a_dba_written_otherwise_reads_as_its_twin(sim, tmp_path, variant):
     source = sorted((sim / "dba").glob("*.dba"))[0]
-    for name, data in (("unix", source.read_bytes()), ("windows", source.read_bytes().replace(b"\n", b"\r\n"))):
+    for name, data in (("unix", source.read_bytes()), (variant, DBA_VARIANTS[variant](source.read_bytes()))):
         (tmp_path / name).mkdir()
         (tmp_path / name / source.name).write_bytes(data)
         assert main(["ingest", str(tmp_path / name), "--out", str(tmp_path / f"out-{name}"), "--quiet"]) == 0
-    unix, windows = (pq.read_table(next((tmp_path / f"out-{n}").glob("*/raw/*.parquet"))) for n in ("unix", "windows"))
-    assert windows.num_rows == unix.num_rows > 100 and windows.column_names == unix.column_names
-    pd.testing.assert_frame_equal(windows.to_pandas(), unix.to_pandas(), check_exact=True)
+    unix, other = (pq.read_table(next((tmp_path / f"out-{n}").glob("*/raw/*.parquet"))) for n in ("unix", variant))
+    assert other.num_rows == unix.num_rows > 100 and other.column_names == unix.column_names
+    pd.testing.assert_frame_equal(other.to_pandas(), unix.to_pandas(), check_exact=True)
+
+
+def test_a_dba_of_labels_only_is_kept_as_a_log_of_no_record(sim, tmp_path):
+    """dbd2asc of a log of no record (an idle science computer) gives the labels and nothing more:
+    it had been rejected, 'unreadable data line: Empty CSV file', exit 1."""
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    empty = _rows_changed(source.read_bytes(), lambda r: b"")
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / source.name).write_bytes(empty.rstrip(b"\n") + b"\n")
+    assert main(["ingest", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    [raw] = (tmp_path / "out").glob("*/raw/*.parquet")
+    assert pq.read_metadata(raw).num_rows == 0
+    assert any(f.startswith("no records") for f in json.loads(read_footer(raw)["gliderlog.flags"]))
+
+
+def test_a_merged_dba_whose_labels_pass_64_kib_is_still_merged(real_logs, tmp_path):
+    """A full-resolution merged log (a G3's ~2,700 sensors) has label lines longer than the head
+    read to identify a file: its kind had fallen back to the header's extension ('flight'), and
+    navigation took its science rows for flight records (735 trajectory rows for 330)."""
+    source = real_logs / "SECOORA__GUTILS" / "usf_bass_2016_252_1_8_sbd.dat"
+    data = source.read_bytes()
+    head_end = _header_end(data)
+    names_end = data.index(b"\n", head_end)
+    units_end = data.index(b"\n", names_end + 1)
+    sizes_end = data.index(b"\n", units_end + 1)
+    extra = 2600
+    per_cycle = int(data.split(b"sensors_per_cycle:", 1)[1].split(b"\n", 1)[0])
+    wide = (with_header(data[:head_end], "sensors_per_cycle", str(per_cycle + extra)).rstrip(b"\n") + b"\n"
+            + data[head_end:names_end].rstrip(b" ") + b" " + b" ".join(b"c_unused_sensor_%04d" % i for i in range(extra)) + b" "
+            + data[names_end:units_end].rstrip(b" ") + b" " + b"nodim " * extra
+            + data[units_end:sizes_end].rstrip(b" ") + b" " + b"4 " * extra
+            + b"\n" + b"\n".join(r.rstrip(b" ") + b" " + b"NaN " * extra if r.strip() else r
+                                  for r in data[sizes_end + 1:].split(b"\n")))
+    labels_end = wide.index(b"\n", wide.index(b"\n", wide.index(b"\n", wide.index(b"c_unused_sensor_0000")) + 1) + 1)
+    assert labels_end > 1 << 16
+    for name, content in (("narrow", data), ("wide", wide)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / source.name).write_bytes(content)
+        assert main(["process", str(tmp_path / name), "--out", str(tmp_path / f"out-{name}"), "--quiet"]) == 0
+    reports = [json.loads(next((tmp_path / f"out-{n}").glob("*/report.json")).read_text()) for n in ("narrow", "wide")]
+    assert [r["files"][0]["kind"] for r in reports] == ["merged", "merged"]
+    rows = [pq.read_metadata(next((tmp_path / f"out-{n}").glob("*/navigation/trajectory.parquet"))).num_rows
+            for n in ("narrow", "wide")]
+    assert rows[0] == rows[1]
 
 
 @pytest.mark.parametrize("command", ["process", "watch"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, nam
 from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
 
 ARROW_OF_SIZE = {1: pa.int8(), 2: pa.int16(), 4: pa.float32(), 8: pa.float64()}
+BOM = b"\xef\xbb\xbf"  # an editor's UTF-8 mark before the header
+MAX_LABEL_BYTES = 1 << 24  # ~2,700 sensors of a full-resolution merged log take ~80 kB; a header is no more
 
 
 def _labels(data: bytes, end: int) -> tuple[list[str], list[str], list[int], int]:
@@ -36,15 +39,34 @@ def _labels(data: bytes, end: int) -> tuple[list[str], list[str], list[int], int
     return names, units, size_ints, pos
 
 
+def _single_spaced(body: bytes) -> bytes:
+    """Rows as dbd2asc writes them (one space between values): tabs, runs of blanks and blanks
+    leading a line (a file passed through an editor or `column`) are made so; rows already so
+    are not copied."""
+    if b"\t" not in body and b"  " not in body and not body.startswith(b" ") and b"\n " not in body:
+        return body
+    return re.sub(rb"(?m)^ +", b"", re.sub(rb"[ \t]+", b" ", body))
+
+
+def _no_rows(names: list[str], types: dict[str, pa.DataType]) -> pa.Table:
+    clocks = {t: np.zeros(0) for t in TIME_SENSORS if t in names}
+    columns = [pa.array([], type=types[n]) for n in names]
+    return pa.Table.from_arrays([time_from_seconds(merged_time(clocks)), *columns], names=["time", *names])
+
+
 class DbaAdapter:
     name = "dba"
 
     def sniff(self, path: Path, head: bytes) -> bool:
-        first = head.split(b"\n", 1)[0]
+        first = head.removeprefix(BOM).split(b"\n", 1)[0]
         return first.startswith(b"dbd_label:") and b"DBD_ASC" in first
 
     def identify(self, path: Path, head: bytes) -> LogIdentity:
+        head = head.removeprefix(BOM)
         fields, end = parse_ascii_header(head)
+        if head.count(b"\n", end) < 3:  # the label lines go on past the head read to sniff it
+            with path.open("rb") as f:
+                head = f.read(MAX_LABEL_BYTES).removeprefix(BOM)
         long_name = fields.get("filename") or fields.get("segment_filename_0") or name_from_stem(path.stem)
         parsed = parse_long_name(long_name)
         glider, key = parsed if parsed else (None, ())
@@ -68,7 +90,7 @@ class DbaAdapter:
         )
 
     def read(self, ident: LogIdentity, ctx: ReadContext) -> DecodedLog:
-        data = ident.path.read_bytes()
+        data = ident.path.read_bytes().removeprefix(BOM)
         fields, end = parse_ascii_header(data)
         names, units, sizes, start = _labels(data, end)
         if len(set(names)) != len(names):
@@ -81,7 +103,10 @@ class DbaAdapter:
                 types[t] = pa.float64()
         # Lines end with a space, which the CSV reader sees as one more, empty, column (before the
         # '\r' of a file written on Windows, which the reader takes as part of the line end)
-        body = data[start:]
+        body = _single_spaced(data[start:])
+        if not body.strip():  # dbd2asc of a log of no record (an idle science computer), or cut short there
+            return DecodedLog(table=_no_rows(names, types), sensors=list(zip(names, units, sizes)), header=fields,
+                              flags=["no records: the label lines and nothing after them"])
         trailing = (body[: body.find(b"\n")] if b"\n" in body else body).rstrip(b"\r").endswith(b" ")
         column_names = names + (["__trailing__"] if trailing else [])
         try:
