@@ -80,7 +80,7 @@ def test_csv_missing_mapped_columns_is_rejected_with_the_list(tmp_path, capsys):
 def test_csv_header_that_is_not_utf8_is_rejected_naming_the_byte(tmp_path, capsys):
     """A damaged header row (a byte no text encoding of a sensor name has) is a named rejection, not
     an internal error (the long fuzz run found one: exit 5), and the good log beside it goes on."""
-    rows = "1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    rows = "1700000000.0,1.5,0.01\n1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"  # dbd2csv: a first cycle
     (tmp_path / "bad-2024-001-0-0.csv").write_bytes(b"m_present_time,\xf5_depth,m_roll\n" + rows.encode())
     (tmp_path / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth,m_roll\n" + rows)
     assert run(tmp_path, "--out", tmp_path / "out") == 1
@@ -94,7 +94,7 @@ def test_csv_header_that_is_not_utf8_is_rejected_naming_the_byte(tmp_path, capsy
 def test_csv_header_with_quoted_names_reads_as_unquoted(tmp_path):
     """Spreadsheets and pandas quote header names; the row is read as Arrow reads it (it had been
     rejected as naming no Slocum clock)."""
-    rows = "1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    rows = "1700000000.0,1.5,0.01\n1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"  # dbd2csv: a first cycle
     (tmp_path / "q-2024-001-0-0.csv").write_text('"m_present_time","m_depth",m_roll\n' + rows)
     assert run(tmp_path, "--out", tmp_path / "out") == 0
     [parquet] = (tmp_path / "out").glob("q-*/raw/*.parquet")
@@ -111,7 +111,7 @@ def test_csv_with_another_delimiter_is_rejected_saying_so(tmp_path, capsys):
 def test_a_log_inside_gzip_bzip2_or_zip_is_rejected_saying_how_to_unpack_it(tmp_path, capsys):
     """Passed over in silence, a compressed log looked like a mission with a gap."""
     import bz2, gzip, zipfile
-    log = "m_present_time,m_depth,m_roll\n1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
+    log = "m_present_time,m_depth,m_roll\n1700000000.0,1.5,0.01\n1700000000.0,1.5,0.01\n1700000004.0,2.5,0.02\n"
     (tmp_path / "ok-2024-001-0-0.csv").write_text(log)
     (tmp_path / "a-2024-001-0-1.csv.gz").write_bytes(gzip.compress(log.encode()))
     (tmp_path / "a-2024-001-0-2.csv.bz2").write_bytes(bz2.compress(log.encode()))
@@ -134,7 +134,7 @@ def test_unrecognised_file_named_explicitly_is_rejected_but_skipped_in_folders(t
     logs.mkdir()
     note = logs / "notes.txt"
     note.write_text("pilot notes\n")
-    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n1700000004.0,2.5\n")
     assert run(logs, "--out", tmp_path / "out1") == 0
     assert "notes.txt" not in capsys.readouterr().err
     assert run(note, "--out", tmp_path / "out2") == 1
@@ -148,7 +148,7 @@ def test_a_folder_holding_no_log_is_named_not_passed_as_done(tmp_path, capsys):
     for d in (notes, empty, logs):
         d.mkdir()
     (notes / "pilot.txt").write_text("pilot notes\n")
-    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n1700000004.0,2.5\n")
     assert run(notes, empty, logs, "--out", tmp_path / "out") == 1
     err = capsys.readouterr().err.splitlines()
     assert any("notes" in l and "no glider logs in this folder (1 other file" in l for l in err), err
@@ -166,7 +166,7 @@ def test_a_csv_of_its_header_only_is_kept_and_flagged(tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
     (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n")
-    (logs / "ok-2024-001-0-1.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    (logs / "ok-2024-001-0-1.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n")
     assert run(logs, "--out", tmp_path / "out") == 0
     flags = {p.name.split(".")[0][-1]: json.loads(read_footer(p)["gliderlog.flags"])
              for p in (tmp_path / "out").glob("*/raw/*.parquet")}
@@ -237,7 +237,7 @@ def test_a_deployment_folder_holding_tables_of_other_logs_is_left_as_it_was(tmp_
     """Navigation and replay read every table in raw/: a second mission whose first record falls in
     the same minute (a simulator run again with fewer days, a log removed from the input) would
     have been navigated with the first one's leftover tables. The run names the folder and leaves it."""
-    rows = "m_present_time,m_depth\n{t},1.5\n{t2},2.5\n"
+    rows = "m_present_time,m_depth\n{t},1.5\n{t},1.5\n{t2},2.5\n"
     first, second = tmp_path / "first", tmp_path / "second"
     for d in (first, second):
         d.mkdir()
@@ -269,7 +269,7 @@ def test_many_byte_identical_copies_are_counted_on_stderr_and_each_listed_in_the
     logs, backup = tmp_path / "logs", tmp_path / "logs" / "backup"
     backup.mkdir(parents=True)
     for k in range(8):
-        text = f"m_present_time,m_depth\n{1700000000.0 + 600 * k},1.5\n{1700000004.0 + 600 * k},2.5\n"
+        text = f"m_present_time,m_depth\n{1700000000.0 + 600 * k},1.5\n{1700000000.0 + 600 * k},1.5\n{1700000004.0 + 600 * k},2.5\n"
         (logs / f"g-2024-001-0-{k}.csv").write_text(text)
         (backup / f"g-2024-001-0-{k}.csv").write_text(text)
     assert run(logs, "--out", tmp_path / "out") == 0
@@ -290,7 +290,7 @@ def test_a_pipe_named_like_a_log_is_rejected_not_waited_on(tmp_path, capsys):
 
     logs = tmp_path / "logs"
     logs.mkdir()
-    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n1700000004.0,2.5\n")
     os.mkfifo(logs / "unit_01-2024-001-0-1.dbd")
     for target in (logs, logs / "unit_01-2024-001-0-1.dbd"):
         out = tmp_path / f"out-{target.name}"
@@ -310,7 +310,7 @@ def test_a_sensor_named_time_is_rejected_in_every_format_and_the_other_logs_are_
     cases = {}
     csv = tmp_path / "csv"
     csv.mkdir()
-    (csv / "unit_02-2024-001-0-0.csv").write_text("m_present_time,time,m_depth\n1700000000.0,1.0,1.5\n1700000004.0,2.0,2.5\n")
+    (csv / "unit_02-2024-001-0-0.csv").write_text("m_present_time,time,m_depth\n1700000000.0,1.0,1.5\n1700000000.0,1.0,1.5\n1700000004.0,2.0,2.5\n")
     cases["csv"] = csv / "unit_02-2024-001-0-0.csv"
     dba = tmp_path / "dba"
     dba.mkdir()
@@ -330,7 +330,7 @@ def test_a_sensor_named_time_is_rejected_in_every_format_and_the_other_logs_are_
     cases["binary"] = binary / flight.name
     good = tmp_path / "good"
     good.mkdir()
-    (good / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000004.0,2.5\n")
+    (good / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n1700000004.0,2.5\n")
     for kind, bad in cases.items():
         out = tmp_path / f"out-{kind}"
         capsys.readouterr()
@@ -376,7 +376,7 @@ def test_a_csv_export_padded_after_its_commas_or_with_iso_times_navigates_as_the
     pd.testing.assert_frame_equal(got["iso"].drop(columns="time"), got["plain"].drop(columns="time"), atol=1e-6)
     # the dbd2csv style, Slocum's names, padded
     (tmp_path / "slocum").mkdir()
-    (tmp_path / "slocum" / "ok-2024-001-0-0.csv").write_text("m_present_time, m_depth\n1700000000.0, 1.5\n1700000004.0, 2.5\n")
+    (tmp_path / "slocum" / "ok-2024-001-0-0.csv").write_text("m_present_time, m_depth\n1700000000.0, 1.5\n1700000000.0, 1.5\n1700000004.0, 2.5\n")
     assert run(tmp_path / "slocum", "--out", tmp_path / "out-slocum") == 0
     table = pq.read_table(next((tmp_path / "out-slocum").glob("ok-*/raw/*.parquet")))
     assert table.column_names == ["time", "m_present_time", "m_depth"] and table.column("m_depth").to_pylist() == [1.5, 2.5]
@@ -425,7 +425,7 @@ def test_a_merged_dba_has_each_clock_checked_on_its_own(tmp_path):
         if case == "stepped":
             seg.flight.columns["m_present_time"][41:] -= 100.0  # a clock set back 100 s at the 42nd record
         (tmp_path / case).mkdir()
-        write_dba(merged_table(seg.flight, seg.science), tmp_path / case / f"{seg.name}.dba")
+        write_dba(merged_table(seg.flight, seg.science, (None, None)), tmp_path / case / f"{seg.name}.dba")
         assert run(tmp_path / case, "--out", tmp_path / f"out {case}") == 0
         [p] = (tmp_path / f"out {case}").glob("*/raw/*.parquet")
         clocks.append([f for f in json.loads(read_footer(p).get("gliderlog.flags", "[]")) if "backwards" in f])
@@ -465,10 +465,10 @@ def test_reports_name_every_source_by_its_absolute_path(tmp_path, monkeypatch):
     and watch wrote the same reject two ways."""
     logs = tmp_path / "logs"
     logs.mkdir()
-    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    (logs / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n")
     (logs / "junk-2024-001-0-0.dbd").write_bytes(b"not a log")
     (logs / "copy").mkdir()
-    (logs / "copy" / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n")
+    (logs / "copy" / "ok-2024-001-0-0.csv").write_text("m_present_time,m_depth\n1700000000.0,1.5\n1700000000.0,1.5\n")
     monkeypatch.chdir(tmp_path)
     assert run("logs", "--out", "out") == 1
     [dep] = [d for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
@@ -484,7 +484,7 @@ def test_reports_name_every_source_by_its_absolute_path(tmp_path, monkeypatch):
     monkeypatch.chdir(elsewhere)
     other = tmp_path / "other"
     other.mkdir()
-    (other / "b-2024-002-0-0.csv").write_text("m_present_time,m_depth\n1700090000.0,1.5\n")
+    (other / "b-2024-002-0-0.csv").write_text("m_present_time,m_depth\n1700090000.0,1.5\n1700090000.0,1.5\n")
     run(other, "--out", tmp_path / "out")
     after = json.loads((tmp_path / "out" / "report.json").read_text())["rejects"] if unassigned else []
     assert [r["source"] for r in after] == [r["source"] for r in unassigned]

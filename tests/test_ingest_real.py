@@ -158,19 +158,19 @@ def test_twr_dba_agrees_with_its_binary_pair(real_ingest):
     _, out = real_ingest
     files = raw_files(out)
     dba = pq.read_table(files["usf_bass_2016_252_1_8_sbd.dat"])
-    assert dba.num_rows == 736
+    assert dba.num_rows == 734  # 736 rows, two of them the computers' first cycles
     science_row = ~np.isnan(dba.column("sci_m_present_time").to_numpy())
     for name, rows in (("usf-bass-2016-252-1-8.sbd", ~science_row), ("usf-bass-2016-252-1-8.tbd", science_row)):
         binary = pq.read_table(files[name])
         part = dba.filter(rows)
-        assert part.num_rows == binary.num_rows + 1  # TWR prints the first cycle too
+        assert part.num_rows == binary.num_rows  # TWR prints the first cycle too: dropped as the binary's is
         for sensor in binary.column_names:
             if sensor == "time":
                 continue
             col = binary.column(sensor)
             _assert_printed_equal(
                 col.to_numpy(zero_copy_only=False).astype("float64"),
-                part.column(sensor).to_numpy(zero_copy_only=False).astype("float64")[1:],
+                part.column(sensor).to_numpy(zero_copy_only=False).astype("float64"),
                 np.dtype(col.type.to_pandas_dtype()), f"{name}:{sensor}",
             )
 
@@ -183,7 +183,7 @@ def test_dbd2csv_files_agree_with_their_binaries(real_ingest, csv_name, binary_n
     files = raw_files(out)
     csv = pq.read_table(files[csv_name])
     binary = pq.read_table(files[binary_name])
-    assert csv.num_rows == binary.num_rows + 1  # dbd2csv prints the first cycle too
+    assert csv.num_rows == binary.num_rows  # dbd2csv prints the first cycle too: dropped as the binary's is
     assert read_footer(files[csv_name])["gliderlog.segment"] == read_footer(files[binary_name])["gliderlog.segment"]
     compared = 0
     for sensor in binary.column_names:
@@ -191,7 +191,7 @@ def test_dbd2csv_files_agree_with_their_binaries(real_ingest, csv_name, binary_n
             continue
         col = binary.column(sensor)
         ours = col.to_numpy(zero_copy_only=False).astype("float64")
-        printed = csv.column(sensor).to_numpy(zero_copy_only=False).astype("float64")[1:]
+        printed = csv.column(sensor).to_numpy(zero_copy_only=False).astype("float64")
         # dbd2csv prints the last value where a record did not update a sensor
         both = ~np.isnan(ours) & ~np.isnan(printed)
         rtol = 1e-5 if np.dtype(col.type.to_pandas_dtype()).itemsize <= 4 else 1e-13
@@ -273,3 +273,33 @@ def test_a_compressed_log_whose_header_spans_several_lz4_blocks_reads_as_its_pla
         tables[ext] = pq.read_table(raw).replace_schema_metadata(None)
     assert tables["dcd"].num_rows > 0 and tables["dcd"].schema.equals(tables["dbd"].schema)
     assert tables["dcd"].to_pandas().equals(tables["dbd"].to_pandas())  # NaN marks "not updated"
+
+
+def test_a_text_log_navigates_as_its_binary_without_the_first_cycle_s_stale_fix(real_logs, tmp_path):
+    """dbd2asc (and dba_merge) and dbd2csv print each computer's first cycle, which repeats the
+    previous file's values: the .dat's first row is the last segment's fix (600 m off) at this
+    file's first time, and test.sbd.csv's first row a record of 75 s before the file, which named
+    the deployment 2 minutes early beside its own binary. Dropped as the binary's first cycle is."""
+    pairs = {"dat": ("SECOORA__GUTILS/usf_bass_2016_252_1_8_sbd.dat", ["SECOORA__GUTILS/usf-bass-2016-252-1-8.sbd"]),
+             "csv": ("mousebrains__dbd2netcdf/test.sbd.csv", ["mousebrains__dbd2netcdf/test.sbd"])}
+    for kind, (text, binaries) in pairs.items():
+        fixes = {}
+        for name, files in (("text", [text]), ("binary", binaries), ("both", [text, *binaries])):
+            folder = tmp_path / kind / name
+            folder.mkdir(parents=True)
+            for f in files:
+                shutil.copy(real_logs / f, folder)
+            if (real_logs / files[-1]).parent.joinpath("cache").is_dir():
+                shutil.copytree((real_logs / files[-1]).parent / "cache", folder / "cache")
+            out = tmp_path / kind / f"out-{name}"
+            assert main(["process", str(folder), "--out", str(out), "--quiet"]) in (0, 1)
+            [dep] = [d for d in out.iterdir() if (d / "navigation").is_dir()]
+            fixes[name] = (dep.name, pq.read_table(dep / "navigation" / "fixes.parquet").select(
+                ["time", "lat", "lon", "valid"]).to_pandas())
+        assert fixes["binary"][0] == fixes["both"][0], kind  # one deployment, named by its first record
+        assert fixes["text"][0].rsplit("-", 1)[1] == fixes["binary"][0].rsplit("-", 1)[1], kind  # (a CSV names no glider)
+        text, binary = fixes["text"][1], fixes["binary"][1]
+        assert len(text) == len(binary) > 3 and (text["valid"].to_numpy() == binary["valid"].to_numpy()).all(), kind
+        seconds = [f["time"].astype("int64").to_numpy() / 1e9 for f in (text, binary)]
+        np.testing.assert_allclose(seconds[0], seconds[1], rtol=0, atol=1e-3, err_msg=kind)  # the text's digits
+        np.testing.assert_allclose(text[["lat", "lon"]].to_numpy(), binary[["lat", "lon"]].to_numpy(), rtol=0, atol=1e-6)

@@ -396,11 +396,12 @@ def test_records_with_impossible_times_are_dropped_counted_and_never_name_the_de
     assert deployments == [clean.name]  # not <glider>-19700101T0000, not split
     report = json.loads((out / clean.name / "report.json").read_text())
     (entry,) = [f for f in report["files"] if Path(f["source"]).name == source.name]
-    assert f"dropped {len(bad)} of {len(rows)} records with implausible times" in " ".join(entry["flags"])
-    assert entry["records"] == len(rows) - len(bad)  # the file's other records kept
+    records = len(rows) - 2  # the two computers' first cycles, which dbd2asc prints, are no records
+    assert f"dropped {len(bad)} of {records} records with implausible times" in " ".join(entry["flags"])
+    assert entry["records"] == records - len(bad)  # the file's other records kept
     assert "error" not in report["navigation"] and "error" not in report["replay"]
     raw = pq.read_table(out / clean.name / "raw" / f"{source.stem}.dba.parquet")
-    assert raw.num_rows == len(rows) - len(bad)
+    assert raw.num_rows == records - len(bad)
     assert raw.column("time").cast("int64").to_numpy().min() >= pq.read_table(
         clean / "raw" / f"{source.stem}.dba.parquet").column("time").cast("int64").to_numpy().min()
 
@@ -420,7 +421,8 @@ def test_a_log_whose_every_record_has_an_impossible_time_is_rejected_and_the_oth
     out = tmp_path / "out"
     assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
     err = capsys.readouterr().err
-    assert f"rejected {inbox / source.name}: no record has a usable time: all {len(rows)} dropped" in err, err
+    # every row has both clocks now, so one is the first cycles dbd2asc prints: not a record
+    assert f"rejected {inbox / source.name}: no record has a usable time: all {len(rows) - 1} dropped" in err, err
     dep = _first_deployment(out)
     report = json.loads((dep / "report.json").read_text())
     assert report["counts"]["files"] == len(list((sim / "dba").glob("*.dba"))) - 1

@@ -72,6 +72,32 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> Decoded:
     return Decoded(pa.Table.from_arrays([arrays[i] for i in kept], schema=schema), counts, last, last_unset)
 
 
+def first_cycle_rows(clocks: dict[str, np.ndarray], merged: bool) -> np.ndarray:
+    """The rows of a text log that are its computers' first cycles, to drop as the binary's first
+    cycle is (SLOCUM.md 2.5: it repeats the previous file's values, a fix among them): dbd2asc and
+    dbd2csv print it. A log of one computer: its first row. A merged one (dba_merge): the first
+    row of the science clock, and the first flight row, one without it (dba_merge gives the
+    science rows the flight clock too)."""
+    if not merged:
+        return np.arange(min(1, len(next(iter(clocks.values()), ()))))
+    science = np.isfinite(clocks.get("sci_m_present_time", np.zeros(0)))
+    flight = np.isfinite(clocks.get("m_present_time", np.zeros(0)))
+    if not len(science):
+        science = np.zeros(len(flight), dtype=bool)
+    if not len(flight):
+        flight = np.zeros(len(science), dtype=bool)
+    firsts = [np.flatnonzero(rows)[:1] for rows in (science, flight & ~science)]
+    return np.unique(np.concatenate(firsts))
+
+
+def without_rows(table: pa.Table, rows: np.ndarray) -> pa.Table:
+    if not len(rows):
+        return table
+    keep = np.ones(table.num_rows, dtype=bool)
+    keep[rows] = False
+    return table.filter(pa.array(keep))
+
+
 def time_from_seconds(seconds: np.ndarray) -> pa.Array:
     """Unix seconds (float, NaN for missing) as timestamp[ns, UTC]."""
     seconds = np.asarray(seconds, dtype="float64")

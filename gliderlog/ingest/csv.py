@@ -20,7 +20,8 @@ import pyarrow.csv as pacsv
 
 from gliderlog.ingest.binary import BinaryAdapter
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, name_from_stem, parse_long_name
-from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, name_flags, time_from_seconds
+from gliderlog.ingest.columns import (TIME_SENSORS, clock_flags, first_cycle_rows, merged_time, name_flags,
+                                      time_from_seconds, without_rows)
 from gliderlog.resources import pipelines_dir
 
 MAPPINGS_DIR = pipelines_dir() / "mappings"
@@ -165,6 +166,11 @@ class CsvAdapter:
                 col = pa.array(np.where(col.is_valid().to_numpy(zero_copy_only=False), ns / 1e9, np.nan))
             arrays.append(col)
         table = pa.Table.from_arrays(arrays, names=[n.strip() for n in table.column_names])
+        rows_in_file = table.num_rows
+        if mapping is None:  # dbd2csv prints each computer's first cycle too (a mapped export is its own)
+            firsts = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS
+                      if t in columns}
+            table = without_rows(table, first_cycle_rows(firsts, ident.kind == "merged"))
         if mapping is None:
             clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in columns}
             seconds = merged_time(clocks)
@@ -177,7 +183,7 @@ class CsvAdapter:
             metadata = {"csv_style": "mapped", "csv_mapping": mapping["_file"], "sensor_of_column": json.dumps(sensors_of)}
         out = pa.Table.from_arrays([time_from_seconds(seconds), *table.columns], names=["time", *table.column_names])
         flags = clock_flags(seconds)
-        if not out.num_rows:  # a binary log of no record is an idle computer; a CSV of none, an export cut short
+        if not rows_in_file:  # a binary log of no record is an idle computer; a CSV of none, an export cut short
             flags.append("no records: the file holds its header row only")
         if mapping is None:  # dbd2csv: Slocum's names (a mapped export names its columns its own way)
             flags += name_flags(list(table.column_names))

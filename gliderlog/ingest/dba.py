@@ -1,4 +1,5 @@
-"""ASCII Slocum logs: `dbd2asc` / `dba_merge` output (any extension), read with pyarrow's CSV reader."""
+"""ASCII Slocum logs: `dbd2asc` / `dba_merge` output (any extension), read with pyarrow's CSV reader.
+Each computer's first cycle, which those tools print, is dropped as the binary adapter drops it."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import pyarrow.csv as pacsv
 
 from gliderlog.ingest.base import (DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, name_from_stem,
                                    parse_long_name)
-from gliderlog.ingest.columns import clock_flags, TIME_SENSORS, merged_time, name_flags, time_from_seconds
+from gliderlog.ingest.columns import (TIME_SENSORS, clock_flags, first_cycle_rows, merged_time, name_flags,
+                                      time_from_seconds, without_rows)
 from gliderlog.ingest.slocum_header import fileopen_to_unix, parse_ascii_header
 
 ARROW_OF_SIZE = {1: pa.int8(), 2: pa.int16(), 4: pa.float32(), 8: pa.float64()}
@@ -118,6 +120,8 @@ class DbaAdapter:
             )
         except pa.ArrowInvalid as exc:
             raise RejectedFile(f"unreadable data line: {exc}") from None
+        clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in names}
+        table = without_rows(table, first_cycle_rows(clocks, ident.kind == "merged"))
         arrays = []
         for name in names:
             col = table.column(name).combine_chunks()

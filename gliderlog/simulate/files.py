@@ -28,15 +28,23 @@ from gliderlog.simulate.tables import Sensor, SensorTable
 ACCURACY_M_PER_HDOP = 1.5 * np.sqrt(2.0)
 
 
-def merged_table(flight: SensorTable, science: SensorTable) -> SensorTable:
-    """Flight records then science records in one table, as dba_merge prints a segment."""
+def merged_table(flight: SensorTable, science: SensorTable,
+                 first_cycles: tuple[dict[str, float] | None, dict[str, float] | None] | None = None) -> SensorTable:
+    """Flight records then science records in one table, as dba_merge prints a segment. With
+    `first_cycles` (each computer's, as `write_dbd` takes them; None: its first record), each part
+    starts with that extra first cycle, as dbd2asc prints it; decoders drop it."""
     sensors = flight.sensors + [s for s in science.sensors if s.name not in flight.columns]
-    nf, ns = flight.n_records, science.n_records
-    columns = {}
-    for s in sensors:
-        top = flight.columns.get(s.name, np.full(nf, np.nan))
-        bottom = science.columns.get(s.name, np.full(ns, np.nan))
-        columns[s.name] = np.concatenate([top, bottom])
+    parts = []
+    for i, part in enumerate((flight, science)):
+        rows = {s.name: np.asarray(part.columns.get(s.name, np.full(part.n_records, np.nan)), dtype=np.float64)
+                for s in sensors}
+        if first_cycles is not None:
+            first = first_cycles[i]
+            if first is None:
+                first = {name: col[0] for name, col in rows.items() if part.n_records and name in part.columns}
+            rows = {name: np.concatenate(([first.get(name, np.nan)], col)) for name, col in rows.items()}
+        parts.append(rows)
+    columns = {s.name: np.concatenate([parts[0][s.name], parts[1][s.name]]) for s in sensors}
     header = dict(flight.header, filename_extension="dbd", sensors_per_cycle=str(len(sensors)))
     return SensorTable(sensors, columns, header)
 
@@ -129,6 +137,7 @@ def simulate_to_folder(
     for seg in mission.segments:
         # padded one segment at a time: the padding is most of a wide log's bytes (26 MB a segment)
         flight = padded(seg.flight, extra_sensors, rng)
+        firsts = (prev.get("flight"), prev.get("science"))  # before this segment's values replace them
         for kind, table in (("flight", flight), ("science", seg.science)):
             if "dbd" in formats:
                 ext = table.header["filename_extension"]
@@ -141,7 +150,7 @@ def simulate_to_folder(
                 written += 1
             prev[kind] = _last_values(table)
         if "dba" in formats:
-            write_dba(merged_table(flight, seg.science), out / "dba" / f"{seg.name}.dba")
+            write_dba(merged_table(flight, seg.science, firsts), out / "dba" / f"{seg.name}.dba")
             written += 1
         if "csv" in formats:
             write_export_csv(export_columns(flight), out / "csv" / f"{seg.name}.csv")
