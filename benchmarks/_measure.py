@@ -1,15 +1,65 @@
-"""Wall time and peak RSS of a command's whole process tree, sampled from /proc."""
+"""What the benchmarks share: the checkout they measure, their work folder, the `--python`
+interpreters, and the wall time and peak RSS of a command's whole process tree (from /proc)."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 PAGE = os.sysconf("SC_PAGE_SIZE")
+REPO = Path(__file__).resolve().parents[1]
+# One per checkout (gitignored): the simulated deployments every script shares are made once, and
+# two checkouts benchmarked at the same time on one machine never delete each other's outputs
+WORK = REPO / "bench_out"
+
+# Importing this module makes the scripts measure the checkout beside them, not whatever gliderlog
+# the interpreter has installed (an editable install of another checkout, say)
+sys.path.insert(0, str(REPO))
+
+
+def positive(kind):
+    """An argparse type: a number above 0 (a count or length of 0 leaves nothing to measure)."""
+
+    def parse(text: str):
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{text}: must be above 0")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in "invalid int value"
+    return parse
+
+
+def checkout_env() -> dict[str, str]:
+    """The environment of a subprocess that is to run this checkout's gliderlog (`-m gliderlog` from
+    another folder would import the installed one); not for `--python` interpreters, which run their own."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def interpreters(ap, given: list[str] | None) -> dict[str, str]:
+    """NAME -> interpreter for each `--python NAME=PY`, PY found now (on PATH, or against the current
+    folder: the scripts run their commands from --work)."""
+    codes = {}
+    for item in given or []:
+        name, eq, py = item.partition("=")
+        if not (name and eq and py):
+            ap.error(f"--python {item!r}: give NAME=PY, e.g. before=../main/.venv/bin/python")
+        # abspath, not resolve: a virtual environment's python is a symlink whose target has no venv
+        found = shutil.which(py) if os.sep not in py else (os.path.abspath(py) if os.access(py, os.X_OK) else None)
+        if found is None:
+            ap.error(f"--python {item}: no interpreter {py}")
+        if name in codes:
+            ap.error(f"--python {item}: the name {name} is given twice")
+        codes[name] = found
+    return codes
 
 
 def _tree(pid: int) -> list[int]:
@@ -26,6 +76,8 @@ def _tree(pid: int) -> list[int]:
 
 
 def _rss(pid: int) -> int:
+    # the sum of each process's RSS: pages a forked worker shares with its parent count once per
+    # process, so this is an upper bound of the tree's memory (its PSS is lower)
     total = 0
     for p in _tree(pid):
         try:
@@ -70,11 +122,19 @@ def simulated_mission(work: Path, days: float, extra_sensors: int = 0) -> Path:
 
 def ingested(sim: Path, out: Path) -> tuple[Path, float]:
     """`gliderlog ingest sim --out out` from scratch: (the deployment folder, wall seconds)."""
-    import shutil
-    import sys
-
     shutil.rmtree(out, ignore_errors=True)
-    wall, _, res = run([sys.executable, "-m", "gliderlog", "ingest", str(sim), "--out", str(out), "--quiet"])
+    wall, _, res = run([sys.executable, "-m", "gliderlog", "ingest", str(sim), "--out", str(out), "--quiet"],
+                       env=checkout_env())
     assert res.returncode == 0, res.stderr
     [deployment] = [d for d in out.iterdir() if d.is_dir() and not d.name.startswith(".")]
     return deployment, wall
+
+
+def real_logs() -> Path | None:
+    """The real glider files (../shared/real_logs, or $GLIDERLOG_REAL_LOGS as for the tests), or None,
+    said on stderr so that a table without them is not mistaken for one with them."""
+    path = Path(os.environ.get("GLIDERLOG_REAL_LOGS", REPO.parent / "shared" / "real_logs"))
+    if (path / "PROVENANCE.md").is_file():
+        return path
+    print(f"real_logs not found at {path}: skipped", file=sys.stderr)
+    return None

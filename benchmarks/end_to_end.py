@@ -1,8 +1,8 @@
 """Benchmark: the whole pipeline on a simulated deployment, every figure a ratio measured in one run.
 
-    python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--extra-sensors 1650] [--work bench_out] [--python NAME=PY]...
+    python benchmarks/end_to_end.py [--days 30 90] [--rounds 2] [--extra-sensors 1650] [--work DIR] [--python NAME=PY]...
 
-For each mission length (the shared simulated deployment, `bench_out/sim<days>d-<extra>x`, made
+For each mission length (the shared simulated deployment, `WORK/sim<days>d-<extra>x`, made
 once: lean logs, or with `--extra-sensors 1650` flight logs as wide as real full-resolution ones), per round and in this order, so that every step sees the same machine load as its baseline:
 
 * bare decode: `xarray_dbd.read_dbd_file` over every binary in one process (the baseline), and the
@@ -36,11 +36,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import run, simulated_mission  # noqa: E402
+from _measure import WORK, checkout_env, interpreters, positive, run, simulated_mission  # noqa: E402
 
 from gliderlog.ingest.base import kind_of_ext  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
 BARE = r"""
 import sys, time, xarray_dbd
 files, cache = sys.argv[2:], sys.argv[1]
@@ -91,13 +89,14 @@ def du(folder: Path) -> int:
 class Steps:
     """Times and peak RSS per (code, step), over rounds."""
 
-    def __init__(self, cwd: Path):
+    def __init__(self, cwd: Path, env: dict | None):
         self.cwd = cwd  # not a checkout: `python -m`/`-c` put the working folder first on sys.path
+        self.env = env
         self.wall: dict[tuple[str, str], list[float]] = {}
         self.rss: dict[tuple[str, str], int] = {}
 
     def run(self, code: str, step: str, cmd: list[str], ok=(0,)) -> None:
-        wall, rss, res = run(cmd, cwd=self.cwd)
+        wall, rss, res = run(cmd, cwd=self.cwd, env=self.env)
         assert res.returncode in ok, f"{code} {step}: exit {res.returncode}\n{res.stderr[-3000:]}"
         self.wall.setdefault((code, step), []).append(wall)
         self.rss[code, step] = max(self.rss.get((code, step), 0), rss)
@@ -110,19 +109,20 @@ class Steps:
         return (code, step) in self.wall
 
 
-def knows_zstd(py: str, cwd: Path) -> bool:
+def knows_zstd(py: str, cwd: Path, env: dict | None) -> bool:
     _, _, res = run([py, "-c", "from gliderlog.pipeline import load_pipeline; print('raw_compression' in load_pipeline()['ingest'])"],
-                    cwd=cwd)
+                    cwd=cwd, env=env)
     return res.stdout.strip() == "True"
 
 
-def decoder_of(py: str, cwd: Path) -> str:
+def decoder_of(py: str, cwd: Path, env: dict | None) -> str:
     """The xarray-dbd an interpreter decodes with (its version and where it lives)."""
-    _, _, res = run([py, "-c", "import xarray_dbd; print(xarray_dbd.__version__, xarray_dbd.__file__)"], cwd=cwd)
+    _, _, res = run([py, "-c", "import xarray_dbd; print(xarray_dbd.__version__, xarray_dbd.__file__)"], cwd=cwd, env=env)
     return res.stdout.strip()
 
 
-def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, extra: int = 0) -> None:
+def mission_bench(codes: dict[str, str], env: dict | None, days: float, rounds: int, work: Path, extra: int = 0) -> None:
+    """`env`: the environment of every command (this checkout's, or None for `--python` interpreters)."""
     sim = simulated_mission(work, days, extra)
     cache = sim / "cache"
     logs = sorted((p for p in (sim / "dbd").iterdir() if p.is_file()), key=lambda p: (segment_number(p), p.suffix))
@@ -136,7 +136,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
         pipelines[name] = work / f"e2e-{name}.toml"
         pipelines[name].write_text(text)
     scratch = cache  # the simulator's caches are plain <crc>.cac files, as the decoder wants them
-    zstd = {code: knows_zstd(py, work) for code, py in codes.items()}
+    zstd = {code: knows_zstd(py, work, env) for code, py in codes.items()}
 
     # an inbox watched with every segment but the last, by each code
     inbox = work / f"e2e-inbox-{tag}"
@@ -155,11 +155,11 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
         for variant in ("default", "surface"):
             watched = work / f"e2e-watched-{variant}-{tag}-{code}"
             shutil.rmtree(watched, ignore_errors=True)
-            wall, rss, res = run(watch(py, watched, variant), cwd=work)
+            wall, rss, res = run(watch(py, watched, variant), cwd=work, env=env)
             assert res.returncode == 0, res.stderr[-3000:]
             print(f"  {tag} {code}: first watch pass ({variant}) over {len(logs) - 2} files {wall:.1f} s", flush=True)
 
-    s = Steps(work)
+    s = Steps(work, env)
     outs = {(c, k): work / f"e2e-{k}-{tag}-{c}" for c in codes
             for k in ("ingest", "default", "surface", "zstd", "watch-default", "watch-surface", "watch-split")}
     flight_science = [str(p) for p in logs if p.suffix in (".dbd", ".ebd")]
@@ -213,7 +213,7 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
 
     # The bare decode runs no gliderlog code: where every interpreter decodes with the same
     # xarray-dbd, its runs are one baseline (this machine's noise put 12 % between two codes' runs of it)
-    pooled = len({decoder_of(py, work) for py in codes.values()}) == 1
+    pooled = len({decoder_of(py, work, env) for py in codes.values()}) == 1
     bare_runs = [w for code in codes for w in s.wall[code, "bare decode"]]
     bare = {code: statistics.median(bare_runs) if pooled else s.median(code, "bare decode") for code in codes}
     print(f"\n{tag}: {len(logs)} files, {size_in / 1e6:.0f} MB in; load {os.getloadavg()[0]:.1f} at the end; "
@@ -257,25 +257,27 @@ def mission_bench(codes: dict[str, str], days: float, rounds: int, work: Path, e
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--days", type=float, nargs="+", default=[30.0, 90.0])
-    ap.add_argument("--rounds", type=int, default=2)
-    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--days", type=positive(float), nargs="+", default=[30, 90], help="mission lengths (default: %(default)s)")
+    ap.add_argument("--rounds", type=positive(int), default=2, help="rounds of every step (default: %(default)s)")
+    ap.add_argument("--work", type=Path, default=WORK, help="work folder, kept between runs (default: %(default)s)")
     ap.add_argument("--extra-sensors", type=int, default=0,
                     help="pad the flight logs with this many rarely updated sensors (1650: the width of a real "
                          "full-resolution .dbd, as benchmarks/ingest.py); default 0, the simulator's lean logs")
     ap.add_argument("--python", action="append", metavar="NAME=PY",
-                    help="an interpreter that runs gliderlog, e.g. before=../main/.venv/bin/python; several are "
-                         "measured side by side, step by step (default: this one, as 'this')")
+                    help="an interpreter that runs its own installed gliderlog, e.g. before=../main/.venv/bin/python "
+                         "(PY on PATH or from the current folder); several are measured side by side, step by step "
+                         "(default: this interpreter on this checkout, as 'this')")
     args = ap.parse_args()
+    codes = interpreters(ap, args.python) or {"this": sys.executable}
+    env = None if args.python else checkout_env()
+    args.work = args.work.resolve()
     args.work.mkdir(parents=True, exist_ok=True)
-    codes = dict(p.split("=", 1) for p in args.python) if args.python else {"this": sys.executable}
     print(f"gliderlog run by {codes}; {os.cpu_count()} CPUs; load {os.getloadavg()}", flush=True)
     for code, py in codes.items():
-        _, _, res = run([py, "-c", "import gliderlog; print(gliderlog.__file__)"], cwd=args.work)
+        _, _, res = run([py, "-c", "import gliderlog; print(gliderlog.__file__)"], cwd=args.work, env=env)
         print(f"  {code}: {res.stdout.strip()}", flush=True)
     for days in args.days:
-        mission_bench(codes, days, args.rounds, args.work, args.extra_sensors)
-
+        mission_bench(codes, env, days, args.rounds, args.work, args.extra_sensors)
 
 if __name__ == "__main__":
     main()
