@@ -1,14 +1,18 @@
 """Benchmark: the NGDAC and OG1 exports of a processed deployment, beside pyglider's profile writer.
 
-    python benchmarks/export.py [--deployment OUT/<deployment>] [--days 30] [--work bench_out]
+    python benchmarks/export.py [--deployment OUT/<deployment>] [--days 30] [--work DIR]
 
 Without --deployment, simulates a --days mission with `gliderlog simulate` and processes it (once;
-kept in --work). Times, on that deployment: building the CTD observations (read, interpolate,
-TEOS-10), the NGDAC export from scratch with every core and with one process (ms a profile file),
-a re-export where nothing changed, and the OG1 file. When pyglider is installed, the same CTD
-records and the same profile split are given to pyglider's `extract_timeseries_profiles` (as the
-timeseries netCDF and deployment YAML it reads) and its profile files are timed the same way. Not
-a test.
+kept in --work). A deployment given is copied into --work (its own export/ and replay/ left out)
+and exported there: the benchmark never touches it. Times, on that deployment: building the CTD
+observations (read, interpolate, TEOS-10), the profile split (scipy imported beforehand), the
+NGDAC export from scratch with the processes the exporter uses on every core (it starts a pool
+only past 32 profiles a process) and with one (ms a profile file), a re-export where nothing
+changed, and the OG1 file. When pyglider is installed, the same CTD records and the same profile
+split are given to pyglider's `extract_timeseries_profiles` (as the timeseries netCDF and
+deployment YAML it reads) and its profile files are timed the same way, and its time a file is
+printed as a ratio to ours all in (the observations and the NGDAC files). In-process times: no
+peak RSS. Not a test.
 """
 
 from __future__ import annotations
@@ -23,22 +27,40 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _measure import REPO, WORK, checkout_env, positive  # noqa: E402
+
 METADATA = REPO / "pipelines" / "metadata.example.toml"
 
 
-def _deployment(args) -> Path:
-    if args.deployment:
-        return args.deployment
-    out = args.work / f"export_{args.days:g}d"
-    found = sorted(out.glob("out/*/navigation/currents.parquet"))
-    if not found:
-        logs = out / "logs"
-        cli = [sys.executable, "-m", "gliderlog"]
-        subprocess.run(cli + ["simulate", "--out", str(logs), "--days", str(args.days), "--quiet"], check=True)
-        subprocess.run(cli + ["process", str(logs), "--out", str(out / "out"), "--quiet"], check=True)
-        found = sorted(out.glob("out/*/navigation/currents.parquet"))
-    return found[0].parents[1]
+def _processed(folder: Path) -> bool:
+    return (folder / "navigation" / "currents.parquet").is_file() and (folder / "raw").is_dir()
+
+
+def _copied(deployment: Path, work: Path) -> Path:
+    """A copy of `deployment` to export into (the exports write into the deployment's export/ folder)."""
+    from gliderlog.ingest.narrow import narrow_dir
+
+    root = work / "export_copy"
+    shutil.rmtree(root, ignore_errors=True)
+    copy = root / "out" / deployment.name
+    shutil.copytree(deployment, copy, symlinks=True, ignore=shutil.ignore_patterns("export", "replay"))
+    if narrow_dir(deployment.parent).is_dir():  # the narrow companions the observations read
+        shutil.copytree(narrow_dir(deployment.parent), narrow_dir(copy.parent), symlinks=True)
+    return copy
+
+
+def _simulated(days: float, work: Path) -> Path:
+    out = work / f"export_{days:g}d"
+    logs = out / "logs"
+    if not (logs / "truth.parquet").exists():  # the simulator's last file: a run killed before it left a half folder
+        shutil.rmtree(out, ignore_errors=True)
+        print(f"simulating and processing {days:g} days into {out} ...", flush=True)
+        cli, env = [sys.executable, "-m", "gliderlog"], checkout_env()
+        subprocess.run(cli + ["simulate", "--out", str(logs), "--days", str(days), "--quiet"], check=True, env=env)
+        subprocess.run(cli + ["process", str(logs), "--out", str(out / "out"), "--quiet"], check=True, env=env)
+    [found] = [d for d in (out / "out").iterdir() if _processed(d)]
+    return found
 
 
 def _timed(fn):
@@ -93,11 +115,15 @@ def _pyglider(folder: Path, obs, profiles, work: Path) -> tuple[float, int] | No
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--deployment", type=Path, default=None, help="a processed deployment folder")
-    ap.add_argument("--days", type=float, default=30)
-    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--deployment", type=Path, default=None, help="a processed deployment folder, OUT/<deployment> "
+                    "(copied into --work; default: a simulated one)")
+    ap.add_argument("--days", type=positive(float), default=30, help="the simulated mission (default: %(default)s)")
+    ap.add_argument("--work", type=Path, default=WORK, help="default: %(default)s")
     ap.add_argument("--no-pyglider", action="store_true")
     args = ap.parse_args()
+    if args.deployment and not _processed(args.deployment):
+        ap.error(f"--deployment {args.deployment}: not a processed deployment (no navigation/currents.parquet "
+                 "or raw/ in it); give OUT/<deployment>")
 
     from gliderlog.export.metadata import load_metadata
     from gliderlog.export.ngdac import NgdacExporter
@@ -105,19 +131,26 @@ def main() -> None:
     from gliderlog.export.og1 import Og1Exporter
     from gliderlog.export.profiles import split_profiles
 
-    folder = _deployment(args)
+    args.work.mkdir(parents=True, exist_ok=True)
+    folder = _copied(args.deployment, args.work) if args.deployment else _simulated(args.days, args.work)
     meta = load_metadata(METADATA)
     cores = os.cpu_count() or 1
     t_obs, obs = _timed(lambda: build_observations(folder))
+    import scipy.signal  # noqa: F401  the split imports it on first use (~1 s): no part of splitting
     t_split, profiles = _timed(lambda: split_profiles(obs.time, obs.values["depth"]))
     print(f"{folder.name}: {len(obs)} CTD records, {len(profiles)} profiles")
     print(f"  observations (read, track, TEOS-10)   {t_obs * 1e3:8.0f} ms")
     print(f"  profile split                         {t_split * 1e3:8.0f} ms")
-    for workers in (cores, 1):
+    # the exporter caps its pool at one process for each 32 placed profiles (NgdacExporter.export):
+    # what it ran with is printed, not what it was asked for
+    pool = min(cores, max(len(profiles) // 32, 1))
+    all_in = {}
+    for workers in dict.fromkeys((pool, 1)):
         shutil.rmtree(folder / "export", ignore_errors=True)
         t, r = _timed(lambda: NgdacExporter().export(folder, obs, meta, workers=workers))
-        n = len(r.written)
-        print(f"  ngdac, {workers} process(es), from scratch {t * 1e3:8.0f} ms  {n} files  {t / n * 1e3:6.2f} ms a file")
+        n, used = len(r.written), min(workers, max((len(profiles) - r.unplaced) // 32, 1))
+        all_in[used] = (t_obs + t) / max(n, 1)
+        print(f"  ngdac, {used} process(es), from scratch {t * 1e3:8.0f} ms  {n} files  {t / max(n, 1) * 1e3:6.2f} ms a file")
     t, r = _timed(lambda: NgdacExporter().export(folder, obs, meta, workers=cores))
     print(f"  ngdac re-export, nothing changed      {t * 1e3:8.0f} ms  {r.unchanged} unchanged")
     t, r = _timed(lambda: Og1Exporter().export(folder, obs, meta))
@@ -132,6 +165,9 @@ def main() -> None:
             seconds, n = got
             print(f"  pyglider extract_timeseries_profiles  {seconds * 1e3:8.0f} ms  {n} files  {seconds / max(n, 1) * 1e3:6.2f} ms a file"
                   f"  (of {n_all} profiles; its names keep one a minute)")
+            for workers, ours in all_in.items():
+                print(f"  pyglider a file / ours all in (observations + ngdac), {workers} process(es): "
+                      f"{seconds / max(n, 1) / ours:.1f}x")
 
 
 if __name__ == "__main__":
