@@ -1,9 +1,10 @@
 """Benchmark: `gliderlog ingest` against bare `xarray_dbd.read_dbd_file` over the same files.
 
-    python benchmarks/ingest.py [--days 30] [--rounds 3] [--work bench_out]
+    python benchmarks/ingest.py [--days 30] [--rounds 3] [--work DIR]
 
 Datasets: a simulated full-resolution deployment (default 30 days, over 300 .dbd/.ebd pairs,
-generated once into --work) and the real files in ../shared/real_logs. For each, the baseline
+generated once into --work) and the real files in ../shared/real_logs ($GLIDERLOG_REAL_LOGS, as
+for the tests; without them their row is left out, said on stderr). For each, the baseline
 (one process decoding every binary, all sensors, caches pre-normalised) and the ingest command
 run alternately, `--rounds` times each; the medians are printed with their ratio and the peak
 RSS of each process tree. Not a test: timings on shared machines are noisy.
@@ -19,10 +20,8 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import run, simulated_mission  # noqa: E402
+from _measure import WORK, checkout_env, positive, real_logs, run, simulated_mission  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-REAL = REPO.parent / "shared" / "real_logs"
 BINARY = {p + s for p in "demnst" for s in ("bd", "cd")}
 
 BASELINE = r"""
@@ -65,7 +64,8 @@ def bench(label: str, folder: Path, rounds: int, work: Path) -> dict:
         base_rss = max(base_rss, rss)
         out = work / f"out-{label}"
         shutil.rmtree(out, ignore_errors=True)
-        wall, rss, res = run([sys.executable, "-m", "gliderlog", "ingest", str(folder), "--out", str(out), "--quiet"])
+        wall, rss, res = run([sys.executable, "-m", "gliderlog", "ingest", str(folder), "--out", str(out), "--quiet"],
+                             env=checkout_env())
         assert res.returncode in (0, 1), res.stderr
         ours.append(wall)
         ours_rss = max(ours_rss, rss)
@@ -77,17 +77,18 @@ def bench(label: str, folder: Path, rounds: int, work: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--days", type=float, default=30)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--days", type=positive(float), default=30, help="default: %(default)s")
+    ap.add_argument("--rounds", type=positive(int), default=3, help="default: %(default)s")
     ap.add_argument("--extra-sensors", type=int, default=1650,
                     help="pad flight logs to a real full-resolution width (~1700 sensors); 0 for the lean set")
-    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--work", type=Path, default=WORK, help="default: %(default)s")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     sim = simulated_mission(args.work, args.days, args.extra_sensors)
+    real = real_logs()
     rows = [bench(f"sim-{args.days:g}d-{args.extra_sensors}x", sim, args.rounds, args.work)]
-    if REAL.is_dir():
-        rows.append(bench("real_logs", REAL, args.rounds, args.work))
+    if real:
+        rows.append(bench("real_logs", real, args.rounds, args.work))
     print()
     print(f"{'dataset':18s} {'files':>6s} {'MB':>7s} {'bare decode s':>14s} {'ingest s':>9s} {'ratio':>6s} {'peak RSS bare':>14s} {'peak RSS ingest':>16s}")
     for r in rows:
