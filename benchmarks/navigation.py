@@ -1,10 +1,11 @@
 """Benchmark: navigation throughput on a 30-day mission, next to the ingest time of the same mission.
 
-    python benchmarks/navigation.py [--days 30] [--rounds 5] [--work bench_out]
+    python benchmarks/navigation.py [--days 30] [--rounds 5] [--work DIR]
 
-Ingests the simulated mission once (timed, as `gliderlog ingest`), then times reading the flight
-records back (`flight_records`) and `navigate` for each method, best of --rounds. Prints records/s
-and navigation time as a fraction of ingest time. Not a test.
+Times, best of --rounds each: `gliderlog ingest` of the simulated mission (a command from scratch,
+so its interpreter start and imports included, ~1.4 s here), reading the flight records back
+(`flight_records`) and `navigate` for each method (in this process, warm). Prints records/s and
+navigation time as a fraction of ingest time. In-process times: no peak RSS. Not a test.
 """
 
 from __future__ import annotations
@@ -15,30 +16,29 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _measure import ingested, simulated_mission  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
+from _measure import WORK, ingested, positive, simulated_mission  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--days", type=float, default=30)
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--work", type=Path, default=REPO / "bench_out")
+    ap.add_argument("--days", type=positive(float), default=30, help="default: %(default)s")
+    ap.add_argument("--rounds", type=positive(int), default=5, help="default: %(default)s")
+    ap.add_argument("--work", type=Path, default=WORK, help="default: %(default)s")
     args = ap.parse_args()
 
     from gliderlog.nav.inputs import flight_records
     from gliderlog.nav.methods import METHODS
     from gliderlog.nav.navigate import NavParams, navigate
 
-    deployment, ingest_s = ingested(simulated_mission(args.work, args.days), args.work / "nav-bench-out")
+    sim = simulated_mission(args.work, args.days)
+    ingests = [ingested(sim, args.work / "nav-bench-out") for _ in range(args.rounds)]
+    deployment, ingest_s = ingests[-1][0], min(wall for _, wall in ingests)
     raw = deployment / "raw"
-
-    t = time.perf_counter()
     records, _ = flight_records(raw)
-    read_s = time.perf_counter() - t
+    read_s = min(_timed(flight_records, raw) for _ in range(args.rounds))
     n = len(records)
-    print(f"{n} flight records, {len(records.segment_names)} segments; ingest {ingest_s:.2f} s; reading them back {read_s:.2f} s")
+    print(f"{n} flight records, {len(records.segment_names)} segments; best of {args.rounds}: ingest {ingest_s:.2f} s "
+          f"(the command, interpreter start included), reading them back {read_s:.2f} s")
     print(f"{'method':8s} {'navigate s':>10s} {'records/s':>12s} {'(read+navigate)/ingest':>24s}")
     for method in METHODS:
         best = min(_timed(navigate, records, NavParams(method=method)) for _ in range(args.rounds))
