@@ -21,16 +21,21 @@ smoother freezing each segment's navigation after N surfacings would write. Not 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from gliderlog.evaluate.truth import Truth, current_error, horizontal_error_m, truth_errors, truth_positions
-from gliderlog.nav.arrays import ffill
-from gliderlog.nav.geodesy import enu_m_to_geodetic, nmea_to_deg
-from gliderlog.nav.navigate import NavParams, navigate
-from gliderlog.nav.records import FlightRecords, concat_segments
-from gliderlog.simulate.mission import simulate_mission
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _measure  # noqa: E402, F401  this checkout's gliderlog
+
+from gliderlog.evaluate.truth import Truth, current_error, horizontal_error_m, truth_errors, truth_positions  # noqa: E402
+from gliderlog.nav.arrays import ffill  # noqa: E402
+from gliderlog.nav.geodesy import enu_m_to_geodetic, nmea_to_deg  # noqa: E402
+from gliderlog.nav.navigate import NavParams, navigate  # noqa: E402
+from gliderlog.nav.records import FlightRecords, concat_segments  # noqa: E402
+from gliderlog.simulate.mission import simulate_mission  # noqa: E402
 
 NOWCAST_EVERY = 6  # surfacings between nowcast cuts (~1 in 6: a dozen per 10-day seed)
 NOWCAST_BEFORE_S = 5.0  # the cut: this long before the surfacing's first valid fix

@@ -1,7 +1,7 @@
 """Benchmark: how well the smoother's pos_err_m and err_mps cover its errors on gliders and oceans
 other than the simulator's default.
 
-    python benchmarks/coverage.py [--days 6] [--seeds 1 2] [--variants default slow ...] [--workers 2]
+    python benchmarks/coverage.py [--days 6] [--seeds 1 2] [--variants default "0.2 m/s" ...] [--workers 2]
 
 Each variant is the default simulated mission with some knobs changed (`VARIANTS`: the glider's
 dive depth, pitch and speed, the currents' strength, surface intervals, GPS, sensor errors). Per
@@ -13,14 +13,19 @@ test: it shows where the posterior's priors fit and where they do not.
 from __future__ import annotations
 
 import argparse
+import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
-from gliderlog.evaluate.truth import Truth, truth_errors, truth_positions
-from gliderlog.nav.navigate import NavParams, navigate
-from gliderlog.nav.records import concat_segments
-from gliderlog.simulate.mission import simulate_mission
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _measure  # noqa: E402, F401  this checkout's gliderlog
+
+from gliderlog.evaluate.truth import Truth, truth_errors, truth_positions  # noqa: E402
+from gliderlog.nav.navigate import NavParams, navigate  # noqa: E402
+from gliderlog.nav.records import concat_segments  # noqa: E402
+from gliderlog.simulate.mission import simulate_mission  # noqa: E402
 
 VARIANTS = {
     "default": {},
@@ -72,7 +77,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--days", type=float, default=6.0)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS), metavar="VARIANT")
+    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS), metavar="VARIANT",
+                    help="of (default: all) " + ", ".join(f"'{v}'" for v in VARIANTS).replace("%", "%%"))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     jobs = [(v, s, args.days) for v in args.variants for s in args.seeds]
