@@ -3,13 +3,17 @@
     python benchmarks/fuzz.py --mutants 10000 --seed 1 [--batch 150] [--work DIR] [--no-real] [--time-limit 240]
 
 Mutants and checks are those of tests/test_fuzz.py (tests/fuzzing.py); batches alternate between
-simulator output and the real files of real_logs (when present). Batch k has seed `seed * 1000 + k`, so
+simulator output and the real files of ../shared/real_logs ($GLIDERLOG_REAL_LOGS, as for the tests;
+when absent, simulator output only, said on stderr). Batch k has seed `seed * 1000 + k`, so
 one batch is rebuilt with `fuzzing.build_batch(sources, folder, n, seed * 1000 + k, abs_root=...)`.
 
 Prints, per input kind and mutation, how each mutant's log ended in each run (ingested clean / flagged
 / rejected / not accounted for), the top reject reasons, exit statuses, and every broken invariant
 by category (tracebacks, stage failures, outside-out writes... 0 expected). Writes WORK/fuzz-SEED.json
-(the counts) and WORK/fuzz-SEED-problems.txt (every problem with its mutant). Not a test: exit 0.
+(the counts) and WORK/fuzz-SEED-problems.txt (every problem with its mutant). Without --work, WORK
+is a temporary folder, removed at the end unless a batch failed (its manifest, the counts and the
+problems are kept there) or --keep was given (all of it kept); where, is said on stderr. Not a
+test: exit 0.
 """
 
 from __future__ import annotations
@@ -25,11 +29,10 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _measure import checkout_env, positive, real_logs  # noqa: E402  (and this checkout first on sys.path)
 
 from tests import fuzzing as fz  # noqa: E402
-from tests.conftest import REAL_LOGS  # noqa: E402
 
 
 def reason_key(reason: str) -> str:
@@ -41,21 +44,25 @@ def reason_key(reason: str) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mutants", type=int, default=10000)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mutants", type=positive(int), default=10000, help="default: %(default)s")
     ap.add_argument("--seed", type=int, required=True)
-    ap.add_argument("--batch", type=int, default=150)
-    ap.add_argument("--work", type=Path, default=None, help="work folder (default: a new temporary one, removed after)")
+    ap.add_argument("--batch", type=positive(int), default=150, help="mutants a batch (default: %(default)s)")
+    ap.add_argument("--work", type=Path, default=None,
+                    help="work folder, kept (default: a new temporary one, removed at the end unless a batch failed "
+                         "or --keep)")
     ap.add_argument("--no-real", action="store_true", help="simulator output only")
-    ap.add_argument("--time-limit", type=float, default=240.0, help="seconds per command and batch")
+    ap.add_argument("--time-limit", type=positive(float), default=240.0, help="seconds per command and batch (default: %(default)s)")
     ap.add_argument("--keep", action="store_true", help="keep each batch's sandbox (default: only failing ones' manifests)")
     args = ap.parse_args(argv)
 
     work = args.work or Path(tempfile.mkdtemp(prefix="gliderlog-fuzz-"))
     work.mkdir(parents=True, exist_ok=True)
+    env = checkout_env()
     origins = {"sim": fz.collect_sources(fz.simulate(work / "sim"))}
-    if not args.no_real and (REAL_LOGS / "PROVENANCE.md").is_file():
-        origins["real"] = fz.collect_sources([REAL_LOGS])
+    real = None if args.no_real else real_logs()
+    if real:
+        origins["real"] = fz.collect_sources([real])
     names = sorted(origins)
     n_batches = -(-args.mutants // args.batch)
     print(f"{args.mutants} mutants in {n_batches} batches of {args.batch}, seed {args.seed}, sources: "
@@ -89,7 +96,7 @@ def main(argv=None) -> int:
             out = outs / label
             cmd = [label, str(batch), "--out", str(out), *extra, "--quiet"]
             before = fz.digest_tree(sandbox, skip=out)
-            run = fz.run_gliderlog(cmd, args.time_limit, cwd=sandbox)
+            run = fz.run_gliderlog(cmd, args.time_limit, cwd=sandbox, env=env)
             walls[label].append(run.wall_s)
             statuses[label]["killed" if run.status is None else run.status] += 1
             check = fz.check_run(run, manifest, batch, out, inputs, sandbox, before, label)
@@ -154,13 +161,26 @@ def main(argv=None) -> int:
         "top_reasons": {k: v.most_common(30) for k, v in reasons.items()},
     }
     (work / f"fuzz-{args.seed}.json").write_text(json.dumps(summary, indent=1) + "\n")
-    print(f"\ncounts: {work / f'fuzz-{args.seed}.json'}; every problem: {work / f'fuzz-{args.seed}-problems.txt'}")
     if args.work is None:
-        keep = [work / f"fuzz-{args.seed}.json", work / f"fuzz-{args.seed}-problems.txt"]
-        for p in work.iterdir():
-            if p not in keep:
-                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        _tidy(work, args.keep)
+    if work.exists():
+        print(f"\ncounts: {work / f'fuzz-{args.seed}.json'}; every problem: {work / f'fuzz-{args.seed}-problems.txt'}")
     return 0
+
+
+def _tidy(work: Path, keep: bool) -> None:
+    """A temporary work folder at the end: kept whole with --keep, else removed, or only the sources
+    left out where a batch failed (its manifest rebuilds it, and the sources are simulated again the same)."""
+    if keep:
+        print(f"kept in {work}: every batch's sandbox (--keep)", file=sys.stderr)
+        return
+    failed = sorted(p.name for p in work.glob("batch-*"))  # the clean ones were removed as they ended
+    if not failed:
+        shutil.rmtree(work)
+        print(f"removed the work folder {work}: no batch failed", file=sys.stderr)
+        return
+    shutil.rmtree(work / "sim", ignore_errors=True)
+    print(f"kept in {work}: the counts, every problem and the manifests of {', '.join(failed)}", file=sys.stderr)
 
 
 if __name__ == "__main__":
