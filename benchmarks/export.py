@@ -52,14 +52,17 @@ def _copied(deployment: Path, work: Path) -> Path:
 
 def _simulated(days: float, work: Path) -> Path:
     out = work / f"export_{days:g}d"
-    logs = out / "logs"
-    if not (logs / "truth.parquet").exists():  # the simulator's last file: a run killed before it left a half folder
+
+    def done() -> list[Path]:  # report.json is process's last file
+        return [d for d in out.glob("out/*") if (d / "report.json").is_file() and _processed(d)]
+
+    if not done():  # made again from nothing: a run killed half-way leaves folders that simulate refuses
         shutil.rmtree(out, ignore_errors=True)
         print(f"simulating and processing {days:g} days into {out} ...", flush=True)
-        cli, env = [sys.executable, "-m", "gliderlog"], checkout_env()
+        cli, env, logs = [sys.executable, "-m", "gliderlog"], checkout_env(), out / "logs"
         subprocess.run(cli + ["simulate", "--out", str(logs), "--days", str(days), "--quiet"], check=True, env=env)
         subprocess.run(cli + ["process", str(logs), "--out", str(out / "out"), "--quiet"], check=True, env=env)
-    [found] = [d for d in (out / "out").iterdir() if _processed(d)]
+    [found] = done()
     return found
 
 
