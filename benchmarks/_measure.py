@@ -53,7 +53,7 @@ def interpreters(ap, given: list[str] | None) -> dict[str, str]:
         if not (name and eq and py):
             ap.error(f"--python {item!r}: give NAME=PY, e.g. before=../main/.venv/bin/python")
         # abspath, not resolve: a virtual environment's python is a symlink whose target has no venv
-        found = shutil.which(py) if os.sep not in py else (os.path.abspath(py) if os.access(py, os.X_OK) else None)
+        found = shutil.which(py) if os.sep not in py else (os.path.abspath(py) if shutil.which(py, path="") else None)
         if found is None:
             ap.error(f"--python {item}: no interpreter {py}")
         if name in codes:
