@@ -270,6 +270,18 @@ def test_a_dba_of_labels_only_is_kept_as_a_log_of_no_record(sim, tmp_path):
     assert any(f.startswith("no records") for f in json.loads(read_footer(raw)["gliderlog.flags"]))
 
 
+def test_a_dba_of_several_segments_says_their_first_cycles_are_kept(sim, tmp_path):
+    """dbd2asc given several logs prints each one's first cycle, and no row marks where a log
+    begins: only the file's first is dropped, and the file says so."""
+    source = sorted((sim / "dba").glob("*.dba"))[0]
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / source.name).write_bytes(with_header(source.read_bytes(), "num_segments", "2"))
+    assert main(["ingest", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    [raw] = (tmp_path / "out").glob("*/raw/*.parquet")
+    flags = json.loads(read_footer(raw)["gliderlog.flags"])
+    assert any(f.startswith("2 segments in one file") for f in flags), flags
+
+
 def test_a_merged_dba_whose_labels_pass_64_kib_is_still_merged(real_logs, tmp_path):
     """A full-resolution merged log (a G3's ~2,700 sensors) has label lines longer than the head
     read to identify a file: its kind had fallen back to the header's extension ('flight'), and

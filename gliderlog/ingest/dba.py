@@ -136,4 +136,8 @@ class DbaAdapter:
         else:
             flags = clock_flags(seconds)
         flags += name_flags(names)
+        segments = fields.get("num_segments", "1").strip()
+        if segments.isdigit() and int(segments) > 1:  # dbd2asc of several logs at once: no row marks where each begins
+            flags.append(f"{segments} segments in one file: the first cycle of the first is dropped, those of the "
+                         f"others (each repeating its previous log's values) are kept as records")
         return DecodedLog(table=out, sensors=list(zip(names, units, sizes)), header=fields, flags=flags)
