@@ -303,3 +303,27 @@ def test_a_text_log_navigates_as_its_binary_without_the_first_cycle_s_stale_fix(
         seconds = [f["time"].astype("int64").to_numpy() / 1e9 for f in (text, binary)]
         np.testing.assert_allclose(seconds[0], seconds[1], rtol=0, atol=1e-3, err_msg=kind)  # the text's digits
         np.testing.assert_allclose(text[["lat", "lon"]].to_numpy(), binary[["lat", "lon"]].to_numpy(), rtol=0, atol=1e-6)
+
+
+def test_a_binary_log_misnamed_for_its_compression_is_read_as_its_content_is(real_logs, tmp_path):
+    """A plain log named .dcd was 'corrupt LZ4 stream', an LZ4 one named .dbd a 'header-less
+    fragment': the decoder goes by the name, so each is read under the name its content has."""
+    from gliderlog.ingest.slocum_header import plain_bytes
+
+    compressed = real_logs / "mousebrains__dbd2netcdf-python" / "01330001.dcd"
+    plain = plain_bytes(compressed.read_bytes(), "dcd")
+    cache = real_logs / "mousebrains__dbd2netcdf-python" / "cache"
+    tables = {}
+    for case, name, data in (("as named", "01330001.dcd", compressed.read_bytes()),
+                             ("plain as .dcd", "01330001.dcd", plain), ("lz4 as .dbd", "01330001.dbd", compressed.read_bytes())):
+        folder = tmp_path / case
+        folder.mkdir()
+        (folder / name).write_bytes(data)
+        assert main(["ingest", str(folder), "--out", str(tmp_path / f"out {case}"), "--cache-dir", str(cache), "--quiet"]) == 0
+        [raw] = (tmp_path / f"out {case}").glob("*/raw/*.parquet")
+        flags = json.loads(read_footer(raw)["gliderlog.flags"])
+        assert any(f.startswith("named .") for f in flags) == (case != "as named"), (case, flags)
+        tables[case] = pq.read_table(raw)
+    for case in ("plain as .dcd", "lz4 as .dbd"):
+        assert tables[case].to_pandas().equals(tables["as named"].to_pandas()), case  # NaN equal to NaN
+    assert not list(cache.glob("*.dbd")) and not list(cache.glob("*.dcd"))  # the copy went to the scratch space

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,8 @@ from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
 from gliderlog.ingest.cycles import undecoded_bytes
 from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, name_flags, time_from_seconds
-from gliderlog.ingest.slocum_header import fileopen_to_unix, is_compressed, lz4_blocks, parse_ascii_header, plain_bytes
+from gliderlog.ingest.slocum_header import (compressed, fileopen_to_unix, is_compressed, lz4_blocks, parse_ascii_header,
+                                            plain_bytes)
 
 EXTENSIONS = {prefix + suffix for prefix in "demnst" for suffix in ("bd", "cd")}
 KNOWN_BYTES_LEN = 16
@@ -49,7 +52,7 @@ def header_counts(fields: dict[str, str]) -> tuple[int, int, int]:
 def _parsed_head(head: bytes, ext: str) -> tuple[dict[str, str], int, bytes]:
     """The header parsed from the first bytes of a log: a compressed one's LZ4 blocks taken one
     at a time until the header is whole (writers cut blocks anywhere: some of 15 bytes)."""
-    if not is_compressed(ext):
+    if not compressed(head, ext):
         return (*parse_ascii_header(head), head)
     plain, short = b"", None
     for block in lz4_blocks(head):  # a block cut by the end of `head` raises, as a cut file's does
@@ -119,10 +122,21 @@ class BinaryAdapter:
         cache.check_sensor_list(listing, total, per_cycle, where)  # the decoder sizes buffers from it
         import xarray_dbd  # here, not at the top: `libraries`
 
+        misnamed = (plain is not raw) != is_compressed(ident.ext)  # the decoder goes by the name
+        decode = path
+        if misnamed:  # a copy under the name its content has, in the run's scratch space
+            swapped = ident.ext[0] + ("cd" if plain is not raw else "bd")
+            fd, name = tempfile.mkstemp(suffix=f".{swapped}", dir=ctx.scratch_cache)
+            with os.fdopen(fd, "wb") as f:
+                f.write(raw)
+            decode = Path(name)
         try:
-            result = xarray_dbd.read_dbd_file(str(path), cache_dir=str(cache_dir), skip_first_record=False)
+            result = xarray_dbd.read_dbd_file(str(decode), cache_dir=str(cache_dir), skip_first_record=False)
         except (RuntimeError, ValueError, UnicodeDecodeError) as exc:  # its words for data it cannot read
-            raise RejectedFile(f"xarray-dbd could not decode it: {str(exc).replace(str(path) + ': ', '')}") from None
+            raise RejectedFile(f"xarray-dbd could not decode it: {str(exc).replace(str(decode) + ': ', '')}") from None
+        finally:
+            if misnamed:
+                decode.unlink(missing_ok=True)
 
         names = list(result["sensor_names"])
         if len(names) != per_cycle:  # a cache of the right name but the wrong list decodes to garbage
@@ -133,6 +147,9 @@ class BinaryAdapter:
         sizes = [int(s) for s in result["sensor_sizes"]]
         n = int(result["n_records"])
         flags = []
+        if misnamed:
+            flags.append(f"named .{ident.ext} but {'LZ4-compressed' if plain is not raw else 'not compressed'}: "
+                         "read as its content is")
         got = cache.list_crc(listing)
         if got != crc.lower():  # two lines swapped decode silently, each under the other's name
             flags.append(f"{where} is not what the header's sensor_list_crc {crc.lower()} names (its CRC is "

@@ -82,8 +82,21 @@ def is_compressed(ext: str) -> bool:
     return len(ext) == 3 and ext.lower().endswith("cd") and ext.lower() != "ccd"
 
 
+def compressed(data: bytes, ext: str) -> bool:
+    """Whether a binary log (its first bytes at least) is LZ4-framed: by its content, the name
+    deciding only where the content cannot (a log renamed by hand, a tool that kept the name)."""
+    if data.startswith(b"dbd_label:"):
+        return False
+    if is_compressed(ext):
+        return True
+    try:
+        return next(lz4_blocks(data, max_blocks=1), b"").startswith(b"dbd_label:")
+    except RejectedFile:
+        return False
+
+
 def plain_bytes(raw: bytes, ext: str, *, max_blocks: int | None = None) -> bytes:
     """The uncompressed file: `raw` itself, or its LZ4 blocks joined."""
-    if not is_compressed(ext):
+    if not compressed(raw[:2 + 0xFFFF], ext):
         return raw
     return b"".join(lz4_blocks(raw, max_blocks=max_blocks))
