@@ -122,17 +122,20 @@ def test_every_real_binary_log_is_flagged_exactly_as_far_as_its_cycles_go(real_i
     assert any(f.startswith(FLAG) for f in _flags(raws["test.tbd"]))
 
 
-@pytest.mark.parametrize("state_one_share", [0.0, 0.9])
-def test_a_simulated_log_is_read_to_its_end_however_many_cells_repeat(state_one_share):
-    """The usual log costs one cycle's check; a last cycle of mostly 'same value' cells too."""
+@pytest.mark.parametrize("state_one_share, unreadable_share", [(0.0, 0.0), (0.9, 0.0), (0.3, 0.5)])
+def test_a_simulated_log_is_read_to_its_end_and_a_damaged_one_counted(state_one_share, unreadable_share):
+    """The usual log costs one cycle's check, a last cycle of mostly 'same value' cells too; new
+    values the decoder reads as unset (a NaN, an inf, its own -127 and -32768 marks: they took the
+    walk astray, a damaged log then lost its tail silently) neither flag a whole log nor hide a damaged one's tail."""
     from gliderlog.ingest.cycles import undecoded_bytes
 
     rng = np.random.default_rng(3)
     sizes = np.array([8, 4, 4, 2, 1, 4, 8])
-    n_cycles, state_bytes = 40, 2
+    unreadable = {8: np.nan, 4: np.inf, 2: -32768, 1: -127}
+    n_cycles, state_bytes = 60, 2
     columns = [np.full(n_cycles, np.nan) for _ in sizes]
     prev = [None] * len(sizes)
-    out = bytearray()
+    out, starts = bytearray(), []
     for k in range(n_cycles):
         states = []
         values = b""
@@ -141,17 +144,24 @@ def test_a_simulated_log_is_read_to_its_end_however_many_cells_repeat(state_one_
                 states.append(1)
                 columns[i][k] = prev[i]
             elif rng.random() < 0.7 or k == 0:
-                v = float(rng.integers(-100, 100))
+                v = unreadable[int(size)] if rng.random() < unreadable_share else float(rng.integers(-100, 100))
                 states.append(2)
                 values += np.array([v], dtype=">" + {1: "i1", 2: "i2", 4: "f4", 8: "f8"}[int(size)]).tobytes()
-                columns[i][k] = prev[i] = v
+                prev[i] = v
+                columns[i][k] = v if np.isfinite(v) and v not in (-127, -32768) else np.nan  # what the decoder gives
             else:
                 states.append(0)
         packed = bytes(sum(st << (6 - 2 * j) for j, st in enumerate(states[b * 4:b * 4 + 4])) for b in range(state_bytes))
+        starts.append(len(out))
         out += b"d" + packed + values
     out += b"X"
-    last = np.array([c[-1] for c in columns])
-    data = np.frombuffer(bytes(out), dtype=np.uint8)
-    assert undecoded_bytes(data, n_cycles, state_bytes, sizes, columns, last, ~np.isfinite(last), "big") == 0
-    tail = np.frombuffer(bytes(out[:-1]) + b"d\x00", dtype=np.uint8)  # a cycle begun, cut short
-    assert undecoded_bytes(tail, n_cycles, state_bytes, sizes, columns, last, ~np.isfinite(last), "big") == 2
+
+    def left(data: bytes, n: int):
+        last = np.array([c[n - 1] for c in columns])
+        return undecoded_bytes(np.frombuffer(data, dtype=np.uint8), n, state_bytes, sizes, last, ~np.isfinite(last), "big")
+
+    assert left(bytes(out), n_cycles) == 0
+    assert left(bytes(out[:-1]) + b"d\x00", n_cycles) == 2  # a cycle begun, cut short
+    damaged = bytearray(out)
+    damaged[starts[45]] = 0  # the decoder stops there, with 45 cycles read
+    assert left(bytes(damaged), 45) == len(out) - 1 - starts[45]

@@ -162,8 +162,7 @@ class BinaryAdapter:
         columns = result["columns"]
         decoded = decoded_to_arrow(names, columns)
         data = np.frombuffer(plain, dtype=np.uint8, offset=min(data_start, len(plain)))
-        left = undecoded_bytes(data, n, state_bytes, np.asarray(sizes), columns, decoded.last, decoded.last_unset,
-                               byte_order)
+        left = undecoded_bytes(data, n, state_bytes, np.asarray(sizes), decoded.last, decoded.last_unset, byte_order)
         if left is None:  # not walkable: at most tag + state bytes + each value set per cycle were read
             upper = n * (1 + state_bytes) + int(np.dot(decoded.counts, sizes))
             left = data_len - upper if data_len > upper + 1 else 0

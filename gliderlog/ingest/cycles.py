@@ -7,21 +7,18 @@ values. The decoder fills a "same value" cell with the value before it, so its c
 how long a cycle was; the state bits can.
 
 The usual file is checked at the cost of one cycle: its last decoded record must be the cycle
-that ends the data. Only a file failing that is walked cycle by cycle (vectorised, from lengths
-guessed from its values and mended where the state bits disagree) to count what was left.
+that ends the data. Only a file failing that (a damaged one) is walked, cycle by cycle from its
+state bytes, to count what was left: a loop per cycle, but of one table look-up per state byte.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from gliderlog.ingest.columns import INT_FILL
-
 TAG = 0x64  # b"d": a data cycle
 END = 0x58  # b"X": the end-of-data marker big-endian firmware writes
 _SHIFTS = np.array([6, 4, 2, 0], dtype=np.uint8)  # sensor 0 in a state byte's high bits
 _VALUE = {1: "i1", 2: "i2", 4: "f4", 8: "f8"}
-_MAX_ROUNDS = 64
 
 
 def states_of(state_bytes: np.ndarray, n_sensors: int) -> np.ndarray:
@@ -38,8 +35,8 @@ def data_end(data: np.ndarray) -> int:
     return end - 1 if end and data[end - 1] == END else len(data)
 
 
-def undecoded_bytes(data: np.ndarray, n: int, state_bytes: int, sizes: np.ndarray, columns: list[np.ndarray],
-                    last: np.ndarray, last_unset: np.ndarray, byte_order: str) -> int | None:
+def undecoded_bytes(data: np.ndarray, n: int, state_bytes: int, sizes: np.ndarray, last: np.ndarray,
+                    last_unset: np.ndarray, byte_order: str) -> int | None:
     """Bytes of `data` (the cycles, after the known-bytes cycle) past the `n` cycles the decoder
     read, less a closing 'X': 0 for a log read to its end, None where the walk cannot place them.
     `last`, `last_unset`: the decoded last cycle (`columns.Decoded`)."""
@@ -47,17 +44,20 @@ def undecoded_bytes(data: np.ndarray, n: int, state_bytes: int, sizes: np.ndarra
     if n == 0:
         return end
     sizes = np.asarray(sizes, dtype=np.int64)
-    if _ends_with(data, end, state_bytes, sizes, last, last_unset, byte_order):
-        return 0
-    fill = np.array([INT_FILL.get(c.dtype, np.nan) for c in columns])  # NaN never equals: floats by NaN alone
-    stop = _walk(data, n, state_bytes, sizes, columns, fill)
+    # what the last cycle set bounds its length; a value written as new may read as unset (a NaN,
+    # an inf, the decoder's -127 or -32768 marks), so failing that, any length
+    for longest in (int(sizes[~last_unset].sum()), int(sizes.sum())):
+        if _ends_with(data, end, state_bytes, sizes, last, last_unset, byte_order, longest):
+            return 0
+    stop = _walk(data, n, state_bytes, sizes)
     return None if stop is None else max(end - stop, 0)
 
 
-def _ends_with(data, end, state_bytes, sizes, last, unset, byte_order) -> bool:
+def _ends_with(data, end, state_bytes, sizes, last, unset, byte_order, longest_values: int) -> bool:
     """Is the cycle ending at `end` the decoded record `last` (state bits agreeing with what is set
-    in it, each new value equal to the decoded one)?"""
-    shortest, longest = 1 + state_bytes, 1 + state_bytes + int(sizes[~unset].sum())  # what it set, at most
+    in it, each new value equal to the decoded one, one at least: a cycle of no new value could be
+    any such cycle), its values at most `longest_values` bytes? (Real logs' clocks are new each cycle.)"""
+    shortest, longest = 1 + state_bytes, 1 + state_bytes + longest_values
     lo = max(end - longest, 0)
     starts = np.flatnonzero(data[lo:max(end - shortest + 1, lo)] == TAG) + lo
     if not len(starts):
@@ -74,8 +74,9 @@ def _ends_with(data, end, state_bytes, sizes, last, unset, byte_order) -> bool:
 
 def _same_values(data, offset, new, sizes, last, byte_order) -> bool:
     if byte_order not in ("big", "little"):
-        return True  # the structure alone then
+        return False  # values unreadable: the walk decides
     order = ">" if byte_order == "big" else "<"
+    compared = 0
     pos = offset + np.concatenate(([0], np.cumsum(sizes[new])[:-1])).astype(np.int64)
     for size in np.unique(sizes[new]):
         pick = sizes[new] == size
@@ -87,42 +88,26 @@ def _same_values(data, offset, new, sizes, last, byte_order) -> bool:
         both = np.isfinite(read) & np.isfinite(decoded)
         if not np.array_equal(read[both], decoded[both]):
             return False
-    return True
+        compared += int(both.sum())
+    return compared > 0
 
 
-def _walk(data, n, state_bytes, sizes, columns, fill) -> int | None:
-    """Offset just past cycle n-1, walking the cycles from the first: lengths guessed from the
-    values (a value equal to the one before was 'the same'), each guess the state bits at its
-    offset disagree with mended, one per round; None if that does not settle."""
-    lengths = 1 + state_bytes + _new_value_bytes(columns, sizes, fill, n)
-    for _ in range(_MAX_ROUNDS):
-        starts = np.concatenate(([0], np.cumsum(lengths[:-1])))
-        inside = starts + 1 + state_bytes <= len(data)
-        k_out = int(np.argmin(inside)) if not inside.all() else n
-        s = starts[:k_out]
-        states = states_of(data[s[:, None] + 1 + np.arange(state_bytes)], len(sizes))
-        read = 1 + state_bytes + (states == 2).astype(np.int64) @ sizes
-        bad = np.flatnonzero((data[s] != TAG) | (read != lengths[:k_out]))
-        if not len(bad):
-            if k_out < n:
-                return None  # the decoder read cycles past the data: we are not where it was
-            return int(starts[-1] + lengths[-1])
-        k = int(bad[0])
-        if data[s[k]] != TAG:
-            return None  # every cycle before it placed, and this is none: not the decoder's walk
-        lengths[k] = read[k]
-    return None
+def _walk(data, n, state_bytes, sizes) -> int | None:
+    """Offset just past cycle n-1, walking the cycles from the first; None where a cycle the
+    decoder read is not there (not the decoder's walk: then the caller's bound serves)."""
+    values = _value_bytes(sizes, state_bytes)
+    positions = np.arange(state_bytes)
+    at = 0
+    for _ in range(n):
+        if at + 1 + state_bytes > len(data) or data[at] != TAG:
+            return None
+        at += 1 + state_bytes + int(values[positions, data[at + 1:at + 1 + state_bytes]].sum())
+    return at if at <= len(data) else None
 
 
-def _new_value_bytes(columns, sizes, fill, n) -> np.ndarray:
-    """Per cycle, the bytes of the values that differ from the ones before them (a file the
-    decoder stopped in: per sensor, not per cycle, and only then)."""
-    out = np.zeros(n, dtype=np.int64)
-    for col, size, marker in zip(columns, sizes, fill):
-        col = np.asarray(col[:n], dtype=np.float64)
-        idx = np.flatnonzero(np.isfinite(col) & (col != marker))
-        if not len(idx):
-            continue
-        changed = np.concatenate(([True], col[idx][1:] != col[idx][:-1]))
-        out[idx[changed]] += int(size)
-    return out
+def _value_bytes(sizes, state_bytes) -> np.ndarray:
+    """(state byte position, its value) -> bytes of the new values of its four sensors."""
+    padded = np.zeros(4 * state_bytes, dtype=np.int64)
+    padded[:len(sizes)] = sizes
+    states = (np.arange(256, dtype=np.uint8)[:, None] >> _SHIFTS) & 3  # (256, 4)
+    return ((states[None, :, :] == 2) * padded.reshape(state_bytes, 1, 4)).sum(axis=2)
