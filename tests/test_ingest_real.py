@@ -327,3 +327,36 @@ def test_a_binary_log_misnamed_for_its_compression_is_read_as_its_content_is(rea
     for case in ("plain as .dcd", "lz4 as .dbd"):
         assert tables[case].to_pandas().equals(tables["as named"].to_pandas()), case  # NaN equal to NaN
     assert not list(cache.glob("*.dbd")) and not list(cache.glob("*.dcd"))  # the copy went to the scratch space
+
+
+def _dat_rows(data: bytes):
+    lines = data.split(b"\n")
+    n_tags = int(next(l for l in lines if l.startswith(b"num_ascii_tags")).split()[1])
+    names = lines[n_tags].split()
+    return lines[:n_tags + 3], names, [l.split() for l in lines[n_tags + 3:] if l.strip()]
+
+
+@pytest.mark.parametrize("case", ["as dba_merge writes it", "science clock on flight rows", "flight only"])
+def test_a_text_log_s_first_cycles_are_found_by_what_its_rows_hold(real_logs, tmp_path, case):
+    """A full flight log carries `sci_m_present_time` in its rows, so the science clock does not
+    say which rows are the science computer's: merged with its science log, one stale first cycle
+    was kept; alone, with the clock missing in its first rows, a real record was dropped."""
+    head, names, rows = _dat_rows((real_logs / "SECOORA__GUTILS" / "usf_bass_2016_252_1_8_sbd.dat").read_bytes())
+    flight_t, sci_t = names.index(b"m_present_time"), names.index(b"sci_m_present_time")
+    science = [r[sci_t] != b"NaN" for r in rows]
+    expected = 734
+    if case == "science clock on flight rows":
+        for r, s in zip(rows, science):
+            if not s:
+                r[sci_t] = r[flight_t]
+    elif case == "flight only":
+        rows = [r for r, s in zip(rows, science) if not s]
+        for r in rows[5:]:
+            r[sci_t] = r[flight_t]  # the clock from the sixth row on, as a full log may carry it
+        expected = len(rows) - 1
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "usf_bass_2016_252_1_8_sbd.dat").write_bytes(
+        b"\n".join(head) + b"\n" + b"".join(b" ".join(r) + b" \n" for r in rows))
+    assert main(["ingest", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    [raw] = (tmp_path / "out").glob("*/raw/*.parquet")
+    assert pq.read_metadata(raw).num_rows == expected

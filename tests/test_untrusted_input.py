@@ -433,8 +433,8 @@ def test_a_log_whose_every_record_has_an_impossible_time_is_rejected_and_the_oth
     out = tmp_path / "out"
     assert main(["process", str(inbox), "--out", str(out), "--quiet"]) == 1
     err = capsys.readouterr().err
-    # every row has both clocks now, so one is the first cycles dbd2asc prints: not a record
-    assert f"rejected {inbox / source.name}: no record has a usable time: all {len(rows) - 1} dropped" in err, err
+    records = len(rows) - 2  # the two computers' first cycles, which dbd2asc prints, are no records
+    assert f"rejected {inbox / source.name}: no record has a usable time: all {records} dropped" in err, err
     dep = _first_deployment(out)
     report = json.loads((dep / "report.json").read_text())
     assert report["counts"]["files"] == len(list((sim / "dba").glob("*.dba"))) - 1

@@ -72,22 +72,28 @@ def decoded_to_arrow(names: list[str], columns: list[np.ndarray]) -> Decoded:
     return Decoded(pa.Table.from_arrays([arrays[i] for i in kept], schema=schema), counts, last, last_unset)
 
 
-def first_cycle_rows(clocks: dict[str, np.ndarray], merged: bool) -> np.ndarray:
+def first_cycle_rows(table: pa.Table) -> np.ndarray:
     """The rows of a text log that are its computers' first cycles, to drop as the binary's first
     cycle is (SLOCUM.md 2.5: it repeats the previous file's values, a fix among them): dbd2asc and
-    dbd2csv print it. A log of one computer: its first row. A merged one (dba_merge): the first
-    row of the science clock, and the first flight row, one without it (dba_merge gives the
-    science rows the flight clock too)."""
-    if not merged:
-        return np.arange(min(1, len(next(iter(clocks.values()), ()))))
-    science = np.isfinite(clocks.get("sci_m_present_time", np.zeros(0)))
-    flight = np.isfinite(clocks.get("m_present_time", np.zeros(0)))
-    if not len(science):
-        science = np.zeros(len(flight), dtype=bool)
-    if not len(flight):
-        flight = np.zeros(len(science), dtype=bool)
-    firsts = [np.flatnonzero(rows)[:1] for rows in (science, flight & ~science)]
-    return np.unique(np.concatenate(firsts))
+    dbd2csv print it. A log of one computer: its first row. One of both (dba_merge): the first row
+    of each, a science row being one of science sensors only (dba_merge gives it the flight clock
+    too; a full flight log carries `sci_m_present_time` in every row, so the clock cannot tell)."""
+    if not table.num_rows:
+        return np.zeros(0, dtype=np.int64)
+    science = _set(table, "sci_m_present_time") if "sci_m_present_time" in table.column_names else None
+    if science is None or not science.any():
+        return np.zeros(1, dtype=np.int64)
+    for name in table.column_names:
+        if not name.startswith("sci_") and name not in ("m_present_time", "__trailing__"):
+            science &= ~_set(table, name)
+    if not science.any() or science.all():
+        return np.zeros(1, dtype=np.int64)
+    return np.unique([np.argmax(science), np.argmax(~science)])
+
+
+def _set(table: pa.Table, name: str) -> np.ndarray:
+    values = table.column(name).to_numpy(zero_copy_only=False)
+    return ~np.isnan(values) if values.dtype.kind == "f" else np.ones(len(values), dtype=bool)
 
 
 def without_rows(table: pa.Table, rows: np.ndarray) -> pa.Table:

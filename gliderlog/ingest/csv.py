@@ -168,9 +168,7 @@ class CsvAdapter:
         table = pa.Table.from_arrays(arrays, names=[n.strip() for n in table.column_names])
         rows_in_file = table.num_rows
         if mapping is None:  # dbd2csv prints each computer's first cycle too (a mapped export is its own)
-            firsts = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS
-                      if t in columns}
-            table = without_rows(table, first_cycle_rows(firsts, ident.kind == "merged"))
+            table = without_rows(table, first_cycle_rows(table))
         if mapping is None:
             clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in columns}
             seconds = merged_time(clocks)

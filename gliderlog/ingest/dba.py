@@ -120,8 +120,7 @@ class DbaAdapter:
             )
         except pa.ArrowInvalid as exc:
             raise RejectedFile(f"unreadable data line: {exc}") from None
-        clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in names}
-        table = without_rows(table, first_cycle_rows(clocks, ident.kind == "merged"))
+        table = without_rows(table, first_cycle_rows(table))
         arrays = []
         for name in names:
             col = table.column(name).combine_chunks()
