@@ -18,6 +18,8 @@ MACHINE = 7  # the machine refused a read or write (disk full, read-only, permis
 # one: no bug of ours, and what to do differs (free space, mend the folder)
 _MACHINE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO,
                    errno.ENOTDIR, errno.EISDIR, errno.EEXIST}
+# the same for the watch ledger's SQLite (its errors are no OSError): READONLY, IOERR, FULL, CANTOPEN
+_SQLITE_CODES = {8, 10, 13, 14}
 MACHINE_REFUSED = "the machine refused"  # how every reason for such a failure starts
 
 
@@ -31,6 +33,9 @@ def machine_refusal(exc: BaseException | None) -> str | None:
         if isinstance(exc, OSError) and exc.errno in _MACHINE_ERRNOS:
             where = f" ({exc.filename})" if exc.filename else ""
             return f"{MACHINE_REFUSED}: {os.strerror(exc.errno)}{where}"
+        code = getattr(exc, "sqlite_errorcode", None)  # extended codes keep the primary one in the low byte
+        if isinstance(code, int) and code & 0xFF in _SQLITE_CODES:
+            return f"{MACHINE_REFUSED}: {exc} (the watch ledger)"
         exc = exc.__cause__
     return None
 

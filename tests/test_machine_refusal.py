@@ -88,3 +88,34 @@ def test_a_bug_among_refusals_is_still_reported_as_a_bug():
     assert failure_status([]) is None
     assert failure_status([refused, "the machine refused: File too large"]) == MACHINE
     assert failure_status([refused, "replay failed: internal error (a gliderlog bug...): KeyError"]) == INTERNAL_ERROR
+
+
+def test_the_watch_loop_waits_for_room_rather_than_ending(tmp_path):
+    """The long-running watch is a service: the machine refusing its ledger (SQLite, whose errors
+    are no OSError: it had been exit 5, 'a bug of ours', and the service gone) is said each pass
+    and tried again, and the service stops with 7 when told to."""
+    import sqlite3
+    import time
+
+    db = tmp_path / "ro.sqlite"
+    sqlite3.connect(db).execute("create table t (x)").connection.commit()
+    readonly = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        readonly.execute("insert into t values (1)")
+    except sqlite3.OperationalError as exc:
+        assert machine_refusal(exc).startswith("the machine refused: attempt to write a readonly database")
+
+    def refuse_every_write():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "watch", str(SAMPLE), "--out", str(tmp_path / "out"),
+                             "--interval", "1", "--settle", "0", "--quiet"], stderr=subprocess.PIPE, text=True,
+                            preexec_fn=refuse_every_write)
+    time.sleep(8)
+    alive = proc.poll() is None
+    proc.terminate()
+    _, err = proc.communicate(timeout=60)
+    assert alive, err[-3000:]
+    assert err.count("the machine refused") >= 2 and "Traceback" not in err, err[-3000:]
+    assert proc.returncode == MACHINE

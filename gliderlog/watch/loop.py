@@ -15,7 +15,7 @@ from gliderlog.executors import make_executor
 from gliderlog.export.base import export_notes
 from gliderlog.nav.latest import latest_line, navigation_notes
 from gliderlog.pipeline import load_pipeline
-from gliderlog.status import OK, REJECTED, UsageError, failure_status
+from gliderlog.status import MACHINE, OK, REJECTED, UsageError, failure_status, machine_refusal
 from gliderlog.watch.job import PassResult, inbox_to_outputs
 from gliderlog.watch.lock import LockBusy, loop_lock, pass_lock
 
@@ -138,6 +138,15 @@ def _loop(inbox: Path, out: Path, interval_s: float, settle_s: float, wait: bool
             except LockBusy as exc:  # a run or a pass by hand: another loop was refused at the start
                 print(f"gliderlog watch: {exc}; trying again in {min(interval_s, 60.0):g} s", file=sys.stderr)
                 wake.wait(min(interval_s, 60.0))
+                continue
+            except Exception as exc:  # the disk full under the ledger: the service waits for room, not ends
+                refused = machine_refusal(exc)
+                if refused is None:
+                    raise
+                print(f"gliderlog watch: {refused}; what finished is in place, trying again in {interval_s:g} s",
+                      file=sys.stderr)
+                status = MACHINE
+                wake.wait(interval_s)
                 continue
             status = pass_status(result)
             # A deferred file is looked at again once it may have settled.
