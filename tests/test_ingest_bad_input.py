@@ -506,3 +506,16 @@ def test_caches_are_found_where_gliders_and_other_tools_keep_them(tmp_path, layo
         shutil.copy(cac, tmp_path / "in" / cache_dir / cac.name.upper())
     assert run(tmp_path / "in", "--out", tmp_path / "out") == 0
     assert len(list((tmp_path / "out").glob("*/raw/*.parquet"))) == len(list((sample / "dbd").iterdir()))
+
+
+def test_a_state_folder_linked_to_itself_is_searched_once(tmp_path, capsys):
+    """A flight card's STATE/CACHE is looked for one level down: a `state` link to its own folder
+    had the search go round it ~40 times (every one named in the reject) until the system refused."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(sorted((SAMPLE / "dbd").glob("*.dbd"))[0], logs)
+    (logs / "state").symlink_to(".")
+    (logs / "cache").mkdir()  # without the log's cache
+    assert run(logs, "--out", tmp_path / "out") == 1
+    line = next(l for l in capsys.readouterr().err.splitlines() if "not found" in l)
+    assert line.count("/state/") == 1, line  # state/cache, once

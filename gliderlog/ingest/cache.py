@@ -59,8 +59,9 @@ def _cache_subfolders_at(folder: Path, version: int | None) -> tuple[Path, ...]:
                 continue
             if e.name.lower() in CACHE_FOLDERS:
                 found.append(Path(e.path))
-            elif e.name.lower() == "state":
-                found.extend(f for f in _cache_subfolders(Path(e.path)) if f.name.lower() == "cache")
+            elif e.name.lower() == "state":  # one level down only: a `state` link to its own folder loops
+                found.extend(Path(c.path) for c in sorted(os.scandir(e.path), key=lambda c: c.name)
+                             if c.is_dir() and c.name.lower() == "cache")
     except OSError:
         pass
     return tuple(found)
