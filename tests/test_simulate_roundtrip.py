@@ -132,3 +132,15 @@ def test_full_width_flight_logs_round_trip(tmp_path):
 def test_simulate_rejects_unknown_format(tmp_path, capsys):
     assert main(["simulate", "--out", str(tmp_path), "--format", "netcdf"]) == 2
     assert "netcdf" in capsys.readouterr().err
+
+
+def test_a_merged_table_prints_each_computer_s_first_cycle_but_for_a_log_of_no_record(mission):
+    """As dbd2asc prints a first cycle per log, and none for a log of no record (it had printed a
+    row of nothing, which ingest then dropped as a record of no time)."""
+    from gliderlog.simulate.tables import SensorTable
+
+    seg = mission.segments[0]
+    merged = merged_table(seg.flight, seg.science, (None, None))
+    assert merged.n_records == seg.flight.n_records + seg.science.n_records + 2
+    idle = SensorTable(seg.science.sensors, {s.name: np.zeros(0) for s in seg.science.sensors}, seg.science.header)
+    assert merged_table(seg.flight, idle, (None, None)).n_records == seg.flight.n_records + 1

@@ -38,7 +38,7 @@ def merged_table(flight: SensorTable, science: SensorTable,
     for i, part in enumerate((flight, science)):
         rows = {s.name: np.asarray(part.columns.get(s.name, np.full(part.n_records, np.nan)), dtype=np.float64)
                 for s in sensors}
-        if first_cycles is not None:
+        if first_cycles is not None and part.n_records:  # a log of no record: no first cycle either
             first = first_cycles[i]
             if first is None:
                 first = {name: col[0] for name, col in rows.items() if part.n_records and name in part.columns}
