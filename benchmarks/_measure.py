@@ -4,6 +4,7 @@ interpreters, and the wall time and peak RSS of a command's whole process tree (
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import subprocess
@@ -24,12 +25,12 @@ sys.path.insert(0, str(REPO))
 
 
 def positive(kind):
-    """An argparse type: a number above 0 (a count or length of 0 leaves nothing to measure)."""
+    """An argparse type: a finite number above 0 (0 leaves nothing to measure, inf never ends)."""
 
     def parse(text: str):
         value = kind(text)
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"{text}: must be above 0")
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"{text}: must be a finite number above 0")
         return value
 
     parse.__name__ = kind.__name__  # argparse names the type in "invalid int value"
