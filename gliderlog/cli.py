@@ -10,7 +10,7 @@ from pathlib import Path
 
 from gliderlog.executors.registry import EXECUTORS
 from gliderlog.status import (EXECUTOR_LOST, INTERNAL_ERROR, LOCK_BUSY, MACHINE, NO_VIEWER, OK, REJECTED, USAGE,
-                              ExecutorLost, UsageError, failure_status, machine_refusal)
+                              ExecutorLost, UsageError, failure_status, machine_refusal, refused)
 
 
 def _ingest(args) -> int:
@@ -27,16 +27,22 @@ def _ingest(args) -> int:
 
 
 def _status(ingest, failed: dict[str, str]) -> int:
-    errors = ingest.internal_errors
-    status = failure_status([*(r.reason for r in errors), *failed.values()])
-    counts = f"{len(errors)} file(s), {len(failed)} deployment stage(s)"
+    files = [r.reason for r in ingest.internal_errors]
+    stages = list(failed.values())
+    status = failure_status([*files, *stages])
+
+    def counts(of_the_machine: bool) -> str:
+        return (f"{sum(refused(r) == of_the_machine for r in files)} file(s), "
+                f"{sum(refused(r) == of_the_machine for r in stages)} deployment stage(s)")
+
     if status == MACHINE:
-        print(f"gliderlog: the machine refused a write or read ({counts}; each named above and in its report): "
-              "what finished is in place; free space or mend the folder, then run the same command again",
+        print(f"gliderlog: the machine refused a write or read ({counts(True)}; each named above and in its "
+              "report): what finished is in place; free space or mend the folder, then run the same command again",
               file=sys.stderr)
     elif status is not None:
-        print(f"gliderlog: internal error (a bug of ours, not of the input; traceback in the report): {counts}",
-              file=sys.stderr)
+        also = f"; the machine refused {counts(True)} more" if any(map(refused, [*files, *stages])) else ""
+        print(f"gliderlog: internal error (a bug of ours, not of the input; traceback in the report): "
+              f"{counts(False)}{also}", file=sys.stderr)
     return status if status is not None else (OK if ingest.ok else REJECTED)
 
 

@@ -40,14 +40,18 @@ def machine_refusal(exc: BaseException | None) -> str | None:
     return None
 
 
+def refused(reason: str) -> bool:
+    """Is this failure's reason (a file's, or a stage's "navigation failed: ...") the machine's?"""
+    return reason.startswith(MACHINE_REFUSED) or f": {MACHINE_REFUSED}" in reason
+
+
 def failure_status(reasons) -> int | None:
     """Exit status for the failures of a run (reasons of files and deployment stages): None if
     none, MACHINE when the machine refused each of them, else INTERNAL_ERROR (a bug shows first)."""
     reasons = list(reasons)
     if not reasons:
         return None
-    return MACHINE if all(r.startswith(MACHINE_REFUSED) or f": {MACHINE_REFUSED}" in r for r in reasons) \
-        else INTERNAL_ERROR
+    return MACHINE if all(refused(r) for r in reasons) else INTERNAL_ERROR
 
 
 class UsageError(Exception):

@@ -119,3 +119,23 @@ def test_the_watch_loop_waits_for_room_rather_than_ending(tmp_path):
     assert alive, err[-3000:]
     assert err.count("the machine refused") >= 2 and "Traceback" not in err, err[-3000:]
     assert proc.returncode == MACHINE
+
+
+def test_a_run_of_a_bug_and_a_refusal_exits_5_counting_each_apart(tmp_path, monkeypatch, capsys):
+    from gliderlog.cli import main
+    from gliderlog.ingest.registry import ADAPTERS
+
+    logs = sorted((SAMPLE / "dbd").glob("*.dbd"))
+    real = ADAPTERS["binary"].read
+
+    def read(ident, ctx):
+        if ident.path.name == logs[0].name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        if ident.path.name == logs[1].name:
+            raise KeyError("a bug")
+        return real(ident, ctx)
+
+    monkeypatch.setattr(ADAPTERS["binary"], "read", read)
+    assert main(["ingest", str(SAMPLE), "--out", str(tmp_path / "out"), "--workers", "1", "--quiet"]) == INTERNAL_ERROR
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "internal error" in last and "1 file(s), 0 deployment stage(s); the machine refused 1 file(s)" in last, last
