@@ -258,7 +258,7 @@ def test_a_dba_written_otherwise_reads_as_its_twin(sim, tmp_path, variant):
 
 
 def test_a_dba_of_labels_only_is_kept_as_a_log_of_no_record(sim, tmp_path):
-    """dbd2asc of a log of no record (an idle science computer) gives the labels and nothing more:
+    """A DBA cut short after its labels (dbd2asc prints a first cycle even for a log of no record):
     it had been rejected, 'unreadable data line: Empty CSV file', exit 1."""
     source = sorted((sim / "dba").glob("*.dba"))[0]
     empty = _rows_changed(source.read_bytes(), lambda r: b"")

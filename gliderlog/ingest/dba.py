@@ -106,7 +106,7 @@ class DbaAdapter:
         # Lines end with a space, which the CSV reader sees as one more, empty, column (before the
         # '\r' of a file written on Windows, which the reader takes as part of the line end)
         body = _single_spaced(data[start:])
-        if not body.strip():  # dbd2asc of a log of no record (an idle science computer), or cut short there
+        if not body.strip():  # cut short after its labels (dbd2asc prints a first cycle even for a log of no record)
             return DecodedLog(table=_no_rows(names, types), sensors=list(zip(names, units, sizes)), header=fields,
                               flags=["no records: the label lines and nothing after them"])
         trailing = (body[: body.find(b"\n")] if b"\n" in body else body).rstrip(b"\r").endswith(b" ")
