@@ -34,7 +34,7 @@ def machine_refusal(exc: BaseException | None) -> str | None:
             where = f" ({exc.filename})" if exc.filename else ""
             return f"{MACHINE_REFUSED}: {os.strerror(exc.errno)}{where}"
         code = getattr(exc, "sqlite_errorcode", None)  # extended codes keep the primary one in the low byte
-        if isinstance(code, int) and code & 0xFF in _SQLITE_CODES:
+        if isinstance(code, int) and (code & 0xFF) in _SQLITE_CODES:
             return f"{MACHINE_REFUSED}: {exc} (the watch ledger)"
         exc = exc.__cause__
     return None
