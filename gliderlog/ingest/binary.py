@@ -12,7 +12,7 @@ import pyarrow as pa
 
 from gliderlog.ingest import cache
 from gliderlog.ingest.base import DecodedLog, LogIdentity, ReadContext, RejectedFile, kind_of_ext, parse_long_name
-from gliderlog.ingest.cycles import undecoded_bytes
+from gliderlog.ingest.cycles import data_end, undecoded_bytes
 from gliderlog.ingest.columns import TIME_SENSORS, clock_flags, decoded_to_arrow, merged_time, name_flags, time_from_seconds
 from gliderlog.ingest.slocum_header import (compressed, fileopen_to_unix, is_compressed, lz4_blocks, parse_ascii_header,
                                             plain_bytes)
@@ -171,7 +171,7 @@ class BinaryAdapter:
                 f"corrupt tail: {left} bytes after record {max(n - 1, 0)} could not be decoded; "
                 f"kept the {max(n - 1, 0)} good records before it"
             )
-        elif byte_order == "big" and not plain[-3:].rstrip(b"\r\n").endswith(b"X"):
+        elif byte_order == "big" and data_end(data) == len(data):
             # big-endian firmware closes every log with 'X' (every big-endian real log we hold but
             # the one with a corrupt tail; one repository's copy has a newline after it); little-
             # endian logs end with their last record

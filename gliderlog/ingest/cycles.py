@@ -28,9 +28,10 @@ def states_of(state_bytes: np.ndarray, n_sensors: int) -> np.ndarray:
 
 
 def data_end(data: np.ndarray) -> int:
-    """Offset of the end of the cycles: before a closing 'X' (and a newline a copy added), else the end."""
+    """Offset of the end of the cycles: before a closing 'X' (and a newline a copy added, two bytes
+    at most), else the end."""
     end = len(data)
-    while end and data[end - 1] in (0x0A, 0x0D):
+    while end > len(data) - 2 and end and data[end - 1] in (0x0A, 0x0D):
         end -= 1
     return end - 1 if end and data[end - 1] == END else len(data)
 

@@ -11,7 +11,7 @@ from gliderlog.ingest.base import LogIdentity
 from gliderlog.ingest.cache import cache_found, missing_cache
 from gliderlog.ingest.catalog import walk
 from gliderlog.ingest.run import file_sha256
-from gliderlog.status import MACHINE_REFUSED
+from gliderlog.status import refused
 from gliderlog.watch.ledger import FileRow
 
 __all__ = ["moved_files", "replaced_rows", "scan_inbox"]
@@ -108,7 +108,7 @@ def _cache_now_found(row: FileRow, path: Path, cache_dirs: tuple[Path, ...]) -> 
 
 
 def _machine_refused(row: FileRow) -> bool:
-    return row.status == "rejected" and (row.reason or "").startswith(MACHINE_REFUSED)
+    return row.status == "rejected" and refused(row.reason or "")
 
 
 def _output_gone(row: FileRow, out: Path | None) -> bool:
