@@ -58,17 +58,16 @@ def _process(args) -> int:
         print(f"gliderlog process: {exc}", file=sys.stderr)
         return USAGE
     if not args.quiet:
-        from gliderlog.export.base import export_notes
-        from gliderlog.nav.latest import latest_line, navigation_notes
+        from gliderlog.nav.latest import deployment_lines
 
         for d in ingest.deployments:
             state = "FAILED (see report.json)" if d.name in failed else "navigation/ and replay/ written"
             n = len(d.files)
             print(f"{d.folder}: {n} file{'' if n == 1 else 's'}, {len(d.rejects)} rejected; {state}")
-            line = latest_line(d.folder) if d.name not in failed else None
+            line, notes = deployment_lines(d.folder) if d.name not in failed else (None, [])
             if line:
                 print(f"  {line}")
-            for note in [*navigation_notes(d.folder), *export_notes(d.folder)] if d.name not in failed else ():
+            for note in notes:
                 print(f"  note: {note}")
     return _status(ingest, failed)
 

@@ -41,13 +41,10 @@ class ExportResult:
         return out
 
 
-def export_notes(folder: Path) -> list[str]:
-    """What a deployment's export left undone, from its report.json (for the lines `process` and
+def export_notes(report: dict) -> list[str]:
+    """What a deployment's export left undone, from its report (for the lines `process` and
     `watch` print under the deployment): profiles left out, formats not written."""
-    try:
-        section = json.loads((folder / "report.json").read_text()).get("export") or {}
-    except (OSError, ValueError, AttributeError):
-        return []
+    section = report.get("export") or {}
     notes = []
     for fmt, summary in section.items() if isinstance(section, dict) else ():
         if not isinstance(summary, dict):

@@ -14,25 +14,31 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-__all__ = ["latest_line", "navigation_notes"]
+__all__ = ["deployment_lines", "latest_line", "navigation_notes"]
 
 
 def _deg(value: float, pos: str, neg: str) -> str:
     return f"{abs(value):.4f}°{pos if value >= 0 else neg}"
 
 
-def _method(folder: Path) -> str | None:
+def deployment_lines(folder: Path) -> tuple[str | None, list[str]]:
+    """The deployment's line (`latest_line`) and the notes printed under it: what navigation had
+    to assume and what its export left undone, its report.json read once."""
+    from gliderlog.export.base import export_notes
+
     try:
-        nav = json.loads((folder / "report.json").read_text()).get("navigation") or {}
-        return nav.get("method") if isinstance(nav, dict) else None
-    except (OSError, ValueError, AttributeError):
-        return None
+        report = json.loads((folder / "report.json").read_text())
+    except (OSError, ValueError):
+        report = {}
+    report = report if isinstance(report, dict) else {}
+    nav = report.get("navigation") if isinstance(report.get("navigation"), dict) else {}
+    return latest_line(folder, nav.get("method")), [*navigation_notes(nav), *export_notes(report)]
 
 
-def latest_line(folder: Path) -> str | None:
+def latest_line(folder: Path, method: str | None = None) -> str | None:
     """'last fix <UTC> at <lat> <lon>; dive <n>: current <speed> ± <err> m/s toward <deg>°' (the
     latest valid fix; the latest dive with a current) for the deployment in `folder`, each part only
-    where its table has one (None: neither)."""
+    where its table has one (None: neither); `method` the navigation method that made them."""
     nav = folder / "navigation"
     parts = []
     try:
@@ -53,18 +59,13 @@ def latest_line(folder: Path) -> str | None:
         k = known[-1]
         toward = math.degrees(math.atan2(u[k], v[k])) % 360.0
         sigma = f" ± {err[k]:.3f}" if np.isfinite(err[k]) else ""
-        if sigma and _method(folder) != "smoother":  # their err_mps is the fixes' share alone: read as a bound
+        if sigma and method != "smoother":  # their err_mps is the fixes' share alone: read as a bound
             sigma += " (fixes' share)"
         parts.append(f"dive {dive[k]}: current {math.hypot(u[k], v[k]):.3f}{sigma} m/s toward {toward:03.0f}°")
     return "; ".join(parts) or None
 
 
-def navigation_notes(folder: Path) -> list[str]:
-    """The navigation warnings of the deployment's report.json (none where it has none, or no
-    readable report)."""
-    try:
-        nav = json.loads((folder / "report.json").read_text()).get("navigation") or {}
-    except (OSError, ValueError, AttributeError):
-        return []
-    warnings = nav.get("warnings") if isinstance(nav, dict) else None
+def navigation_notes(nav: dict) -> list[str]:
+    """The warnings of a report's navigation section (none where it has none)."""
+    warnings = nav.get("warnings")
     return [str(w) for w in warnings] if isinstance(warnings, list) else []

@@ -12,8 +12,7 @@ from pathlib import Path
 from gliderlog.ingest.report import say_copies
 from gliderlog.ingest.run import STATE_DIR
 from gliderlog.executors import make_executor
-from gliderlog.export.base import export_notes
-from gliderlog.nav.latest import latest_line, navigation_notes
+from gliderlog.nav.latest import deployment_lines
 from gliderlog.pipeline import load_pipeline
 from gliderlog.status import MACHINE, OK, REJECTED, UsageError, failure_status, machine_refusal
 from gliderlog.watch.job import PassResult, inbox_to_outputs
@@ -43,10 +42,9 @@ def one_pass(inbox: Path, out: Path, *, config: dict, cache_dirs=(), settle_s: f
             print(f"{len(result.decoded)} file(s) decoded{copies}{moved}, {len(result.rejected)} rejected, "
                   f"{len(result.deferred)} deferred; re-derived: {', '.join(result.derived) or 'none'}")
             for name in result.derived:
-                line = latest_line(out / name) if name not in result.failed else None
+                line, notes = deployment_lines(out / name) if name not in result.failed else (None, [])
                 if line:
                     print(f"  {name}: {line}")
-                notes = [*navigation_notes(out / name), *export_notes(out / name)] if name not in result.failed else []
                 for note in notes:
                     print(f"  {name}: note: {note}")
     return result
