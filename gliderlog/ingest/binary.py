@@ -122,10 +122,11 @@ class BinaryAdapter:
         cache.check_sensor_list(listing, total, per_cycle, where)  # the decoder sizes buffers from it
         import xarray_dbd  # here, not at the top: `libraries`
 
-        misnamed = (plain is not raw) != is_compressed(ident.ext)  # the decoder goes by the name
+        lz4 = plain is not raw  # plain_bytes gives the file itself when it is not LZ4-framed
+        misnamed = lz4 != is_compressed(ident.ext)  # the decoder goes by the name
         decode = path
         if misnamed:  # a copy under the name its content has, in the run's scratch space
-            swapped = ident.ext[0] + ("cd" if plain is not raw else "bd")
+            swapped = ident.ext[0] + ("cd" if lz4 else "bd")
             fd, name = tempfile.mkstemp(suffix=f".{swapped}", dir=ctx.scratch_cache)
             with os.fdopen(fd, "wb") as f:
                 f.write(raw)
@@ -148,7 +149,7 @@ class BinaryAdapter:
         n = int(result["n_records"])
         flags = []
         if misnamed:
-            flags.append(f"named .{ident.ext} but {'LZ4-compressed' if plain is not raw else 'not compressed'}: "
+            flags.append(f"named .{ident.ext} but {'LZ4-compressed' if lz4 else 'not compressed'}: "
                          "read as its content is")
         got = cache.list_crc(listing)
         if got != crc.lower():  # two lines swapped decode silently, each under the other's name

@@ -84,7 +84,7 @@ def first_cycle_rows(table: pa.Table) -> np.ndarray:
     if science is None or not science.any():
         return np.zeros(1, dtype=np.int64)
     for name in table.column_names:
-        if not name.startswith("sci_") and name not in ("m_present_time", "__trailing__"):
+        if not name.startswith("sci_") and name != "m_present_time":
             science &= ~_set(table, name)
     if not science.any() or science.all():
         return np.zeros(1, dtype=np.int64)

@@ -169,7 +169,6 @@ class CsvAdapter:
         rows_in_file = table.num_rows
         if mapping is None:  # dbd2csv prints each computer's first cycle too (a mapped export is its own)
             table = without_rows(table, first_cycle_rows(table))
-        if mapping is None:
             clocks = {t: table.column(t).to_numpy(zero_copy_only=False).astype("float64") for t in TIME_SENSORS if t in columns}
             seconds = merged_time(clocks)
             units = {}

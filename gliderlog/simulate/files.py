@@ -41,7 +41,7 @@ def merged_table(flight: SensorTable, science: SensorTable,
         if first_cycles is not None and part.n_records:  # a log of no record: no first cycle either
             first = first_cycles[i]
             if first is None:
-                first = {name: col[0] for name, col in rows.items() if part.n_records and name in part.columns}
+                first = {name: col[0] for name, col in rows.items() if name in part.columns}
             rows = {name: np.concatenate(([first.get(name, np.nan)], col)) for name, col in rows.items()}
         parts.append(rows)
     columns = {s.name: np.concatenate([parts[0][s.name], parts[1][s.name]]) for s in sensors}
