@@ -147,3 +147,19 @@ def test_a_stale_first_fix_of_a_short_surfacing_is_blamed_not_its_one_good_succe
     t, lat, lon, st, hd = _records(pts)
     df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd)
     assert np.flatnonzero(df.reject_reason == "speed").tolist() == stale
+
+
+def test_an_unset_hdop_is_no_hdop():
+    """m_gps_uncertainty holds the firmware's "never set" 69696969 (69696968 as the float32 it is
+    logged in) on some gliders (amadeus, unit_997): no HDOP, not one of 70 million. The fix keeps
+    its verdict from the other checks; the table says NaN, not an accuracy of 139,393 km, and
+    an HDOP limit does not reject it for that."""
+    pts = _surfacing(1000.0, n=4)
+    pts[1] = pts[1][:4] + (float(np.float32(NMEA_SENTINEL)),)
+    pts[2] = pts[2][:4] + (NMEA_SENTINEL,)
+    pts[3] = pts[3][:4] + (-1.0,)
+    t, lat, lon, st, hd = _records(pts)
+    df, _ = extract_fixes(t, lat, lon, status=st, hdop=hd, hdop_max=5.0)
+    assert df.valid.all(), df.reject_reason.tolist()
+    assert df.hdop.iat[0] == 1.0 and df.hdop.iloc[1:].isna().all()
+    assert df.accuracy_m.iat[0] == 2.0 and df.accuracy_m.iloc[1:].isna().all()

@@ -28,7 +28,9 @@ from gliderlog.nav.arrays import ffill
 from gliderlog.nav.currents import to_datetime
 from gliderlog.nav.geodesy import geodetic_to_enu_m, nmea_to_deg, position_reject_reason
 
-__all__ = ["FIX_COLUMNS", "extract_fixes", "speed_outliers"]
+__all__ = ["FIX_COLUMNS", "HDOP_MAX_NMEA", "extract_fixes", "speed_outliers"]
+
+HDOP_MAX_NMEA = 100.0  # NMEA GGA gives HDOP as 0.5-99.9
 
 FIX_COLUMNS = ["time", "lat", "lon", "north_m", "east_m", "status", "hdop", "accuracy_m", "surfacing", "valid",
                "reject_reason"]
@@ -110,6 +112,9 @@ def extract_fixes(time_s, lat_nmea, lon_nmea, *, status=None, hdop=None, accurac
         st_ff = ffill(np.asarray(status, "float64"))[rec]
         st = np.where(np.isfinite(st), st, st_ff)
     hd = at_fix(hdop)
+    # NMEA's HDOP runs 0.5-99.9; outside it (the firmware's unset 69696969, 69696968 in float32)
+    # the receiver gave no quality: NaN, not an accuracy of thousands of kilometres
+    hd = np.where((hd >= 0) & (hd < HDOP_MAX_NMEA), hd, np.nan)
     acc_in = at_fix(accuracy_m)
     reason = position_reject_reason(la, lo)
     ok = reason == ""
