@@ -162,3 +162,31 @@ def test_without_offsets_the_depth_rule_is_unchanged():
     t, z, fix, surface = _glider_day(offsets=False)
     ph = detect_phases(t, z, fix_record=fix)
     np.testing.assert_array_equal(ph.underwater, z > 1.0)
+
+
+def test_x_dr_state_is_not_carried_into_segments_that_do_not_log_it():
+    """A full-resolution segment logs x_dr_state and ends at the surface (state 4); the decimated
+    segments after it do not log the sensor. Its last state is no knowledge of theirs: their yo
+    tops (2 m, above the 3 m a dive must reach, below the 1 m of the surface) stay in one dive,
+    as depth alone says (amadeus: .dbd then .sbd; the carried 4 made each yo top a surfacing).
+    A later segment that logs the state starts unknown, until its first logged value."""
+    from gliderlog.nav.navigate import NavParams as Params
+    from gliderlog.nav.records import concat_segments
+    from gliderlog.nav.stages import find_phases
+
+    t0 = np.arange(0.0, 600.0, 4.0)  # segment A: surface, state logged
+    a = {"m_depth": np.full(len(t0), 0.2), "x_dr_state": np.full(len(t0), np.nan)}
+    a["x_dr_state"][[0, 50]] = [3.0, 4.0]
+    t1 = np.arange(600.0, 4200.0, 4.0)  # segment B: one dive of yos with 2 m tops, no state sensor
+    s = (t1 - 600.0) / 3600.0
+    z = 2.0 + 60.0 * np.abs(np.sin(3 * np.pi * s))
+    z[:10], z[-10:] = np.linspace(0.2, 2.0, 10), np.linspace(2.0, 0.2, 10)
+    b = {"m_depth": z}
+    t2 = np.arange(4200.0, 4800.0, 4.0)  # segment C: the surface again, the state sensor logged, no value
+    c = {"m_depth": np.full(len(t2), 0.2), "x_dr_state": np.full(len(t2), np.nan)}
+    records = concat_segments([("a", t0, a), ("b", t1, b), ("c", t2, c)])
+    ph = find_phases(records, Params())
+    assert len(ph.dives) == 1, ph.dives
+    dive_b = (records.segment == 1) & (records.get("m_depth") > 1.0)
+    assert ph.underwater[dive_b].all()
+    assert not ph.underwater[records.segment == 2].any()

@@ -140,10 +140,12 @@ def _nearest_deeper(d, i: int, level: float, step: int) -> int | None:
         width *= 4
 
 
-def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_depth_m: float = 1.0,
-                  min_dive_depth_m: float = 3.0, min_surface_s: float = 60.0) -> Phases:
+def detect_phases(time_s, depth_m, *, x_dr_state=None, state_carried=None, fix_record=None,
+                  surface_depth_m: float = 1.0, min_dive_depth_m: float = 3.0, min_surface_s: float = 60.0) -> Phases:
     """Classify records and number dives/surfacings (see module doc). `fix_record`: bool per
-    record, True where a GPS position was logged."""
+    record, True where a GPS position was logged. `state_carried`: bool per record, whether its
+    source carries x_dr_state at all (None: all do); the state is not carried forward into records
+    whose source does not, nor from them into the next that does (unknown until it is logged)."""
     time_s = np.asarray(time_s, dtype="float64")
     n = len(time_s)
     fix_record = np.zeros(n, bool) if fix_record is None else np.asarray(fix_record, bool)
@@ -151,8 +153,10 @@ def detect_phases(time_s, depth_m, *, x_dr_state=None, fix_record=None, surface_
     under = _from_depth(time_s, depth_m, fix_record, surface_depth_m, min_dive_depth_m, min_surface_s)
     state = _clean_state(x_dr_state)
     if state is not None:
+        if state_carried is not None:  # -1, no state, stands for "not known here" until ffill is done
+            state = np.where(np.asarray(state_carried, bool), state, -1.0)
         st = ffill(state)
-        known = np.isfinite(st)
+        known = st >= 0
         deep = ffill_bfill(depth_m) > min_dive_depth_m if np.isfinite(depth_m).any() else np.zeros(n, bool)
         under = np.where(known, (st == 1) | deep, under)
     dive = np.full(n, -1, np.int64)

@@ -49,6 +49,9 @@ class FlightRecords:
     # records dropped as their clock did not advance: how many, the largest step back (s), per segment name
     clock_dropped: dict[str, int] = field(default_factory=dict)
     clock_back_s: float = 0.0
+    # per segment, the sensors its source carries (None: not known, as if every one did): a sensor
+    # logged on change is known in a segment that carries it, not carried into one that does not
+    segment_sensors: tuple[frozenset[str], ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.time_s)
@@ -67,6 +70,12 @@ class FlightRecords:
     def has(self, name: str) -> bool:
         col = self.sensors.get(name)
         return col is not None and bool(np.isfinite(col).any())
+
+    def carried(self, name: str) -> np.ndarray:
+        """Per record, whether its segment's source carries the sensor (logged or not updated)."""
+        if self.segment_sensors is None:
+            return np.ones(len(self.time_s), bool)
+        return np.array([name in s for s in self.segment_sensors], bool)[self.segment]
 
 
 def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) -> FlightRecords:
@@ -104,9 +113,12 @@ def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int
                              dtype=np.int64)]
     sensors: dict[str, np.ndarray] = {}
     impossible: dict[str, int] = {}
+    carried = []
     for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
         rows = kept[a:b]
-        for k, values in read(i).items():
+        part_sensors = read(i)
+        carried.append(frozenset(part_sensors))
+        for k, values in part_sensors.items():
             values = _not_updated_as_nan(values)
             values = values if rows.all() else values[rows]
             if keep is None or k in keep:
@@ -122,7 +134,8 @@ def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int
             for name, count in drop_impossible({k: part}).items():
                 impossible[name] = impossible.get(name, 0) + count
     return FlightRecords(time_s, segment, names, dict(sorted(sensors.items())),
-                         {k: impossible[k] for k in PHYSICAL_LIMITS if k in impossible}, clock_dropped, clock_back_s)
+                         {k: impossible[k] for k in PHYSICAL_LIMITS if k in impossible}, clock_dropped, clock_back_s,
+                         tuple(carried))
 
 
 def _not_updated_as_nan(values: np.ndarray) -> np.ndarray:

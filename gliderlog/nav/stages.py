@@ -54,7 +54,8 @@ def dr_state(records: FlightRecords, params: NavParams) -> np.ndarray | None:
 def find_phases(records: FlightRecords, params: NavParams) -> Phases:
     t = np.asarray(records.time_s, "float64")
     fix_record = np.isfinite(records.get("m_gps_lat")) | np.isfinite(records.get("m_gps_lon"))
-    return detect_phases(t, records.get("m_depth"), x_dr_state=dr_state(records, params), fix_record=fix_record,
+    return detect_phases(t, records.get("m_depth"), x_dr_state=dr_state(records, params),
+                         state_carried=records.carried("x_dr_state"), fix_record=fix_record,
                          surface_depth_m=params.surface_depth_m, min_dive_depth_m=params.min_dive_depth_m,
                          min_surface_s=params.min_surface_s)
 
