@@ -91,10 +91,15 @@ def glider_current_in_use(dives: pd.DataFrame, water_vx, water_vy, mag_var_rad,
 
 
 def running_field(u_mps, v_mps, dist_to_end_m, total_m) -> tuple[np.ndarray, np.ndarray]:
-    """The reference method's current-field update, in dive order:
-    field <- (distance_to_end / total_distance) x (discrepancy rate) + field (unknown rates add 0)."""
+    """The reference method's current-field update, in dive order, as the seed states it:
+    field <- (distance_to_end / total_distance) x (discrepancy rate) + field. A sum, not a mean: it
+    grows with the dives beyond any one dive's current, and is kept for comparison with the
+    reference. Unknown rates add 0; before the first known one there is no field (NaN)."""
+    u_mps, v_mps = np.asarray(u_mps, "float64"), np.asarray(v_mps, "float64")
     w = np.clip(np.asarray(dist_to_end_m, "float64") / total_m, 0.0, 1.0) if total_m > 0 else np.zeros(len(u_mps))
-    return np.cumsum(np.nan_to_num(w * u_mps)), np.cumsum(np.nan_to_num(w * v_mps))
+    known = np.logical_or.accumulate(np.isfinite(u_mps) & np.isfinite(v_mps))
+    fu, fv = np.cumsum(np.nan_to_num(w * u_mps)), np.cumsum(np.nan_to_num(w * v_mps))
+    return np.where(known, fu, np.nan), np.where(known, fv, np.nan)
 
 
 def dive_currents(time_s, dives: pd.DataFrame, span_of_dive, df_e_m, df_n_m, duration_s, sigma_m, lat, lon,
