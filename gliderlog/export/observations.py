@@ -112,6 +112,26 @@ def track_position(traj: pd.DataFrame, t: np.ndarray) -> tuple[np.ndarray, np.nd
     return out_lat, (out_lon + 180.0) % 360.0 - 180.0
 
 
+def _check_track_is_current(folder: Path, report: dict) -> None:
+    """The track must be of raw/ as the report lists it: `ingest` into a processed deployment
+    replaces its report with one of no navigation and leaves navigation/ as the old logs' (a copy of
+    raw/ and navigation/ without any report has nothing to check against)."""
+    if not report.get("files"):
+        return
+    nav = report.get("navigation")
+    digest = nav.get("inputs_digest") if isinstance(nav, dict) else None
+    try:
+        made_from = (pq.read_metadata(folder / "navigation" / "trajectory.parquet").metadata or {}).get(b"gliderlog.inputs")
+    except (OSError, ValueError) as exc:
+        raise ExportError(f"{folder.name}: navigation/trajectory.parquet unreadable ({exc}): run gliderlog process on "
+                          "its logs first") from None
+    if digest is None or made_from != digest.encode():
+        why = nav["error"] if isinstance(nav, dict) and "error" in nav else \
+            "raw/ has changed since (ingested again?)" if digest is None else "the report and the track disagree"
+        raise ExportError(f"{folder.name}: navigation/ is not the track of raw/ as it is now ({why}): run gliderlog "
+                          "process on its logs first")
+
+
 def build_observations(folder: Path, report: dict | None = None) -> Observations:
     """The deployment's CTD records with position, depth, salinity, density and flags. `report`:
     the deployment's report as the run deriving it holds it (its report.json on disk, where not
@@ -160,6 +180,7 @@ def build_observations(folder: Path, report: dict | None = None) -> Observations
 
     import gsw  # here: `CTD` is read where no export runs (pipeline.narrow_columns)
 
+    _check_track_is_current(folder, report)
     traj = pd.read_parquet(folder / "navigation" / "trajectory.parquet", columns=["time", "lat", "lon"])
     lat, lon = track_position(traj, t)
     p, temp, cond = cols["pressure"], cols["temperature"], cols["conductivity"]
