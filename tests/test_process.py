@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,11 @@ def test_report_per_dive_figures_are_those_of_currents_parquet(sample_processed)
     assert per["dive"].tolist() == cur["dive"].tolist()
     for col in ("t_start", "t_end"):
         assert (pd.to_datetime(per[col]) == cur[col]).all(), col
+        # RFC 3339 in UTC, as the report's other times ("2025-05-01T00:07:09.031004928Z"), which
+        # strict parsers take; the standard library's reads it to the microsecond
+        for text, want in zip(per[col], cur[col]):
+            assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?Z", text), text
+            assert abs(datetime.fromisoformat(text).timestamp() - want.timestamp()) < 2e-6  # truncated to the microsecond
     np.testing.assert_allclose(per["closing_error_m"], cur["closing_error_m"], rtol=1e-12)
     assert ((per["underwater_s"] > 0) & (per["underwater_s"] <= (cur["t_end"] - cur["t_start"]).dt.total_seconds() + 60)).all()
 

@@ -7,6 +7,7 @@ from dataclasses import asdict
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 
 from gliderlog.nav.arrays import ffill
 from gliderlog.nav.deadreckon import dive_step_bounds
@@ -122,6 +123,11 @@ def _clock_warning(records: FlightRecords) -> list[str]:
             f"or repeated a time) in {names}"]
 
 
+def _rfc3339(times: pd.Series) -> list[str | None]:
+    """UTC times as the report's others are written ("...T00:07:09.031004928Z"), None for NaT."""
+    return [None if pd.isna(x) else x.isoformat().replace("+00:00", "Z") for x in times]
+
+
 def navigation_report(params: NavParams, records: FlightRecords, phases: Phases, fixes: Fixes, dr: DeadReckoning,
                       correction: Correction, track: Track, currents: Currents) -> dict:
     dives = phases.dives
@@ -138,7 +144,7 @@ def navigation_report(params: NavParams, records: FlightRecords, phases: Phases,
     underwater = (t[came_up] - t[left]).tolist() if nd else []
     cur = currents.table
     closing = cur.closing_error_m.to_numpy()
-    t_start, t_end = [str(x) for x in cur.t_start], [str(x) for x in cur.t_end]
+    t_start, t_end = _rfc3339(cur.t_start), _rfc3339(cur.t_end)
     per_dive = [{
         "dive": d, "t_start": t_start[d], "t_end": t_end[d], "underwater_s": underwater[d],
         "closing_error_m": _num(closing[d]), "prediction_error_m": _num(pred[d]),
