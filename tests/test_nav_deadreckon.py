@@ -59,7 +59,8 @@ def test_speed_from_pitch_and_angle_of_attack():
     assert u3[0] < u[0]  # the glide path is steeper than the body: less horizontal speed
     flat = speed_from_pitch(t, z, np.full(len(t), math.radians(2.0)))
     np.testing.assert_allclose(flat, 0.0)
-    np.testing.assert_allclose(speed_from_pitch(t, np.full(len(t), np.nan), pitch), 0.0)  # no depth: no speed
+    assert np.isnan(speed_from_pitch(t, np.full(len(t), np.nan), pitch)).all()  # no depth: speed unknown, not 0
+    assert np.isnan(speed_from_pitch(t, z, np.full(len(t), np.nan))).all()  # no pitch: the same
 
 
 def test_forward_rule_holds_each_velocity_over_the_following_step():

@@ -397,3 +397,28 @@ def test_a_dive_s_mid_point_between_records_either_side_of_the_antimeridian():
     dives = pd.DataFrame({"dive": [0], "i_start": [0], "i_end": [3]})
     c = dive_currents(t, dives, [-1], [], [], [], [], lat, lon, np.zeros(4), 0.0)
     assert abs(c.lon_uv.iloc[0]) == pytest.approx(180.0, abs=1e-9)
+
+
+def test_distance_through_water_needs_speed_not_heading():
+    """The report's distance through water is the speed's integral under water: an export without
+    headings (no dead reckoning) still swam it (it read 0 m there, and a dive without headings
+    counted for nothing). With no speed known either, it is null, not 0."""
+    m = simulate_mission(1, 3)
+    full = navigate(records_of(m), NavParams(method="linear")).report["distance_through_water_m"]
+    blind = navigate(records_of(m, drop=("m_heading",)), NavParams(method="linear")).report
+    assert blind["distance_through_water_m"] == pytest.approx(full, rel=1e-9)
+    assert full > 10_000
+    none = navigate(records_of(m, drop=("m_heading", "m_speed", "m_pitch")), NavParams(method="linear")).report
+    assert none["distance_through_water_m"] is None
+
+
+@pytest.mark.parametrize("method", ["linear", "smoother"])
+def test_no_speed_at_all_is_no_dead_reckoning_not_a_glider_standing_still(method):
+    """Neither m_speed nor m_pitch logged: nothing says how fast the glider swam. Taken as 0 m/s,
+    every dive's ground track became its "current" (0.30 m/s north for a true 0.02); the dives
+    are blind instead, as without headings: no current, the track between the fixes, said."""
+    m = simulate_mission(1, 3)
+    res = navigate(records_of(m, drop=("m_speed", "m_pitch")), NavParams(method=method))
+    assert res.currents.u_mps.isna().all() and res.currents.v_mps.isna().all()
+    assert any("no dead reckoning" in w for w in res.report["warnings"]), res.report["warnings"]
+    assert res.trajectory.lat.notna().all()

@@ -66,12 +66,12 @@ def speed_from_pitch(time_s, depth_m, pitch_rad, *, angle_of_attack_deg: float =
     shrinks): decimated files log pitch once in a few minutes, and a climb's pitch carried into the
     next descent (typically 25 deg against 16 deg) makes that descent's speed wrong by half.
     Records pitched less than `min_pitch_deg` (inflections, surface) get 0; results are capped at
-    `max_speed_mps`."""
+    `max_speed_mps`. Without any logged depth or pitch the speed is unknown (NaN), not 0."""
     t = np.asarray(time_s, "float64")
     d = np.asarray(depth_m, "float64")
     ok = np.isfinite(d)
     if len(t) < 2 or not ok.any():
-        return np.zeros(len(t))
+        return np.full(len(t), np.nan)
     z = np.interp(t, t[ok], d[ok])  # held at the first and last logged value beyond them
     w = np.gradient(z, t)
     raw = np.asarray(pitch_rad, "float64")
@@ -83,7 +83,7 @@ def speed_from_pitch(time_s, depth_m, pitch_rad, *, angle_of_attack_deg: float =
     with np.errstate(all="ignore"):
         u = np.abs(w) / np.tan(glide)
     u = np.where((p >= math.radians(min_pitch_deg)) & np.isfinite(u), u, 0.0)
-    return np.minimum(u, max_speed_mps)
+    return np.where(np.isfinite(p), np.minimum(u, max_speed_mps), np.nan)
 
 
 def water_velocity_mps(speed_mps, heading_true_rad) -> tuple[np.ndarray, np.ndarray]:

@@ -105,7 +105,7 @@ class DeadReckoning:
     ve_mps: np.ndarray
     vn_mps: np.ndarray
     heading_mag_rad: np.ndarray
-    through_water_m: float
+    through_water_m: float | None  # None: no speed known under water
     blind: np.ndarray
     speed_source: str  # the one used: "pitch" where m_speed is absent
     declination_deg: np.ndarray | float = 0.0
@@ -152,14 +152,19 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
     known = np.isfinite(speed) & np.isfinite(heading)
     if not records.has("m_heading"):
         warnings.append("m_heading never logged: no dead reckoning; currents unknown, dives interpolated between fixes")
+    if source == "pitch" and not records.has("m_pitch"):
+        warnings.append("m_speed and m_pitch never logged: no speed, so no dead reckoning; currents unknown, "
+                        "dives interpolated between fixes")
     under = phases.underwater
     ve, vn = water_velocity_mps(speed, heading)
     moving, step_known, _ = moving_steps(under, known.astype(float), known.astype(float), params.dr_step)
     unknown_s = underwater_time_s(t, moving & (step_known < 0.5))  # moving steps of unknown velocity
     moving, ve, vn = moving_steps(under, ve, vn, params.dr_step)
     cum_s = underwater_time_s(t, moving)
-    step_m = np.where(moving, np.hypot(ve, vn) * np.diff(t, prepend=t[:1]), 0.0) if len(t) else np.zeros(0)
-    through_water = float(np.sum(step_m)) if len(t) else 0.0
+    # swum whether or not the heading is known (an export without headings still swam it)
+    swims = moving_steps(under, np.abs(np.nan_to_num(speed)), np.isfinite(speed).astype(float), params.dr_step)
+    through_water = float(np.sum(np.where(moving, swims[1] * np.diff(t, prepend=t[:1]), 0.0))) \
+        if np.any(moving & (swims[2] > 0.5)) else None
     hm = ffill(g("m_heading"))
     heading_mag = moving_steps(under, hm, hm, params.dr_step)[1]
 
