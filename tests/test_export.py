@@ -372,6 +372,9 @@ def test_profiles_the_track_does_not_reach_are_left_out_and_counted(real_logs, t
     left = int(re.search(r"ngdac: (\d+) profile\(s\) left out: the track does not reach them", err).group(1))
     files = _ngdac_files(dep)
     assert left > 0 and len(files) > 100
+    # exported by hand, the count is kept with what was written: in the format's manifest
+    manifest = json.loads((dep / "export" / "ngdac.manifest.json").read_text())
+    assert manifest["left_out_without_position"] == left and len(manifest["files"]) == len(files)
     for f in files:
         ds = xr.open_dataset(f)
         assert np.isfinite(ds.profile_lat.item()) and np.isfinite(ds.profile_lon.item()), f.name

@@ -96,4 +96,5 @@ class Manifest:
             if stale.exists():
                 stale.unlink()
                 result.removed.append(stale)
-        write_json(self.path, {"format": self.folder.name, "files": self.current})
+        write_json(self.path, {"format": self.folder.name, "files": self.current,
+                               "left_out_without_position": result.unplaced})
