@@ -114,10 +114,12 @@ def _export(args) -> int:
               f"{', '.join(map(str, unprocessed))}{hint}", file=sys.stderr)
         return USAGE
     inner = args.workers if args.executor == "local" and len(args.deployments) == 1 else 1  # one pool level
-    units = [(d, formats, meta, profile_params(section), inner) for d in args.deployments]
+    given = {d.absolute(): d for d in args.deployments}  # a Dask worker has its own working folder
+    units = [(d, formats, meta, profile_params(section), inner) for d in given]
     skipped = False
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet) as run:
         for folder, result in run.map_unordered(export_unit, units):
+            folder = given.get(folder, folder)
             for fmt, summary in result.items():
                 if "skipped" in summary:
                     skipped = True

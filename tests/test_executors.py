@@ -74,7 +74,13 @@ def test_workers_in_another_folder_are_given_absolute_paths(mission, tmp_path, m
         assert set(client.run(os.getcwd).values()) == {str(elsewhere)}
         assert main(["process", rel, "--out", "out", "--cache-dir", os.path.join(rel, "cache"),
                      "--executor", "dask", "--scheduler", c.scheduler_address, "--quiet"]) == 0
-    assert_same_outputs(tmp_path / "out", local)
+        assert_same_outputs(tmp_path / "out", local)
+        # export too (its deployment had gone as typed: "no CTD records", exit 1)
+        [dep] = [d.name for d in (tmp_path / "out").iterdir() if d.is_dir() and not d.name.startswith(".")]
+        assert main(["export", os.path.join("out", dep), "--format", "ngdac", "--metadata",
+                     str(REPO / "pipelines" / "metadata.example.toml"), "--executor", "dask",
+                     "--scheduler", c.scheduler_address, "--quiet"]) == 0
+        assert list((tmp_path / "out" / dep / "export" / "ngdac").glob("*.nc"))
 
 
 def test_a_worker_killed_mid_run_leaves_the_same_outputs(mission, tmp_path):
@@ -296,3 +302,82 @@ def test_the_dask_client_s_log_keeps_each_exception_on_one_line(caplog):
     assert [r.getMessage() for r in caplog.records] == ["Error in callback cb of <Future>: (ValueError: boom)",
                                                        "RuntimeError"]
     assert all(r.exc_info is None for r in caplog.records)
+
+
+def _server(reply: bytes | None):
+    """A TCP port that accepts and then says `reply` (None: nothing, ever): the dashboard's port
+    typed for the scheduler's, or another service there."""
+    import socket
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            held.append(conn)
+            if reply is not None:
+                conn.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv, f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+
+
+@pytest.mark.parametrize("reply", [None, b"SSH-2.0-OpenSSH_9.6\r\n" * 64])
+def test_a_scheduler_address_where_no_scheduler_answers_is_a_usage_error_in_bounded_time(reply, tmp_path, monkeypatch,
+                                                                                            capsys):
+    """A port that accepts but never answers (the dashboard's 8787 typed for 8786) held `process`
+    and every cron pass of `watch` for ever (Dask bounds the connect, not its handshake); one where
+    another service answers was exit 5 after a 3 EiB allocation. Both: exit 2 naming the address."""
+    from gliderlog.executors import dask as gl_dask
+
+    monkeypatch.setattr(gl_dask, "CONNECT_S", 2.0)
+    srv, address = _server(reply)
+    try:
+        started = time.monotonic()
+        assert main(["process", str(REPO / "sample_logs"), "--out", str(tmp_path / "o"), "--executor", "dask",
+                     "--scheduler", address, "--quiet"]) == 2
+        assert time.monotonic() - started < 30
+        assert f"cannot reach the Dask scheduler at {address!r}" in capsys.readouterr().err
+    finally:
+        srv.close()
+
+
+def _dies_on_dask_workers(x: int) -> int:
+    """Kills the Dask worker running it (as a worker's memory limit or its machine would) for x = 1,
+    and any process for x = 2 (as a decoder crashing on a damaged file would)."""
+    from distributed import get_worker
+
+    try:
+        get_worker()
+        on_worker = True
+    except ValueError:
+        on_worker = False
+    if x == 2 or (x == 1 and on_worker):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return 10 * x
+
+
+def test_a_unit_whose_dask_workers_die_is_confirmed_alone_before_it_counts_as_a_crash(monkeypatch):
+    """Dask gives up on a unit whose workers die (KilledWorker) whatever killed them: a memory limit
+    made good logs "damaged beyond reading", rejected for good (watch never reads a reject again),
+    and a deployment's derivation exit 5. The unit runs once more alone in a process here: its
+    result if that lives, on_crash only if it dies too; without on_crash the run fails naming it."""
+    import dask
+
+    from gliderlog.executors.dask import DaskExecutor
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with DaskExecutor(workers=1, quiet=True) as run:
+            got = list(run.map_unordered(_dies_on_dask_workers, [(0,), (1,), (2,), (3,)],
+                                         on_crash=lambda task, why: ("crashed", task[0], why)))
+            assert sorted(g for g in got if isinstance(g, int)) == [0, 10, 30], got
+            [crashed] = [g for g in got if isinstance(g, tuple)]
+            assert crashed[:2] == ("crashed", 2) and "so did a process of this machine" in crashed[2]
+            with pytest.raises(RuntimeError, match="so did a process of this machine"):
+                list(run.map_unordered(_dies_on_dask_workers, [(2,)]))

@@ -11,9 +11,11 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from gliderlog.executors.local import run_alone
 from gliderlog.status import ExecutorLost, UsageError
 
 CONNECT_S = 20.0  # to reach the scheduler
@@ -34,6 +36,43 @@ class _OneLine(logging.Filter):
         return True
 
 
+def _connect(Client, address: str):
+    """A client of the scheduler at `address`, or `UsageError` naming it within about CONNECT_S:
+    Dask bounds the TCP connect but not the handshake after it, so a port that accepts and never
+    answers (the dashboard's, typed for the scheduler's) would hold the command for ever; what
+    answers there and is no scheduler fails in any way its bytes make (a 3 EiB allocation)."""
+    got: dict = {}
+
+    def start():
+        try:
+            got["client"] = Client(address, timeout=CONNECT_S)
+        except BaseException as exc:  # anything from another service's bytes is "not a scheduler"
+            got["error"] = exc
+
+    thread = threading.Thread(target=start, name="gliderlog-dask-connect", daemon=True)
+    thread.start()
+    wait_s = CONNECT_S + 5.0  # Dask's own connect timeout first, then its answer
+    thread.join(wait_s)
+    if "client" in got:
+        return got["client"]
+    exc = got.get("error")
+    why = f"{type(exc).__name__}: {exc}" if exc is not None else \
+        f"it accepted the connection but did not answer as a Dask scheduler within {wait_s:g} s"
+    raise UsageError(f"cannot reach the Dask scheduler at {address!r}: {why} (the scheduler's own port, "
+                     "8786 by default, not the dashboard's)")
+
+
+def _confirmed(on_crash: Callable[[tuple, str], Any] | None, killed: Exception) -> Callable[[tuple, str], Any]:
+    """on_crash for a unit that killed Dask's workers and then this machine's process running it
+    alone; without one, the run fails as the local pool's does."""
+    def crashed(task: tuple, why: str):
+        reason = f"every worker running it died, and so did a process of this machine running it alone ({why})"
+        if on_crash is None:
+            raise RuntimeError(f"{reason}; Dask: {killed}")
+        return on_crash(task, reason)
+    return crashed
+
+
 class DaskExecutor:
     name = "dask"
 
@@ -50,10 +89,7 @@ class DaskExecutor:
         self._cluster = None
         self._where = f"the Dask scheduler at {address}" if address else "the LocalCluster"
         if address:
-            try:
-                self._client = Client(address, timeout=CONNECT_S)
-            except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address
-                raise UsageError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+            self._client = _connect(Client, address)
             try:  # a scheduler with no worker would hold the run (and the folder's lock) for ever
                 self._client.wait_for_workers(1, timeout=WORKERS_S)
             except (TimeoutError, OSError):
@@ -87,10 +123,13 @@ class DaskExecutor:
         for future in as_completed(futures):
             try:
                 result = future.result()
-            except KilledWorker as exc:  # Dask gave up after the task killed several workers
-                if on_crash is None:
-                    raise
-                result = on_crash(task_of[future.key], f"every worker running it died ({exc})")
+            except KilledWorker as exc:  # Dask gave up after the task's workers died, several times
+                # a worker dies for reasons of its own (its memory limit, its nanny, its machine):
+                # the unit is run once more alone in a process here, as the local pool confirms a
+                # crash, and only one that kills that process too is what it looks like (a decoder
+                # crashing on a damaged file); the rest is its result. Spawned, not forked: this
+                # process runs the client's threads
+                result = next(run_alone(fn, task_of[future.key], _confirmed(on_crash, exc), start="spawn"))
             except Exception as exc:
                 # nothing of ours cancels a unit: a cancelled one, or any failure once the client
                 # has lost its scheduler, is the cluster gone, not the unit's fault

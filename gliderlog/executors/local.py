@@ -58,7 +58,7 @@ class LocalExecutor:
                 # every unit in flight is suspect: each runs again alone, and the one that kills its
                 # process again goes to on_crash; the rest go on in a fresh pool
                 for suspect in inflight.values():
-                    yield from _alone(fn, suspect, on_crash)
+                    yield from run_alone(fn, suspect, on_crash)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -72,9 +72,11 @@ class LocalExecutor:
         self.close()
 
 
-def _alone(fn, task: tuple, on_crash):
+def run_alone(fn, task: tuple, on_crash, start: str | None = None):
+    """fn(*task) in a process of its own (started by `start`, else fork where the platform has
+    it): its result, or on_crash(task, why) if the process dies (one item, as a generator)."""
     methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    context = multiprocessing.get_context(start or ("fork" if "fork" in methods else "spawn"))
     with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
         try:
             yield solo.submit(fn, *task).result()
