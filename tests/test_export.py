@@ -415,25 +415,37 @@ def test_ctd_of_a_dbd2csv_export_is_exported_in_slocum_s_units(real_logs, tmp_pa
 
 
 def test_a_deployment_ingested_since_its_navigation_is_not_exported_from_the_old_track(tmp_path, capsys):
-    """`ingest` into a processed deployment brings raw/ new logs, but navigation/ is still the
-    track of the logs before: exporting from it placed the new profiles nowhere ("the track does
-    not reach them", exit 0) or at the old track. The export says to run process and writes
-    nothing; after process it exports."""
+    """`ingest` into a processed deployment bringing new flight logs leaves navigation/ the track of
+    the logs before: exporting from it placed the new profiles nowhere ("the track does not reach
+    them", exit 0) or at the old track. The export says to run process and writes nothing; after
+    process it exports. The same logs ingested again, or science logs only, leave the track what
+    it was: those export as before."""
     first = tmp_path / "first"
     for sub in ("dbd", "cache"):
         (first / sub).mkdir(parents=True)
         for f in sorted((SAMPLE / sub).iterdir()):
             if not f.name.startswith("sim_unit_01-2025-121-0-4"):
                 (first / sub / f.name).write_bytes(f.read_bytes())
+    science = tmp_path / "science"
+    science.mkdir()
+    (science / "sim_unit_01-2025-121-0-4.ebd").write_bytes((SAMPLE / "dbd" / "sim_unit_01-2025-121-0-4.ebd").read_bytes())
     out = tmp_path / "out"
-    assert main(["process", str(first), "--out", str(out), "--quiet"]) == 0
-    assert main(["ingest", str(SAMPLE), "--out", str(out), "--quiet"]) == 0
     folder = out / DEPLOYMENT
+    export = ["export", str(folder), "--format", "ngdac", "--metadata", str(EXAMPLE), "--quiet"]
+    assert main(["process", str(first), "--out", str(out), "--quiet"]) == 0
+    assert main(["ingest", str(first), "--out", str(out), "--quiet"]) == 0
+    assert main(export) == 0
+    assert main(["ingest", str(first), str(science), "--cache-dir", str(first / "cache"), "--out", str(out),
+                 "--quiet"]) == 0
+    assert main(export) == 0
+    for f in _ngdac_files(folder):
+        f.unlink()
+    assert main(["ingest", str(SAMPLE), "--out", str(out), "--quiet"]) == 0
     capsys.readouterr()
-    assert main(["export", str(folder), "--format", "ngdac", "--metadata", str(EXAMPLE), "--quiet"]) == 1
+    assert main(export) == 1
     err = capsys.readouterr().err
     assert "gliderlog process" in err and "not written" in err, err
     assert not _ngdac_files(folder)
     assert main(["process", str(SAMPLE), "--out", str(out), "--quiet"]) == 0
-    assert main(["export", str(folder), "--format", "ngdac", "--metadata", str(EXAMPLE), "--quiet"]) == 0
+    assert main(export) == 0
     assert _ngdac_files(folder)

@@ -113,23 +113,30 @@ def track_position(traj: pd.DataFrame, t: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def _check_track_is_current(folder: Path, report: dict) -> None:
-    """The track must be of raw/ as the report lists it: `ingest` into a processed deployment
-    replaces its report with one of no navigation and leaves navigation/ as the old logs' (a copy of
-    raw/ and navigation/ without any report has nothing to check against)."""
+    """The track must be of raw/'s flight logs as the report lists them: `ingest` bringing a
+    deployment new flight logs leaves navigation/ the old logs' track. The digest navigation/ was
+    made from (its tables' `gliderlog.inputs`) is made again from the report's files, this version
+    and the tables' own parameters, as `process` does to decide whether to navigate again (science
+    logs are not in it). Tables of an older layout without a digest, or a copy without a report,
+    have nothing to check against."""
     if not report.get("files"):
         return
-    nav = report.get("navigation")
-    digest = nav.get("inputs_digest") if isinstance(nav, dict) else None
+    from gliderlog import __version__
+    from gliderlog.nav.inputs import inputs_digest
+
     try:
-        made_from = (pq.read_metadata(folder / "navigation" / "trajectory.parquet").metadata or {}).get(b"gliderlog.inputs")
+        meta = pq.read_metadata(folder / "navigation" / "trajectory.parquet").metadata or {}
     except (OSError, ValueError) as exc:
-        raise ExportError(f"{folder.name}: navigation/trajectory.parquet unreadable ({exc}): run gliderlog process on "
-                          "its logs first") from None
-    if digest is None or made_from != digest.encode():
-        why = nav["error"] if isinstance(nav, dict) and "error" in nav else \
-            "raw/ has changed since (ingested again?)" if digest is None else "the report and the track disagree"
-        raise ExportError(f"{folder.name}: navigation/ is not the track of raw/ as it is now ({why}): run gliderlog "
-                          "process on its logs first")
+        raise ExportError(f"{folder.name}: navigation/trajectory.parquet unreadable ({exc}): run gliderlog process "
+                          "on its logs first") from None
+    made_from, params = meta.get(b"gliderlog.inputs"), meta.get(b"gliderlog.pipeline")
+    if made_from is None or params is None:
+        return
+    digest = inputs_digest(report["files"], __version__, json.dumps(json.loads(params), sort_keys=True))
+    if made_from.decode() != digest:
+        raise ExportError(f"{folder.name}: navigation/ is not the track of raw/'s flight logs as they are now "
+                          "(logs ingested since, or another gliderlog version made it): run gliderlog process on "
+                          "its logs first")
 
 
 def build_observations(folder: Path, report: dict | None = None) -> Observations:
