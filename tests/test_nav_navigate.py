@@ -8,7 +8,7 @@ import pytest
 
 from gliderlog.nav.geodesy import geodetic_to_enu_m
 from gliderlog.nav.navigate import TRAJECTORY_COLUMNS, NavParams, navigate
-from gliderlog.nav.records import concat_segments
+from gliderlog.nav.records import FlightRecords, concat_segments
 from gliderlog.schemas import arrow_schema
 from gliderlog.simulate.mission import simulate_mission
 
@@ -420,5 +420,23 @@ def test_no_speed_at_all_is_no_dead_reckoning_not_a_glider_standing_still(method
     m = simulate_mission(1, 3)
     res = navigate(records_of(m, drop=("m_speed", "m_pitch")), NavParams(method=method))
     assert res.currents.u_mps.isna().all() and res.currents.v_mps.isna().all()
-    assert any("no dead reckoning" in w for w in res.report["warnings"]), res.report["warnings"]
+    said = [w for w in res.report["warnings"] if "speed" in w]
+    assert said == ["m_speed and m_pitch never logged: no speed, so no dead reckoning; currents unknown, dives "
+                    "interpolated between fixes"], said
+    assert res.report["speed_source"] is None
     assert res.trajectory.lat.notna().all()
+    # speed from pitch asked for, m_speed logged, no pitch: what is missing is the pitch
+    res = navigate(records_of(m, drop=("m_pitch",)), NavParams(method=method, speed_source="pitch"))
+    assert [w for w in res.report["warnings"] if "speed" in w or "pitch" in w] == [
+        "m_pitch (speed_source pitch) never logged: no speed, so no dead reckoning; currents unknown, dives "
+        "interpolated between fixes"]
+
+
+def test_distance_through_water_of_a_deployment_that_never_dives_is_0_m():
+    m = simulate_mission(1, 3)
+    r = records_of(m)
+    surface = r.time_s < r.time_s[0] + 300.0  # its first minutes, at the surface
+    assert not (r.get("m_depth")[surface] > 1.0).any()
+    part = FlightRecords(r.time_s[surface], r.segment[surface], r.segment_names,
+                         {k: v[surface] for k, v in r.sensors.items()})
+    assert navigate(part, NavParams(method="linear")).report["distance_through_water_m"] == 0.0

@@ -107,7 +107,7 @@ class DeadReckoning:
     heading_mag_rad: np.ndarray
     through_water_m: float | None  # None: no speed known under water
     blind: np.ndarray
-    speed_source: str  # the one used: "pitch" where m_speed is absent
+    speed_source: str | None  # the one used: "pitch" where m_speed is absent, None with neither
     declination_deg: np.ndarray | float = 0.0
     warnings: list[str] = field(default_factory=list)
 
@@ -141,20 +141,25 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
                         "declination_deg in the pipeline to override)")
     heading = true_heading_rad(g("m_heading"), mag_var, decl)
     source = params.speed_source
+    blind = "no dead reckoning; currents unknown, dives interpolated between fixes"
     if source == "m_speed" and not records.has("m_speed"):
         source = "pitch"
-        warnings.append("m_speed absent: speed from depth rate and pitch")
+        if records.has("m_pitch"):
+            warnings.append("m_speed absent: speed from depth rate and pitch")
+    if source == "pitch" and not records.has("m_pitch"):
+        warnings.append(f"{'m_speed and m_pitch' if params.speed_source == 'm_speed' else 'm_pitch (speed_source pitch)'}"
+                        f" never logged: no speed, so {blind}")
+        source = None
     if source == "m_speed":
         speed = speed_from_m_speed(g("m_speed"))
-    else:
+    elif source == "pitch":
         speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
                                  min_pitch_deg=params.min_pitch_deg)
+    else:
+        speed = np.full(len(t), np.nan)
     known = np.isfinite(speed) & np.isfinite(heading)
     if not records.has("m_heading"):
-        warnings.append("m_heading never logged: no dead reckoning; currents unknown, dives interpolated between fixes")
-    if source == "pitch" and not records.has("m_pitch"):
-        warnings.append("m_speed and m_pitch never logged: no speed, so no dead reckoning; currents unknown, "
-                        "dives interpolated between fixes")
+        warnings.append(f"m_heading never logged: {blind}")
     under = phases.underwater
     ve, vn = water_velocity_mps(speed, heading)
     moving, step_known, _ = moving_steps(under, known.astype(float), known.astype(float), params.dr_step)
@@ -163,8 +168,8 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
     cum_s = underwater_time_s(t, moving)
     # swum whether or not the heading is known (an export without headings still swam it)
     swims = moving_steps(under, np.abs(np.nan_to_num(speed)), np.isfinite(speed).astype(float), params.dr_step)
-    through_water = float(np.sum(np.where(moving, swims[1] * np.diff(t, prepend=t[:1]), 0.0))) \
-        if np.any(moving & (swims[2] > 0.5)) else None
+    through_water = None if moving.any() and not np.any(moving & (swims[2] > 0.5)) else \
+        float(np.sum(np.where(moving, swims[1] * np.diff(t, prepend=t[:1]), 0.0)))
     hm = ffill(g("m_heading"))
     heading_mag = moving_steps(under, hm, hm, params.dr_step)[1]
 
