@@ -381,3 +381,28 @@ def test_a_unit_whose_dask_workers_die_is_confirmed_alone_before_it_counts_as_a_
             assert crashed[:2] == ("crashed", 2) and "so did a process of this machine" in crashed[2]
             with pytest.raises(RuntimeError, match="so did a process of this machine"):
                 list(run.map_unordered(_dies_on_dask_workers, [(2,)]))
+
+
+def test_dask_s_own_log_handlers_print_each_exception_on_one_line():
+    """A lost scheduler is logged by more of Dask than its client (its batched stream's
+    CommClosedError came with 10 lines of traceback before the command's exit-6 line): the filter
+    is on the handlers of Dask's log too (the one Dask sets up prints to stderr), so whatever
+    module logs, each record is one line."""
+    import io
+    import logging
+
+    from gliderlog.executors.dask import _one_line_logs
+
+    dask_log = logging.getLogger("distributed")
+    printed = io.StringIO()
+    handler = logging.StreamHandler(printed)
+    dask_log.addHandler(handler)
+    try:
+        _one_line_logs()
+        try:
+            raise ConnectionError("Stream is closed")
+        except ConnectionError:
+            logging.getLogger("distributed.batched").exception("Error in batched write")
+    finally:
+        dask_log.removeHandler(handler)
+    assert printed.getvalue() == "Error in batched write (ConnectionError: Stream is closed)\n"

@@ -36,6 +36,15 @@ class _OneLine(logging.Filter):
         return True
 
 
+def _one_line_logs() -> None:
+    """`_OneLine` on the client's log and on the handlers of Dask's own: what they print of a lost
+    scheduler comes from several modules (the client, its batched stream to the scheduler)."""
+    client = logging.getLogger("distributed.client")
+    for target in (client, *client.handlers, *logging.getLogger("distributed").handlers):
+        if not any(isinstance(f, _OneLine) for f in target.filters):
+            target.addFilter(_OneLine())
+
+
 def _connect(Client, address: str):
     """A client of the scheduler at `address`, or `UsageError` naming it within about CONNECT_S:
     Dask bounds the TCP connect but not the handshake after it, so a port that accepts and never
@@ -82,9 +91,7 @@ class DaskExecutor:
         except ImportError:
             raise UsageError("--executor dask needs Dask's distributed: pip install 'gliderlog[dask]'") from None
 
-        client_log = logging.getLogger("distributed.client")
-        if not any(isinstance(f, _OneLine) for f in client_log.filters):
-            client_log.addFilter(_OneLine())
+        _one_line_logs()
         address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
         self._cluster = None
         self._where = f"the Dask scheduler at {address}" if address else "the LocalCluster"
