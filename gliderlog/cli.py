@@ -523,6 +523,10 @@ def main(argv: list[str] | None = None) -> int:
     except ExecutorLost as exc:
         print(f"gliderlog {args.command}: {exc}", file=sys.stderr)
         return EXECUTOR_LOST
+    except KeyboardInterrupt:  # Ctrl-C: every output is written whole under a temporary name or not at all
+        print(f"gliderlog {args.command}: stopped; what finished is in place, run the same command again to finish",
+              file=sys.stderr)
+        return 130
     except Exception as exc:  # a bug of ours: its own status, which monitoring tells from a rejected input (1)
         import traceback
 

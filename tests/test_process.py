@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 from datetime import datetime
 from pathlib import Path
@@ -386,3 +387,33 @@ def test_a_deployment_whose_every_log_is_rejected_says_so_in_one_note(tmp_path, 
         assert len(notes) == 1 and "no flight record decoded (every log rejected" in notes[0], notes
         [dep] = [d for d in (tmp_path / name).iterdir() if d.is_dir() and not d.name.startswith(".")]
         assert (dep / "replay" / f"{dep.name}.mcap").is_file()
+
+
+def test_ctrl_c_stops_process_with_one_line_and_leaves_what_finished_whole(tmp_path):
+    """Ctrl-C (SIGINT to the terminal's process group: the command and its decode workers) printed
+    a traceback from the command and one from every worker. One line now, exit 130, and a run
+    of the same command after it equals a run never stopped."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    logs = tmp_path / "logs"
+    assert main(["simulate", "--out", str(logs), "--days", "1", "--format", "dbd", "--quiet"]) == 0
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "gliderlog", "process", str(logs), "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    first = proc.stderr.read(1)  # the ingest bar: past the imports, decoding
+    time.sleep(0.3)
+    os.killpg(proc.pid, signal.SIGINT)
+    err = (first + proc.stderr.read()).decode()
+    assert proc.wait(timeout=120) == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert "gliderlog process: stopped" in err
+    assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
+    clean = tmp_path / "clean"
+    assert main(["process", str(logs), "--out", str(clean), "--quiet"]) == 0
+    for name in ("trajectory", "currents", "fixes"):
+        [a] = out.glob(f"*/navigation/{name}.parquet")
+        [b] = clean.glob(f"*/navigation/{name}.parquet")
+        assert pq.read_table(a).equals(pq.read_table(b)), name

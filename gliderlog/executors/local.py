@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -21,7 +22,7 @@ class LocalExecutor:
         if self._pool is None:
             methods = multiprocessing.get_all_start_methods()
             context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=ignore_interrupts)
         return self._pool
 
     def map_unordered(self, fn: Callable[..., Any], tasks: Iterable[tuple],
@@ -72,12 +73,19 @@ class LocalExecutor:
         self.close()
 
 
+def ignore_interrupts() -> None:
+    """A worker's start: Ctrl-C reaches the terminal's whole process group, and the command that
+    started the workers stops them (each finishing its unit, written whole), not each its own
+    traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_alone(fn, task: tuple, on_crash, start: str | None = None):
     """fn(*task) in a process of its own (started by `start`, else fork where the platform has
     it): its result, or on_crash(task, why) if the process dies (one item, as a generator)."""
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context(start or ("fork" if "fork" in methods else "spawn"))
-    with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
+    with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=ignore_interrupts) as solo:
         try:
             yield solo.submit(fn, *task).result()
         except BrokenProcessPool as exc:

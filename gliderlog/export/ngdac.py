@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from gliderlog import __version__
+from gliderlog.executors.local import ignore_interrupts
 from gliderlog.export import cdf
 from gliderlog.export.base import ExportResult, Manifest
 from gliderlog.export.metadata import Metadata
@@ -280,7 +281,7 @@ class NgdacExporter:
             try:
                 # contiguous chunks, a few per worker, so the slower one is not left with the tail
                 chunks = np.array_split(placed, workers * 4)
-                with multiprocessing.get_context("fork").Pool(workers) as pool:
+                with multiprocessing.get_context("fork").Pool(workers, initializer=ignore_interrupts) as pool:
                     parts = pool.map(_work, [(c, manifest.previous) for c in chunks])
             finally:
                 _ACTIVE = None
