@@ -440,3 +440,29 @@ def test_distance_through_water_of_a_deployment_that_never_dives_is_0_m():
     part = FlightRecords(r.time_s[surface], r.segment[surface], r.segment_names,
                          {k: v[surface] for k, v in r.sensors.items()})
     assert navigate(part, NavParams(method="linear")).report["distance_through_water_m"] == 0.0
+
+
+def test_segments_whose_logs_lack_m_speed_take_their_speed_from_pitch():
+    """A deployment of full-resolution logs (with m_speed) and decimated ones without it (amadeus:
+    .dbd then .sbd): m_speed was carried from the last full log into the next, and a log that
+    ended at the surface left ~0 m/s, so those dives' whole ground track became their current.
+    Where a segment's log does not carry m_speed, its speed comes from depth rate and pitch, said."""
+    m = simulate_mission(1, 3)
+    parts = [(s.name, s.flight.columns["m_present_time"],
+              {k: v for k, v in s.flight.columns.items() if not (k == "m_speed" and i % 2)})
+             for i, s in enumerate(m.segments)]
+    mixed = navigate(concat_segments(parts), NavParams(method="linear"))
+    full = navigate(records_of(m), NavParams(method="linear"))
+    pitch = navigate(records_of(m, drop=("m_speed",)), NavParams(method="linear"))
+    cur = mixed.currents
+    both = cur.u_mps.notna()
+    assert both.sum() >= 4
+    seg_of_dive = mixed.trajectory.segment.to_numpy()[mixed.phases.dives.i_start.to_numpy()]
+    lacking = np.isin(seg_of_dive, [s.name for i, s in enumerate(m.segments) if i % 2])
+    assert lacking[both.to_numpy()].any()
+    # each dive's current is the one its own speed source gives (m_speed where logged, pitch where not)
+    want_u = np.where(lacking, pitch.currents.u_mps, full.currents.u_mps)
+    want_v = np.where(lacking, pitch.currents.v_mps, full.currents.v_mps)
+    np.testing.assert_allclose(cur.u_mps[both], want_u[both], atol=0.01)
+    np.testing.assert_allclose(cur.v_mps[both], want_v[both], atol=0.01)
+    assert any("m_speed" in w and "pitch" in w for w in mixed.report["warnings"]), mixed.report["warnings"]

@@ -152,6 +152,21 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
         source = None
     if source == "m_speed":
         speed = speed_from_m_speed(g("m_speed"))
+        # a segment whose log does not carry m_speed (a decimated .sbd after full .dbd) is not given
+        # the last full log's value (~0 m/s where that log ended at the surface): its speed comes
+        # from depth rate and pitch, or is unknown
+        lacking = ~records.carried("m_speed")
+        if lacking.any():
+            n = int(np.unique(records.segment[lacking]).size)
+            if records.has("m_pitch"):
+                speed[lacking] = speed_from_pitch(t, g("m_depth"), g("m_pitch"),
+                                                  angle_of_attack_deg=params.angle_of_attack_deg,
+                                                  min_pitch_deg=params.min_pitch_deg)[lacking]
+                warnings.append(f"m_speed not in the logs of {n} segment(s): their speed from depth rate and pitch")
+            else:
+                speed[lacking] = np.nan
+                warnings.append(f"m_speed not in the logs of {n} segment(s), m_pitch never logged: no speed there, "
+                                "so no dead reckoning for their dives")
     elif source == "pitch":
         speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
                                  min_pitch_deg=params.min_pitch_deg)
