@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 
 from gliderlog.nav.inputs import flight_records
@@ -31,3 +32,19 @@ def test_navigation_reads_only_its_sensors_and_gets_the_same_result(real_ingest)
         for name in ("fixes", "trajectory", "currents"):
             pd.testing.assert_frame_equal(getattr(a, name), getattr(b, name), check_exact=True)
         assert json.dumps(a.report, sort_keys=True, default=str) == json.dumps(b.report, sort_keys=True, default=str)
+
+
+def test_a_sensor_a_log_lists_but_never_updates_holds_through_its_segment(real_ingest):
+    """A binary log's table has columns only for the sensors it updated; its log lists more
+    (usf-bass-2016-252-1-7.sbd: 25 listed, 6 updated, m_heading not among them). Such a sensor's
+    value holds through the segment (`carried`), where one the log does not list at all does not
+    (it would be the last log's value carried into one that never logged it)."""
+    _, out = real_ingest
+    [folder] = [d for d in _deployments(out) if d.name.startswith("usf-bass")]
+    records, used = flight_records(folder / "raw")
+    seg = records.segment_names.index("usf-bass-2016-252-1-7")
+    assert used["usf-bass-2016-252-1-7"].endswith(".sbd.parquet")
+    here = records.segment == seg
+    assert here.any() and not np.isfinite(records.get("m_heading")[here]).any()  # never updated in it
+    assert records.carried("m_heading")[here].all()
+    assert not records.carried("sci_water_temp")[here].any()  # a sensor its log does not list

@@ -154,5 +154,16 @@ def _flight_records(paths: list[Path], sensors: Collection[str] | None, pool: Th
             fetch(k)
         return pending.pop(i).result()
 
-    records = join_segments([segment for segment, _ in chosen], [time_s for time_s, _ in clocks], read, keep=sensors)
+    records = join_segments([segment for segment, _ in chosen], [time_s for time_s, _ in clocks], read, keep=sensors,
+                            listed=[listed_sensors(meta) for _, (_, _, _, meta) in chosen])
     return records, {segment: path.name for segment, (_, path, _, _) in chosen}
+
+
+def listed_sensors(meta: dict[str, str]) -> frozenset[str]:
+    """The sensors a raw file's log lists (its footer's sensor list, in Slocum names), whether
+    updated in it or not: a binary log's table has columns only for those it updated."""
+    mapping = json.loads(meta.get("gliderlog.sensor_of_column", "{}"))
+    if mapping:
+        nmea = {"lat": "m_gps_lat", "lon": "m_gps_lon"}
+        return frozenset(nmea.get(v, v) for v in mapping.values())
+    return frozenset(s[0] for s in json.loads(meta.get("gliderlog.sensors", "[]")))

@@ -49,8 +49,8 @@ class FlightRecords:
     # records dropped as their clock did not advance: how many, the largest step back (s), per segment name
     clock_dropped: dict[str, int] = field(default_factory=dict)
     clock_back_s: float = 0.0
-    # per segment, the sensors its source carries (None: not known, as if every one did): a sensor
-    # logged on change is known in a segment that carries it, not carried into one that does not
+    # per segment, the sensors its log lists, updated in it or not (None: not known, as if every one
+    # did): a sensor logged on change holds through a segment that lists it, not one that does not
     segment_sensors: tuple[frozenset[str], ...] | None = None
 
     def __post_init__(self) -> None:
@@ -84,13 +84,15 @@ def concat_segments(parts: list[tuple[str, np.ndarray, dict[str, np.ndarray]]]) 
 
 
 def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int], dict[str, np.ndarray]],
-                  keep: Collection[str] | None = None) -> FlightRecords:
+                  keep: Collection[str] | None = None, listed: list[frozenset[str]] | None = None) -> FlightRecords:
     """One deployment's records from its segments' times (in the order given) and `read(i)`:
     segment i's sensors, aligned with times[i], asked for once each, in order, so that only one
     segment's values are held besides the joined float64 columns. Records whose time does not
     increase (a repeated or backwards clock) are dropped so that time is strictly increasing.
     Only the sensors in `keep` (all by default) are kept; the readings outside PHYSICAL_LIMITS of
-    every sensor read are counted, kept or not, so the report does not depend on what is kept."""
+    every sensor read are counted, kept or not, so the report does not depend on what is kept.
+    `listed`: per segment, the sensors its log lists (updated in it or not); with the sensors read,
+    what `FlightRecords.carried` answers from."""
     lengths = [len(t) for t in times]
     bounds = np.r_[0, np.cumsum(lengths, dtype=np.int64)]
     n = int(bounds[-1])
@@ -117,7 +119,7 @@ def join_segments(names: list[str], times: list[np.ndarray], read: Callable[[int
     for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
         rows = kept[a:b]
         part_sensors = read(i)
-        carried.append(frozenset(part_sensors))
+        carried.append(frozenset(part_sensors) | (listed[i] if listed is not None else frozenset()))
         for k, values in part_sensors.items():
             values = _not_updated_as_nan(values)
             values = values if rows.all() else values[rows]
