@@ -466,3 +466,23 @@ def test_segments_whose_logs_lack_m_speed_take_their_speed_from_pitch():
     np.testing.assert_allclose(cur.u_mps[both], want_u[both], atol=0.01)
     np.testing.assert_allclose(cur.v_mps[both], want_v[both], atol=0.01)
     assert any("m_speed" in w and "pitch" in w for w in mixed.report["warnings"]), mixed.report["warnings"]
+
+
+def test_segments_whose_logs_lack_m_heading_have_no_dead_reckoning():
+    """Decimated logs sometimes leave m_heading out (SLOCUM.md): the last full log's heading was
+    carried over a whole segment without one, a dive reckoned on one fixed heading and its error
+    called current. Such a segment's dives are blind (no current, the track between the fixes),
+    said; the other segments' dives are as before."""
+    m = simulate_mission(1, 3)
+    odd = {s.name for i, s in enumerate(m.segments) if i % 2}
+    parts = [(s.name, s.flight.columns["m_present_time"],
+              {k: v for k, v in s.flight.columns.items() if not (k == "m_heading" and s.name in odd)})
+             for s in m.segments]
+    mixed = navigate(concat_segments(parts), NavParams(method="linear"))
+    full = navigate(records_of(m), NavParams(method="linear"))
+    seg_of_dive = mixed.trajectory.segment.to_numpy()[mixed.phases.dives.i_start.to_numpy()]
+    lacking = np.isin(seg_of_dive, list(odd))
+    assert lacking.any() and (~lacking).any()
+    assert mixed.currents.u_mps[lacking].isna().all()
+    np.testing.assert_allclose(mixed.currents.u_mps[~lacking], full.currents.u_mps[~lacking], atol=1e-9)
+    assert any("m_heading not in the logs of" in w for w in mixed.report["warnings"]), mixed.report["warnings"]

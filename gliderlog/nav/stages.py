@@ -140,6 +140,13 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
         warnings.append(f"m_gps_mag_var never logged: declination {source} (set [navigation] "
                         "declination_deg in the pipeline to override)")
     heading = true_heading_rad(g("m_heading"), mag_var, decl)
+    # nor the last full log's heading over a segment whose log leaves it out: a dive on one fixed
+    # heading, its error called current
+    no_compass = ~records.carried("m_heading")
+    if no_compass.any() and records.has("m_heading"):
+        heading[no_compass] = np.nan
+        warnings.append(f"m_heading not in the logs of {int(np.unique(records.segment[no_compass]).size)} "
+                        "segment(s): no dead reckoning for their dives; currents unknown, tracks between fixes")
     source = params.speed_source
     blind = "no dead reckoning; currents unknown, dives interpolated between fixes"
     if source == "m_speed" and not records.has("m_speed"):
