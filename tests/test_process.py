@@ -391,7 +391,7 @@ def test_a_deployment_whose_every_log_is_rejected_says_so_in_one_note(tmp_path, 
 
 def test_ctrl_c_stops_process_with_one_line_and_leaves_what_finished_whole(tmp_path):
     """Ctrl-C (SIGINT to the terminal's process group: the command and its decode workers) printed
-    a traceback from the command and one from every worker. One line now, exit 130, and a run
+    a traceback from the command and one from every worker. One line now, status 130, and a run
     of the same command after it equals a run never stopped."""
     import signal
     import subprocess
@@ -407,7 +407,9 @@ def test_ctrl_c_stops_process_with_one_line_and_leaves_what_finished_whole(tmp_p
     time.sleep(0.3)
     os.killpg(proc.pid, signal.SIGINT)
     err = (first + proc.stderr.read()).decode()
-    assert proc.wait(timeout=120) == 130, err
+    # 130, or the interpreter ending itself by the signal after the line (CPython does so where it
+    # saw the KeyboardInterrupt leave code it ran): a shell's $? is 130 either way
+    assert proc.wait(timeout=120) in (130, -signal.SIGINT), err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert "gliderlog process: stopped" in err
     assert main(["process", str(logs), "--out", str(out), "--quiet"]) == 0
