@@ -419,3 +419,49 @@ def test_ctrl_c_stops_process_with_one_line_and_leaves_what_finished_whole(tmp_p
         [a] = out.glob(f"*/navigation/{name}.parquet")
         [b] = clean.glob(f"*/navigation/{name}.parquet")
         assert pq.read_table(a).equals(pq.read_table(b)), name
+
+
+_INTERRUPT_AS_THE_POOL_STARTS = """
+import os, signal, sys, time
+import concurrent.futures.process as cfp
+from gliderlog.cli import main
+
+launch = cfp.ProcessPoolExecutor._launch_processes
+fired = []
+
+def launched(self):  # the workers forked (and ignoring Ctrl-C), the pool's manager thread not yet started
+    launch(self)
+    if not fired:
+        fired.append(1)
+        time.sleep(0.5)
+        os.killpg(0, signal.SIGINT)  # the terminal's Ctrl-C, to this session's process group
+        time.sleep(5)
+
+cfp.ProcessPoolExecutor._launch_processes = launched
+raise SystemExit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_as_the_worker_pool_starts_still_stops(tmp_path):
+    """Ctrl-C landing after the pool forked its workers (which ignore it) and before its manager
+    thread ran: the command printed its line and then waited for ever on workers that never got
+    their stop, and killed, left them orphaned. They are stopped with the command."""
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPT_AS_THE_POOL_STARTS, "process", str(REPO / "sample_logs"),
+                             "--out", str(out), "--workers", "2", "--quiet"],
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode in (130, -signal.SIGINT), err
+    assert "gliderlog process: stopped" in err and "Traceback" not in err, err
+    left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    for pid in left:
+        os.kill(int(pid), signal.SIGKILL)
+    assert not left, "workers left running"

@@ -61,16 +61,31 @@ class LocalExecutor:
                 for suspect in inflight.values():
                     yield from run_alone(fn, suspect, on_crash)
 
-    def close(self) -> None:
+    def close(self, interrupted: bool = False) -> None:
+        """The pool's workers finish what they were given and exit; `interrupted` (Ctrl-C), they
+        are stopped at once."""
         if self._pool is not None:
-            self._pool.shutdown()
+            if interrupted:
+                stop_workers(self._pool)
+            else:
+                self._pool.shutdown()
             self._pool = None
 
     def __enter__(self) -> LocalExecutor:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, kind, *rest) -> None:
+        self.close(interrupted=kind is not None and not issubclass(kind, Exception))
+
+
+def stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate a pool's processes, dropping what it still holds. Its own shutdown waits for them
+    through the pool's manager thread, which a Ctrl-C can land before: the workers, ignoring the
+    interrupt, would then wait on their queue for ever, and the command with them. Every output is
+    written under a temporary name and renamed whole, so a worker stopped mid-unit leaves none."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def ignore_interrupts() -> None:
@@ -85,8 +100,14 @@ def run_alone(fn, task: tuple, on_crash, start: str | None = None):
     it): its result, or on_crash(task, why) if the process dies (one item, as a generator)."""
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context(start or ("fork" if "fork" in methods else "spawn"))
-    with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=ignore_interrupts) as solo:
+    solo = ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=ignore_interrupts)
+    try:
         try:
-            yield solo.submit(fn, *task).result()
+            result = solo.submit(fn, *task).result()
         except BrokenProcessPool as exc:
-            yield on_crash(task, f"the process running it died ({exc.__class__.__name__})")
+            result = on_crash(task, f"the process running it died ({exc.__class__.__name__})")
+    except (KeyboardInterrupt, SystemExit):
+        stop_workers(solo)
+        raise
+    solo.shutdown()
+    yield result
