@@ -148,14 +148,19 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
         warnings.append(f"m_heading not in the logs of {int(np.unique(records.segment[no_compass]).size)} "
                         "segment(s): no dead reckoning for their dives; currents unknown, tracks between fixes")
     source = params.speed_source
-    blind = "no dead reckoning; currents unknown, dives interpolated between fixes"
+    no_dr = "no dead reckoning; currents unknown, dives interpolated between fixes"
+
+    def pitch_speed():
+        return speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
+                                min_pitch_deg=params.min_pitch_deg)
+
     if source == "m_speed" and not records.has("m_speed"):
         source = "pitch"
         if records.has("m_pitch"):
             warnings.append("m_speed absent: speed from depth rate and pitch")
     if source == "pitch" and not records.has("m_pitch"):
         warnings.append(f"{'m_speed and m_pitch' if params.speed_source == 'm_speed' else 'm_pitch (speed_source pitch)'}"
-                        f" never logged: no speed, so {blind}")
+                        f" never logged: no speed, so {no_dr}")
         source = None
     if source == "m_speed":
         speed = speed_from_m_speed(g("m_speed"))
@@ -166,22 +171,19 @@ def dead_reckon(records: FlightRecords, phases: Phases, params: NavParams, fixes
         if lacking.any():
             n = int(np.unique(records.segment[lacking]).size)
             if records.has("m_pitch"):
-                speed[lacking] = speed_from_pitch(t, g("m_depth"), g("m_pitch"),
-                                                  angle_of_attack_deg=params.angle_of_attack_deg,
-                                                  min_pitch_deg=params.min_pitch_deg)[lacking]
+                speed[lacking] = pitch_speed()[lacking]
                 warnings.append(f"m_speed not in the logs of {n} segment(s): their speed from depth rate and pitch")
             else:
                 speed[lacking] = np.nan
                 warnings.append(f"m_speed not in the logs of {n} segment(s), m_pitch never logged: no speed there, "
                                 "so no dead reckoning for their dives")
     elif source == "pitch":
-        speed = speed_from_pitch(t, g("m_depth"), g("m_pitch"), angle_of_attack_deg=params.angle_of_attack_deg,
-                                 min_pitch_deg=params.min_pitch_deg)
+        speed = pitch_speed()
     else:
         speed = np.full(len(t), np.nan)
     known = np.isfinite(speed) & np.isfinite(heading)
     if not records.has("m_heading"):
-        warnings.append(f"m_heading never logged: {blind}")
+        warnings.append(f"m_heading never logged: {no_dr}")
     under = phases.underwater
     ve, vn = water_velocity_mps(speed, heading)
     moving, step_known, _ = moving_steps(under, known.astype(float), known.astype(float), params.dr_step)
