@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 
 import pyarrow.parquet as pq
 
-from gliderlog import __version__
 from gliderlog.allocator import large_blocks_mapped, return_freed_memory
 from gliderlog.atomic import write_json
 from gliderlog.executors import Executor, make_executor
@@ -159,9 +158,9 @@ def navigation_of(folder: Path, report: dict, params: NavParams, progress: bool 
     science log: navigation reads none) and its tables are whole; else `raw_to_navigation` anew
     (said on stderr with `progress`). Its "inputs_digest" says what it was made from (`report`'s
     files, the version, `params`)."""
-    from gliderlog.nav.inputs import inputs_digest
+    from gliderlog.nav.inputs import navigation_digest
 
-    digest = inputs_digest(report.get("files", []), __version__, json.dumps(dataclasses.asdict(params), sort_keys=True))
+    digest = navigation_digest(report.get("files", []), dataclasses.asdict(params))
     try:
         previous = json.loads((folder / "report.json").read_text()).get("navigation")
     except (OSError, ValueError, AttributeError):

@@ -90,8 +90,7 @@ def stop_workers(pool: ProcessPoolExecutor) -> None:
 
 def ignore_interrupts() -> None:
     """A worker's start: Ctrl-C reaches the terminal's whole process group, and the command that
-    started the workers stops them (each finishing its unit, written whole), not each its own
-    traceback."""
+    started the workers stops them (`stop_workers`), not each its own traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 

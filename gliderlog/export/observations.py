@@ -121,8 +121,7 @@ def _check_track_is_current(folder: Path, report: dict) -> None:
     have nothing to check against."""
     if not report.get("files"):
         return
-    from gliderlog import __version__
-    from gliderlog.nav.inputs import inputs_digest
+    from gliderlog.nav.inputs import navigation_digest
 
     try:
         meta = pq.read_metadata(folder / "navigation" / "trajectory.parquet").metadata or {}
@@ -132,8 +131,7 @@ def _check_track_is_current(folder: Path, report: dict) -> None:
     made_from, params = meta.get(b"gliderlog.inputs"), meta.get(b"gliderlog.pipeline")
     if made_from is None or params is None:
         return
-    digest = inputs_digest(report["files"], __version__, json.dumps(json.loads(params), sort_keys=True))
-    if made_from.decode() != digest:
+    if made_from.decode() != navigation_digest(report["files"], json.loads(params)):
         raise ExportError(f"{folder.name}: navigation/ is not the track of raw/'s flight logs as they are now "
                           "(logs ingested since, or another gliderlog version made it): run gliderlog process on "
                           "its logs first")

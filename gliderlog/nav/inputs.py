@@ -85,6 +85,14 @@ def navigation_files(raw_dir: Path) -> list[Path]:
     return [p for p in sorted(raw_dir.glob("*.parquet")) if _read_by_navigation(p.name)]
 
 
+def navigation_digest(files: list[dict], params: dict) -> str:
+    """What a deployment's navigation tables are made from, as they record it (`gliderlog.inputs`):
+    its report's files, this version and the navigation parameters (`NavParams` as a dict)."""
+    from gliderlog import __version__
+
+    return inputs_digest(files, __version__, json.dumps(params, sort_keys=True))
+
+
 def inputs_digest(files: list[dict], *identity: str) -> str:
     """A digest of what navigation reads, from a deployment report's `files` (each raw table's
     name, the sha256 of the log it was decoded from, its record count) and of `identity` (version,
