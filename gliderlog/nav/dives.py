@@ -144,8 +144,9 @@ def detect_phases(time_s, depth_m, *, x_dr_state=None, state_carried=None, fix_r
                   surface_depth_m: float = 1.0, min_dive_depth_m: float = 3.0, min_surface_s: float = 60.0) -> Phases:
     """Classify records and number dives/surfacings (see module doc). `fix_record`: bool per
     record, True where a GPS position was logged. `state_carried`: bool per record, whether its
-    source carries x_dr_state at all (None: all do); the state is not carried forward into records
-    whose source does not, nor from them into the next that does (unknown until it is logged)."""
+    segment's log lists x_dr_state (`FlightRecords.carried`; None: all do); the state is not carried
+    forward into records whose log does not, nor from them into the next that does (unknown until
+    it is logged)."""
     time_s = np.asarray(time_s, dtype="float64")
     n = len(time_s)
     fix_record = np.zeros(n, bool) if fix_record is None else np.asarray(fix_record, bool)

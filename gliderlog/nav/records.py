@@ -72,7 +72,7 @@ class FlightRecords:
         return col is not None and bool(np.isfinite(col).any())
 
     def carried(self, name: str) -> np.ndarray:
-        """Per record, whether its segment's source carries the sensor (logged or not updated)."""
+        """Per record, whether its segment's log lists the sensor (updated in it or not)."""
         if self.segment_sensors is None:
             return np.ones(len(self.time_s), bool)
         return np.array([name in s for s in self.segment_sensors], bool)[self.segment]
